@@ -1,0 +1,35 @@
+# rcdpr_ros: the two commands of the README.
+#   make demo   run the simulated suite in closed loop (bootstraps .venv first)
+#   make test   run every test (bootstraps .venv first); .ci/run calls this
+PYTHON ?= python3
+VENV   ?= .venv
+VPY    := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+# pytest arguments, e.g. make test PYTEST_ARGS="-k allocation"
+PYTEST_ARGS ?=
+
+.PHONY: all venv test demo bench clean
+
+all: test
+
+# The venv is rebuilt when the pins or the package metadata change, reused otherwise.
+$(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
+	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install --disable-pip-version-check -q -r requirements.txt -c constraints.txt
+	$(VPY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
+	@touch $(STAMP)
+
+venv: $(STAMP)
+
+test: $(STAMP)
+	$(VPY) -m pytest $(PYTEST_ARGS)
+
+demo: $(STAMP)
+	$(VENV)/bin/rcdpr demo
+
+bench: $(STAMP)
+	$(VPY) benchmarks/bench_aws.py
+	$(VPY) benchmarks/bench_allocation.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,477 @@
+r"""Robot description: a planar r-CDPR as data, loaded and validated from YAML.
+
+A robot is a rectangular platform held by ``n`` chains. Each chain is an ordered list of joints
+from the frame to the platform:
+
+``P R P R`` (PRPR)
+    slider (prismatic joint on a rail) -> pivot (revolute at the cable exit point) ->
+    cable (prismatic joint: the cable length) -> contact (revolute at the platform attachment).
+``R P R`` (RPR)
+    a fixed exit point (``anchor``) -> cable -> contact.
+
+Each joint has a ``status``: ``active`` (actuated, force within its limits), ``passive`` (zero force,
+free motion) or ``locked`` (brake: unbounded reaction, no motion). Revolute joints are passive; cables
+are active; sliders may be any of the three.
+
+Conventions (SI units throughout)
+---------------------------------
+* World frame ``{P}``: planar, x right, y up, origin at the frame centre.
+* Platform frame ``{O}``: origin at the platform centre, rotated by ``phi`` about z.
+* A slider position ``s`` (m) is the coordinate along its rail: exit point ``a = origin + s * direction``.
+* Cable tension ``T >= 0`` (N) pulls the platform towards the exit point.
+* Slider force ``F`` (N) is the actuator force along the rail direction on the slider carriage.
+
+The YAML layout is documented in ``config/robots/README.md``; :func:`load_robot` raises
+:class:`~rcdpr_ros.core.errors.ConfigError` naming the offending field and value.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+import yaml
+
+from .errors import ConfigError
+
+#: Joint status values.
+ACTIVE, PASSIVE, LOCKED = 'active', 'passive', 'locked'
+STATUSES = (ACTIVE, PASSIVE, LOCKED)
+#: Smallest admissible geometric length (m): shorter rails, cables or platforms are degenerate.
+MIN_LENGTH = 1e-6
+
+
+@dataclass(frozen=True)
+class Rail:
+    """A straight slider rail in the world frame.
+
+    Attributes
+    ----------
+    origin : ndarray, shape (2,)
+        Point of the rail at slider coordinate 0 (m, world frame).
+    direction : ndarray, shape (2,)
+        Unit vector of increasing slider coordinate (world frame).
+    travel : tuple of float
+        ``(s_min, s_max)`` admissible slider coordinates (m), end stops.
+    home : float
+        Slider coordinate at home (m), inside ``travel``.
+    """
+
+    origin: np.ndarray
+    direction: np.ndarray
+    travel: tuple
+    home: float
+
+    def point(self, s: Any) -> np.ndarray:
+        """Exit point(s) at slider coordinate(s) ``s`` (m); shape ``(..., 2)``."""
+        s = np.asarray(s, dtype=float)
+        return self.origin + s[..., None] * self.direction
+
+
+@dataclass(frozen=True)
+class Slider:
+    """An actuated, passive or lockable carriage on a rail (the first P joint of a PRPR chain)."""
+
+    name: str
+    rail: Rail
+    status: str
+    force_limits: tuple  # (F_min, F_max), N
+    mass: float  # kg, carriage mass (used by slider equilibrium when accelerating, and by the sim)
+    damping: float  # N s/m, viscous friction on the rail (sim only)
+
+
+@dataclass(frozen=True)
+class Chain:
+    """One kinematic chain from the frame to the platform.
+
+    Attributes
+    ----------
+    name : str
+        Chain name (e.g. ``chain1``).
+    cable : str
+        Joint name of the cable (the actuated P joint), used in ``joint_states``.
+    pivot, contact : str
+        Names of the passive revolutes at the exit point and at the platform.
+    attachment : ndarray, shape (2,)
+        Cable attachment point on the platform (m, platform frame).
+    tension_limits : tuple
+        ``(T_min, T_max)`` in N, ``0 <= T_min <= T_max``.
+    length_limits : tuple
+        ``(l_min, l_max)`` admissible cable lengths in m.
+    slider : Slider or None
+        The slider carrying the exit point; ``None`` for a fixed exit point.
+    anchor : ndarray or None, shape (2,)
+        Fixed exit point (m, world frame) when ``slider`` is ``None``.
+    """
+
+    name: str
+    cable: str
+    pivot: str
+    contact: str
+    attachment: np.ndarray
+    tension_limits: tuple
+    length_limits: tuple
+    slider: Slider | None = None
+    anchor: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Platform:
+    """Rigid rectangular platform (dynamics are used by the simulator only)."""
+
+    width: float  # m, along platform x
+    height: float  # m, along platform y
+    mass: float  # kg
+    inertia: float  # kg m^2 about z through the centre
+    linear_damping: float  # N s/m
+    angular_damping: float  # N m s/rad
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A validated planar r-CDPR.
+
+    Use :func:`load_robot` or :func:`robot_from_dict`; derived arrays are precomputed for speed.
+    The ``sliders`` of a robot are the chains' sliders in chain order (chains without one are skipped).
+    """
+
+    name: str
+    description: str
+    frame_size: tuple  # (width, height) m, frame rectangle centred on the world origin
+    platform: Platform
+    chains: tuple
+    gravity: np.ndarray  # (2,) m/s^2, world frame
+
+    # ----- derived views (computed in __post_init__) -------------------------------------------------
+    def __post_init__(self) -> None:
+        n = len(self.chains)
+        slider_chains = tuple(i for i, c in enumerate(self.chains) if c.slider is not None)
+        object.__setattr__(self, 'slider_chains', slider_chains)
+        attach = np.array([c.attachment for c in self.chains], dtype=float).T.reshape(2, n)
+        object.__setattr__(self, 'attachments', attach)
+        rail_o = np.zeros((2, n))
+        rail_d = np.zeros((2, n))
+        for i, c in enumerate(self.chains):
+            if c.slider is None:
+                rail_o[:, i] = c.anchor
+            else:
+                rail_o[:, i] = c.slider.rail.origin
+                rail_d[:, i] = c.slider.rail.direction
+        object.__setattr__(self, 'rail_origins', rail_o)
+        object.__setattr__(self, 'rail_directions', rail_d)
+        tl = np.array([c.tension_limits for c in self.chains], dtype=float).reshape(n, 2)
+        object.__setattr__(self, 'tension_min', tl[:, 0].copy())
+        object.__setattr__(self, 'tension_max', tl[:, 1].copy())
+        ll = np.array([c.length_limits for c in self.chains], dtype=float).reshape(n, 2)
+        object.__setattr__(self, 'length_min', ll[:, 0].copy())
+        object.__setattr__(self, 'length_max', ll[:, 1].copy())
+        sl = [self.chains[i].slider for i in slider_chains]
+        fl = np.array([s.force_limits for s in sl], dtype=float).reshape(len(sl), 2)
+        object.__setattr__(self, 'slider_force_min', fl[:, 0].copy())
+        object.__setattr__(self, 'slider_force_max', fl[:, 1].copy())
+        tr = np.array([s.rail.travel for s in sl], dtype=float).reshape(len(sl), 2)
+        object.__setattr__(self, 'slider_travel_min', tr[:, 0].copy())
+        object.__setattr__(self, 'slider_travel_max', tr[:, 1].copy())
+        object.__setattr__(self, 'slider_home', np.array([s.rail.home for s in sl], dtype=float))
+        object.__setattr__(self, 'slider_mass', np.array([s.mass for s in sl], dtype=float))
+        for arr in ('attachments', 'rail_origins', 'rail_directions', 'tension_min', 'tension_max',
+                    'length_min', 'length_max', 'slider_force_min', 'slider_force_max',
+                    'slider_travel_min', 'slider_travel_max', 'slider_home', 'slider_mass'):
+            getattr(self, arr).setflags(write=False)
+
+    # ----- sizes and names ---------------------------------------------------------------------------
+    @property
+    def n_cables(self) -> int:
+        """Number of cables (= chains)."""
+        return len(self.chains)
+
+    @property
+    def n_sliders(self) -> int:
+        """Number of sliders (chains with a rail), whatever their status."""
+        return len(self.slider_chains)
+
+    @property
+    def cable_names(self) -> tuple:
+        return tuple(c.cable for c in self.chains)
+
+    @property
+    def slider_names(self) -> tuple:
+        return tuple(self.chains[i].slider.name for i in self.slider_chains)
+
+    @property
+    def slider_status(self) -> tuple:
+        """Status of each slider, in slider order."""
+        return tuple(self.chains[i].slider.status for i in self.slider_chains)
+
+    @property
+    def active_sliders(self) -> tuple:
+        """Indices (into the slider list) of the active sliders."""
+        return tuple(j for j, s in enumerate(self.slider_status) if s == ACTIVE)
+
+    @property
+    def actuator_names(self) -> tuple:
+        """Actuated joints in command order: every cable, then every *active* slider."""
+        return self.cable_names + tuple(self.slider_names[j] for j in self.active_sliders)
+
+    @property
+    def joint_names(self) -> tuple:
+        """Measured joints in ``joint_states`` order: every slider, then every cable."""
+        return self.slider_names + self.cable_names
+
+    @property
+    def frame_half(self) -> np.ndarray:
+        return 0.5 * np.asarray(self.frame_size, dtype=float)
+
+    # ----- modification --------------------------------------------------------------------------------
+    def with_slider_status(self, status: Mapping[str, str] | Sequence[str]) -> 'Robot':
+        """Copy of the robot with new slider statuses.
+
+        Parameters
+        ----------
+        status : mapping name -> status, or sequence of statuses in slider order.
+        """
+        if isinstance(status, Mapping):
+            unknown = set(status) - set(self.slider_names)
+            if unknown:
+                raise ConfigError(f'slider_status: unknown slider name(s) {sorted(unknown)}; '
+                                  f'sliders are {list(self.slider_names)}')
+            new = [status.get(n, s) for n, s in zip(self.slider_names, self.slider_status)]
+        else:
+            new = list(status)
+            if len(new) != self.n_sliders:
+                raise ConfigError(f'slider_status: expected {self.n_sliders} entries, got {len(new)}')
+        for name, s in zip(self.slider_names, new):
+            if s not in STATUSES:
+                raise ConfigError(f'slider_status[{name}]: {s!r} is not one of {STATUSES}')
+        chains = list(self.chains)
+        for j, i in enumerate(self.slider_chains):
+            chains[i] = dataclasses.replace(chains[i], slider=dataclasses.replace(chains[i].slider,
+                                                                                  status=new[j]))
+        return dataclasses.replace(self, chains=tuple(chains))
+
+    def home_sliders(self) -> np.ndarray:
+        """Slider positions at home, shape ``(n_sliders,)``."""
+        return np.array(self.slider_home)
+
+
+# ======================================================================================================
+# YAML loading and validation
+# ======================================================================================================
+
+def _field(d: Mapping, key: str, where: str, default: Any = ..., ) -> Any:
+    if not isinstance(d, Mapping):
+        raise ConfigError(f'{where}: expected a mapping, got {type(d).__name__} {d!r}')
+    if key not in d:
+        if default is ...:
+            raise ConfigError(f'{where}.{key}: missing required field')
+        return default
+    return d[key]
+
+
+def _number(value: Any, where: str, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f'{where}: expected a number, got {type(value).__name__} {value!r}')
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConfigError(f'{where}: must be finite, got {value!r}')
+    if positive and v <= 0:
+        raise ConfigError(f'{where}: must be > 0, got {value!r}')
+    if nonneg and v < 0:
+        raise ConfigError(f'{where}: must be >= 0, got {value!r}')
+    return v
+
+
+def _vector(value: Any, where: str, size: int = 2) -> np.ndarray:
+    if not isinstance(value, (list, tuple)) or len(value) != size:
+        raise ConfigError(f'{where}: expected a list of {size} numbers, got {value!r}')
+    return np.array([_number(v, f'{where}[{k}]') for k, v in enumerate(value)], dtype=float)
+
+
+def _interval(value: Any, where: str, *, nonneg: bool = False) -> tuple:
+    lo, hi = _vector(value, where, 2)
+    if lo > hi:
+        raise ConfigError(f'{where}: min {lo} > max {hi}')
+    if nonneg and lo < 0:
+        raise ConfigError(f'{where}: min must be >= 0, got {lo}')
+    return (float(lo), float(hi))
+
+
+def _status(value: Any, where: str, allowed: Iterable[str] = STATUSES) -> str:
+    allowed = tuple(allowed)
+    if value not in allowed:
+        raise ConfigError(f'{where}: {value!r} is not one of {allowed}')
+    return value
+
+
+def _joint_type(joint: Mapping, where: str) -> str:
+    t = _field(joint, 'type', where)
+    if t not in ('P', 'R'):
+        raise ConfigError(f'{where}.type: {t!r} is not P or R')
+    return t
+
+
+def _parse_chain(raw: Mapping, where: str) -> Chain:
+    name = str(_field(raw, 'name', where))
+    joints = _field(raw, 'joints', where)
+    if not isinstance(joints, list):
+        raise ConfigError(f'{where}.joints: expected a list of joints, got {joints!r}')
+    types = ''.join(_joint_type(j, f'{where}.joints[{k}]') for k, j in enumerate(joints))
+    if types not in ('PRPR', 'RPR'):
+        raise ConfigError(f'{where}.joints: joint types {types!r} must be PRPR (slider, pivot, cable, '
+                          f'contact) or RPR (fixed exit point, cable, contact)')
+    slider = None
+    anchor = None
+    if types == 'PRPR':
+        j = joints[0]
+        jw = f'{where}.joints[0]'
+        rail_raw = _field(j, 'rail', jw)
+        origin = _vector(_field(rail_raw, 'origin', f'{jw}.rail'), f'{jw}.rail.origin')
+        direction = _vector(_field(rail_raw, 'direction', f'{jw}.rail'), f'{jw}.rail.direction')
+        norm = float(np.hypot(*direction))
+        if norm < MIN_LENGTH:
+            raise ConfigError(f'{jw}.rail.direction: zero vector {direction.tolist()}')
+        travel = _interval(_field(rail_raw, 'travel', f'{jw}.rail'), f'{jw}.rail.travel')
+        if travel[1] - travel[0] < MIN_LENGTH:
+            raise ConfigError(f'{jw}.rail.travel: degenerate rail {list(travel)} (length < {MIN_LENGTH} m)')
+        home = _number(_field(rail_raw, 'home', f'{jw}.rail'), f'{jw}.rail.home')
+        if not travel[0] <= home <= travel[1]:
+            raise ConfigError(f'{jw}.rail.home: {home} outside travel {list(travel)}')
+        slider = Slider(
+            name=str(_field(j, 'name', jw)),
+            rail=Rail(origin=origin, direction=direction / norm, travel=travel, home=home),
+            status=_status(_field(j, 'status', jw), f'{jw}.status'),
+            force_limits=_interval(_field(j, 'force', jw), f'{jw}.force'),
+            mass=_number(_field(j, 'mass', jw, 0.1), f'{jw}.mass', positive=True),
+            damping=_number(_field(j, 'damping', jw, 0.0), f'{jw}.damping', nonneg=True),
+        )
+        pivot_j, cable_j, contact_j, base = joints[1], joints[2], joints[3], 1
+    else:
+        pivot_j, cable_j, contact_j, base = joints[0], joints[1], joints[2], 0
+        anchor = _vector(_field(pivot_j, 'anchor', f'{where}.joints[0]'), f'{where}.joints[0].anchor')
+    for k, j in ((base, pivot_j), (base + 2, contact_j)):
+        _status(_field(j, 'status', f'{where}.joints[{k}]', PASSIVE), f'{where}.joints[{k}].status',
+                (PASSIVE,))
+    cw = f'{where}.joints[{base + 1}]'
+    _status(_field(cable_j, 'status', cw, ACTIVE), f'{cw}.status', (ACTIVE,))
+    tension = _interval(_field(cable_j, 'tension', cw), f'{cw}.tension', nonneg=True)
+    length = _interval(_field(cable_j, 'length', cw, [1e-3, 1e3]), f'{cw}.length', nonneg=True)
+    if length[1] < MIN_LENGTH:
+        raise ConfigError(f'{cw}.length: zero-length cable range {list(length)}')
+    attachment = _vector(_field(contact_j, 'attachment', f'{where}.joints[{base + 2}]'),
+                         f'{where}.joints[{base + 2}].attachment')
+    return Chain(name=name, cable=str(_field(cable_j, 'name', cw)),
+                 pivot=str(_field(pivot_j, 'name', f'{where}.joints[{base}]')),
+                 contact=str(_field(contact_j, 'name', f'{where}.joints[{base + 2}]')),
+                 attachment=attachment, tension_limits=tension, length_limits=length,
+                 slider=slider, anchor=anchor)
+
+
+def robot_from_dict(raw: Mapping, source: str = 'robot') -> Robot:
+    """Build and validate a :class:`Robot` from a parsed YAML mapping.
+
+    Raises
+    ------
+    ConfigError
+        Missing fields, wrong types, ``min > max`` limits, degenerate geometry (coincident exit
+        points or attachments, zero-size platform, duplicate joint names). The message names the field.
+    """
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f'{source}: expected a mapping at top level, got {type(raw).__name__}')
+    name = str(_field(raw, 'name', source))
+    frame = _field(raw, 'frame', source)
+    frame_size = (_number(_field(frame, 'width', f'{source}.frame'), f'{source}.frame.width', positive=True),
+                  _number(_field(frame, 'height', f'{source}.frame'), f'{source}.frame.height', positive=True))
+    p = _field(raw, 'platform', source)
+    pw = f'{source}.platform'
+    width = _number(_field(p, 'width', pw), f'{pw}.width', positive=True)
+    height = _number(_field(p, 'height', pw), f'{pw}.height', positive=True)
+    mass = _number(_field(p, 'mass', pw, 1.0), f'{pw}.mass', positive=True)
+    inertia = _number(_field(p, 'inertia', pw, mass * (width ** 2 + height ** 2) / 12.0), f'{pw}.inertia',
+                      positive=True)
+    platform = Platform(width=width, height=height, mass=mass, inertia=inertia,
+                        linear_damping=_number(_field(p, 'linear_damping', pw, 0.0), f'{pw}.linear_damping',
+                                               nonneg=True),
+                        angular_damping=_number(_field(p, 'angular_damping', pw, 0.0),
+                                                f'{pw}.angular_damping', nonneg=True))
+    chains_raw = _field(raw, 'chains', source)
+    if not isinstance(chains_raw, list) or len(chains_raw) < 1:
+        raise ConfigError(f'{source}.chains: expected a non-empty list of chains, got {chains_raw!r}')
+    chains = tuple(_parse_chain(c, f'{source}.chains[{k}]') for k, c in enumerate(chains_raw))
+    gravity = _vector(_field(raw, 'gravity', source, [0.0, 0.0]), f'{source}.gravity')
+
+    names = [j for c in chains for j in (c.name, c.cable, c.pivot, c.contact)
+             + ((c.slider.name,) if c.slider else ())]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ConfigError(f'{source}.chains: duplicate names {dup}')
+    # Degenerate geometry: coincident attachments, or exit points that coincide at home.
+    att = np.array([c.attachment for c in chains])
+    home = np.array([c.slider.rail.point(c.slider.rail.home) if c.slider else c.anchor for c in chains])
+    for label, pts in (('attachment', att), ('exit point at home', home)):
+        for a in range(len(chains)):
+            for b in range(a + 1, len(chains)):
+                if np.hypot(*(pts[a] - pts[b])) < MIN_LENGTH:
+                    raise ConfigError(f'{source}.chains[{a}] and chains[{b}]: coincident {label} '
+                                      f'{pts[a].tolist()}')
+    for k, c in enumerate(chains):
+        if abs(c.attachment[0]) > width / 2 + 1e-9 or abs(c.attachment[1]) > height / 2 + 1e-9:
+            raise ConfigError(f'{source}.chains[{k}]: attachment {c.attachment.tolist()} outside the '
+                              f'{width} x {height} m platform')
+        if np.hypot(*(home[k] - c.attachment)) < MIN_LENGTH:
+            raise ConfigError(f'{source}.chains[{k}]: zero-length cable at home (exit point equals '
+                              f'attachment {c.attachment.tolist()})')
+    return Robot(name=name, description=str(raw.get('description', '')).strip(), frame_size=frame_size,
+                 platform=platform, chains=chains, gravity=gravity)
+
+
+def robot_search_path() -> list:
+    """Folders searched for ``NAME.yaml`` by :func:`load_robot`, in order.
+
+    ``$RCDPR_ROBOT_PATH`` (``os.pathsep``-separated), the installed ``share/rcdpr_ros/config/robots``
+    (colcon or pip), then the source tree's ``config/robots``.
+    """
+    paths = [Path(p) for p in os.environ.get('RCDPR_ROBOT_PATH', '').split(os.pathsep) if p]
+    try:  # colcon install: ament index
+        from ament_index_python.packages import get_package_share_directory  # type: ignore
+        paths.append(Path(get_package_share_directory('rcdpr_ros')) / 'config' / 'robots')
+    except Exception:  # noqa: BLE001 - ament_index is optional (pip install)
+        pass
+    import sys
+    paths.append(Path(sys.prefix) / 'share' / 'rcdpr_ros' / 'config' / 'robots')
+    paths.append(Path(__file__).resolve().parents[2] / 'config' / 'robots')
+    return paths
+
+
+def resolve_robot_path(robot: str | os.PathLike) -> Path:
+    """Path of a robot file given a path or a bare name such as ``paper_4rpr``."""
+    p = Path(robot)
+    if p.suffix in ('.yaml', '.yml') and p.is_file():
+        return p
+    if p.suffix in ('.yaml', '.yml') and p.parent != Path('.'):
+        raise ConfigError(f'robot: file {str(p)!r} does not exist')
+    for folder in robot_search_path():
+        cand = folder / (p.name if p.suffix else f'{p.name}.yaml')
+        if cand.is_file():
+            return cand
+    known = sorted({f.stem for d in robot_search_path() if d.is_dir() for f in d.glob('*.yaml')})
+    raise ConfigError(f'robot: {str(robot)!r} is neither a file nor a known robot; known robots: {known}')
+
+
+def load_robot(robot: str | os.PathLike) -> Robot:
+    """Load and validate a robot from a YAML file path or a bundled robot name.
+
+    Raises
+    ------
+    ConfigError
+        Unknown robot, unreadable YAML, or an invalid description (the message names the field).
+    """
+    path = resolve_robot_path(robot)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'robot file {path.name}: not valid YAML ({exc})') from exc
+    return robot_from_dict(raw, source=path.stem)

@@ -1,0 +1,1 @@
+"""rclpy node shells: convert messages, call :mod:`rcdpr_ros.core`, publish."""
