@@ -36,6 +36,10 @@ setup(
     entry_points={
         'console_scripts': [
             'rcdpr = rcdpr_ros.cli:main',
+            'model_node = rcdpr_ros.ros.model_node:main',
+            'tension_allocator = rcdpr_ros.ros.tension_allocator:main',
+            'sim_hardware = rcdpr_ros.ros.sim_hardware:main',
+            'pose_controller = rcdpr_ros.ros.pose_controller:main',
         ],
     },
 )

@@ -1,0 +1,1 @@
+"""Subcommands of the ``rcdpr`` CLI: one module each, exposing ``register(subparsers)``."""
