@@ -17,6 +17,9 @@ $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install --disable-pip-version-check -q -r requirements.txt -c constraints.txt
 	$(VPY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
+	@# setup.cfg puts console scripts in lib/rcdpr_ros (where `ros2 run` looks under colcon);
+	@# link them into the venv's bin/ too.
+	@for s in $(VENV)/lib/rcdpr_ros/*; do ln -sf ../lib/rcdpr_ros/$$(basename $$s) $(VENV)/bin/; done
 	@touch $(STAMP)
 
 venv: $(STAMP)
