@@ -1,0 +1,300 @@
+r"""Wrench Jacobians of a planar r-CDPR: the physically consistent ``statics`` model and the ``paper`` one.
+
+Both map actuator forces ``x = [T (n cables); F (active sliders)]`` to the platform wrench
+``w = (f_x, f_y, m_z)`` (N, N, N m), expressed in the platform frame ``{O}`` (default, as in the
+paper) or the world frame, moments about the platform centre.
+
+``statics`` (default): derivation from equilibrium
+--------------------------------------------------
+Cable ``i`` is the prismatic joint between two *passive* revolutes (pivot at the exit point ``a_i``,
+contact at the attachment ``c_i``). A massless link between two frictionless pins is a two-force
+member: zero moment about both pins forces its load onto the line ``a_i c_i``, and unilateral
+contact makes it a pull. So the platform receives ``T_i u_i`` at ``c_i`` (``u_i`` the unit vector
+from ``c_i`` to ``a_i``), and its wrench column is ``(u_i, (R b_i) x u_i)`` in the world frame
+(rotate the force by ``R^T`` for ``{O}``; the planar moment is frame-invariant).
+
+The carriage of slider ``j`` (on chain ``i``, rail direction ``d_i``, mass ``m_j``) feels the
+opposite cable force ``-T_i u_i``, the rail's normal reaction (unbounded, does no work along the
+rail) and the actuator force ``F_j`` along ``d_i``. Along the rail:
+
+.. math:: m_j \ddot s_j = F_j - T_i\,(u_i \cdot d_i)
+          \quad\Longrightarrow\quad F_j = c_i T_i + m_j a_j,\qquad c_i = u_i\cdot d_i .
+
+Hence a slider force adds **no** wrench at the platform (its columns in ``matrix`` are zero); it
+must balance the rail component of its cable's pull, which, with ``F_min <= F_j <= F_max``, caps the
+tension that cable can hold. Joint status semantics: *locked*: brake reaction unbounded, no motion,
+no constraint; *active*: ``F_j`` within its limits (one equality row ``F_j - c_i T_i = m_j a_j``);
+*passive*: ``F_j = 0`` so ``c_i T_i = 0`` (the cable can only pull when it is perpendicular to the
+rail; one row ``c_i T_i = 0``).
+
+Virtual work check: with ``l(pose)`` the cable lengths, ``W_world = -(dl/dpose)^T`` (tested).
+
+``paper``: selectively non-reciprocal wrenches, as printed
+----------------------------------------------------------
+For reproduction, the assembly of Raman, Schmid & Krovi (section 3.2), with their angles ``theta2``
+(pivot) and ``gamma`` (contact), contact point ``(x_oc, y_oc)`` in ``{O}`` and cable length ``l3``:
+
+* locked slider (Case 2) or fixed exit point: ``(-cos g, sin g, x sin g + y cos g)`` — identical to
+  ``statics``;
+* active slider chain (Case 3), slider column ``w_l1 = (-sin g, -cos g, l3 - x cos g + y sin g)`` and
+  cable column ``w_l3 = (-sin(g+t2), -cos(g+t2), l3 cos t2 - x cos(g+t2) + y sin(g+t2))``;
+* Case 4 (some sliders active, others locked): the paper assembles the active chain from its slider
+  column ``w_l1`` and a Case-2 form cable column ("a form similar to Case 2").
+
+The paper breaks each chain after its first three joints and so ignores reciprocity to the contact
+revolute: ``w_l1`` and ``w_l3`` both pass through the pivot, ``w_l3`` is perpendicular to the rail and
+``w_l1`` to the cable, so neither is along the cable line. A cable cannot transmit such forces; the
+extra wrench the paper's polytopes show for Cases 3 and 4 is not available on a real rig. The paper
+orients its columns so that they "always provide positive tensions at the cables"; we apply that
+rule (the cable column's force has a non-negative component along ``u_i``). A passive slider in the
+paper model keeps the Case-3 cable column without a slider column (our extension; the paper does
+not treat it). The paper's model has no slider-equilibrium rows.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+from .kinematics import CableGeometry, cable_geometry
+from .robot import ACTIVE, LOCKED, PASSIVE, Robot
+
+FORMULATIONS = ('statics', 'paper')
+FRAMES = ('platform', 'world')
+ROWS = ('fx', 'fy', 'mz')
+
+
+def _check_choice(value: str, allowed: tuple, name: str) -> str:
+    if value not in allowed:
+        raise InputError(f'{name}: {value!r} is not one of {allowed}')
+    return value
+
+
+def wrench_matrix(robot: Robot, pose: Any, sliders: Any = None, frame: str = 'platform',
+                  geometry: CableGeometry | None = None) -> np.ndarray:
+    r"""Cable wrench matrix (statics), shape ``(..., 3, n)``.
+
+    Column ``i`` is the wrench ``(f_x, f_y, m_z)`` exerted on the platform by a unit tension in cable
+    ``i`` (N per N, m): ``(u_i, (R b_i) x u_i)`` in the world frame, force rotated by ``R(phi)^T`` in
+    the platform frame.
+    """
+    _check_choice(frame, FRAMES, 'frame')
+    g = cable_geometry(robot, pose, sliders) if geometry is None else geometry
+    ux, uy = g.directions[..., 0, :], g.directions[..., 1, :]
+    if frame == 'platform':
+        phi = np.asarray(pose, dtype=float)[..., 2, None]
+        c, s = np.cos(phi), np.sin(phi)
+        ux, uy = c * ux + s * uy, -s * ux + c * uy
+    return np.stack([ux, uy, g.moments], -2)
+
+
+def effective_tension_bounds(robot: Robot, geometry: CableGeometry, slider_accel: Any = None,
+                             tol: float = 1e-12) -> tuple:
+    r"""Cable tension intervals that keep every slider in equilibrium within its force limits.
+
+    For an active slider ``j`` on chain ``i``: ``F_min <= c_i T_i + m_j a_j <= F_max``; for a passive
+    one ``c_i T_i = 0`` (so ``T_i = 0`` unless the cable is perpendicular to the rail); locked sliders
+    and fixed exit points leave ``[T_min, T_max]``.
+
+    Parameters
+    ----------
+    geometry : CableGeometry
+        From :func:`~rcdpr_ros.core.kinematics.cable_geometry` (batch shape ``...``).
+    slider_accel : array_like, (..., k), optional
+        Desired slider accelerations (m/s^2); zero by default. Entries of non-active sliders are ignored.
+
+    Returns
+    -------
+    lower, upper : ndarray, (..., n)
+        Effective bounds (N). Where ``lower > upper`` no tension satisfies the slider limits: the
+        available wrench set is empty.
+    """
+    c = geometry.rail_projection
+    shape = c.shape
+    lo = np.broadcast_to(robot.tension_min, shape).copy()
+    hi = np.broadcast_to(robot.tension_max, shape).copy()
+    acc = np.zeros(shape[:-1] + (robot.n_sliders,)) if slider_accel is None else \
+        np.broadcast_to(np.asarray(slider_accel, dtype=float), shape[:-1] + (robot.n_sliders,))
+    for j, (i, status) in enumerate(zip(robot.slider_chains, robot.slider_status)):
+        ci = c[..., i]
+        if status == ACTIVE:
+            fmin = robot.slider_force_min[j] - robot.slider_mass[j] * acc[..., j]
+            fmax = robot.slider_force_max[j] - robot.slider_mass[j] * acc[..., j]
+            with np.errstate(divide='ignore', invalid='ignore'):
+                a = np.where(ci > 0, fmin / ci, np.where(ci < 0, fmax / ci, -np.inf))
+                b = np.where(ci > 0, fmax / ci, np.where(ci < 0, fmin / ci, np.inf))
+            # |c| ~ 0: the slider needs F = m a only, feasible iff within its limits.
+            zero = np.abs(ci) <= tol
+            ok = (fmin <= 0) & (fmax >= 0)
+            a = np.where(zero, np.where(ok, -np.inf, np.inf), a)
+            b = np.where(zero, np.where(ok, np.inf, -np.inf), b)
+            lo[..., i] = np.maximum(lo[..., i], a)
+            hi[..., i] = np.minimum(hi[..., i], b)
+        elif status == PASSIVE:
+            perp = np.abs(ci) <= 1e-9
+            lo[..., i] = np.where(perp, lo[..., i], np.maximum(lo[..., i], 0.0))
+            hi[..., i] = np.where(perp, hi[..., i], np.minimum(hi[..., i], 0.0))
+    return lo, hi
+
+
+def paper_case(robot: Robot) -> str:
+    """Which of the paper's assemblies applies: ``'case2'`` (no active slider), ``'case3'`` (all active)
+    or ``'case4'`` (mixed)."""
+    st = robot.slider_status
+    if ACTIVE not in st:
+        return 'case2'
+    return 'case3' if all(s == ACTIVE for s in st) else 'case4'
+
+
+def paper_wrench_matrix(robot: Robot, pose: Any, sliders: Any = None,
+                        geometry: CableGeometry | None = None) -> np.ndarray:
+    r"""The paper's wrench Jacobian in the platform frame, shape ``(..., 3, n + k_active)``.
+
+    Columns: every cable, then every active slider (see the module docstring for each column).
+    """
+    pose = np.asarray(pose, dtype=float)
+    g = cable_geometry(robot, pose, sliders) if geometry is None else geometry
+    phi = pose[..., 2, None]
+    cph, sph = np.cos(phi), np.sin(phi)
+    ux, uy = g.directions[..., 0, :], g.directions[..., 1, :]
+    bx, by = robot.attachments[0], robot.attachments[1]
+    # Direction attachment -> exit point in {O} is (-cos g, sin g).
+    dbx, dby = cph * ux + sph * uy, -sph * ux + cph * uy
+    cg, sg = -dbx, dby
+    l3 = g.lengths
+    # Rail direction in {O} is (cos(g + t2), -sin(g + t2)).
+    rx, ry = robot.rail_directions
+    rbx, rby = cph * rx + sph * ry, -sph * rx + cph * ry
+    cgt, sgt = rbx, -rby
+    cos_t2 = cgt * cg + sgt * sg  # cos((g + t2) - g)
+    case2 = np.stack([-cg, sg, bx * sg + by * cg], -2)
+    case3_cable = np.stack([-sgt, -cgt, l3 * cos_t2 - bx * cgt + by * sgt], -2)
+    # "Positive tensions at the cables": orient the cable column along u.
+    sign = np.where(case3_cable[..., 0, :] * dbx + case3_cable[..., 1, :] * dby < 0, -1.0, 1.0)
+    case3_cable = case3_cable * sign[..., None, :]
+    slider_col = np.stack([-sg, -cg, l3 - bx * cg + by * sg], -2)
+    case = paper_case(robot)
+    cables = case2.copy()
+    for j, (i, status) in enumerate(zip(robot.slider_chains, robot.slider_status)):
+        if status == PASSIVE or (status == ACTIVE and case == 'case3'):
+            cables[..., :, i] = case3_cable[..., :, i]
+    cols = [cables] + [slider_col[..., :, [robot.slider_chains[j]]] for j in robot.active_sliders]
+    return np.concatenate(cols, axis=-1)
+
+
+@dataclass(frozen=True)
+class WrenchJacobian:
+    r"""Wrench Jacobian of one configuration, with everything an allocator needs.
+
+    Attributes
+    ----------
+    formulation : str
+        ``'statics'`` or ``'paper'``.
+    frame : str
+        ``'platform'`` or ``'world'`` (frame of the wrench rows).
+    rows : tuple
+        ``('fx', 'fy', 'mz')``.
+    columns : tuple
+        Actuator names: every cable, then every active slider.
+    matrix : ndarray, (3, m)
+        Platform wrench per unit actuator force (statics: slider columns are zero).
+    equality_matrix : ndarray, (r, m)
+        Slider-equilibrium rows (statics; none for the paper model): ``equality_matrix @ x =
+        equality_mass * a`` with ``a`` the desired slider accelerations of ``equality_sliders``.
+    equality_names : tuple
+        ``'active:<slider>'`` or ``'passive:<slider>'`` per row.
+    equality_sliders : ndarray of int, (r,)
+        Slider index (into ``robot.slider_names``) of each row.
+    equality_mass : ndarray, (r,)
+        Carriage mass for active rows, 0 for passive rows (kg).
+    lower, upper : ndarray, (m,)
+        Actuator bounds: tensions ``[T_min, T_max]``, slider forces ``[F_min, F_max]`` (N).
+    geometry : CableGeometry
+        The cable geometry it was computed from.
+    """
+
+    formulation: str
+    frame: str
+    rows: tuple
+    columns: tuple
+    matrix: np.ndarray
+    equality_matrix: np.ndarray
+    equality_names: tuple
+    equality_sliders: np.ndarray
+    equality_mass: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    geometry: CableGeometry
+
+    def equality_rhs(self, slider_accel: Any = None) -> np.ndarray:
+        """Right-hand side ``equality_mass * a`` for desired slider accelerations ``a`` (k,) (m/s^2)."""
+        if slider_accel is None:
+            return np.zeros(len(self.equality_names))
+        a = np.asarray(slider_accel, dtype=float)
+        return self.equality_mass * a[self.equality_sliders]
+
+    def as_dict(self) -> dict:
+        """JSON-ready description (rows, columns, matrix, equality rows, bounds)."""
+        return {'formulation': self.formulation, 'frame': self.frame, 'rows': list(self.rows),
+                'columns': list(self.columns), 'matrix': self.matrix.tolist(),
+                'equality_rows': list(self.equality_names), 'equality_matrix': self.equality_matrix.tolist(),
+                'lower': self.lower.tolist(), 'upper': self.upper.tolist()}
+
+
+def wrench_jacobian(robot: Robot, pose: Any, sliders: Any = None, formulation: str = 'statics',
+                    frame: str = 'platform') -> WrenchJacobian:
+    """Wrench Jacobian and slider-equilibrium rows at a single configuration.
+
+    Parameters
+    ----------
+    pose : array_like, (3,)
+        ``(x, y, phi)`` (m, m, rad).
+    sliders : array_like, (k,), optional
+        Slider coordinates (m), home by default.
+    formulation : {'statics', 'paper'}
+    frame : {'platform', 'world'}
+        Frame of the wrench rows. The paper model is derived in ``{O}``; its world version rotates the
+        force rows.
+    """
+    _check_choice(formulation, FORMULATIONS, 'formulation')
+    _check_choice(frame, FRAMES, 'frame')
+    g = cable_geometry(robot, pose, sliders)
+    if np.ndim(g.lengths) != 1:
+        raise InputError(f'pose: wrench_jacobian takes one pose, got shape {np.shape(pose)}')
+    n = robot.n_cables
+    act = robot.active_sliders
+    m = n + len(act)
+    if formulation == 'statics':
+        mat = np.zeros((3, m))
+        mat[:, :n] = wrench_matrix(robot, pose, sliders, frame, geometry=g)
+        rows, names, sl, mass = [], [], [], []
+        col_of = {j: n + a for a, j in enumerate(act)}
+        for j, (i, status) in enumerate(zip(robot.slider_chains, robot.slider_status)):
+            if status == LOCKED:
+                continue
+            row = np.zeros(m)
+            if status == ACTIVE:
+                row[col_of[j]] = 1.0
+                row[i] = -g.rail_projection[i]
+                mass.append(robot.slider_mass[j])
+            else:
+                row[i] = g.rail_projection[i]
+                mass.append(0.0)
+            rows.append(row)
+            names.append(f'{status}:{robot.slider_names[j]}')
+            sl.append(j)
+        eq = np.array(rows).reshape(len(rows), m)
+    else:
+        mat = paper_wrench_matrix(robot, pose, sliders, geometry=g)
+        if frame == 'world':
+            c, s = np.cos(pose[2]), np.sin(pose[2])
+            mat = np.vstack([c * mat[0] - s * mat[1], s * mat[0] + c * mat[1], mat[2]])
+        eq, names, sl, mass = np.zeros((0, m)), [], [], []
+    lower = np.concatenate([robot.tension_min, robot.slider_force_min[list(act)]])
+    upper = np.concatenate([robot.tension_max, robot.slider_force_max[list(act)]])
+    return WrenchJacobian(formulation=formulation, frame=frame, rows=ROWS, columns=robot.actuator_names,
+                          matrix=mat, equality_matrix=eq, equality_names=tuple(names),
+                          equality_sliders=np.array(sl, dtype=int), equality_mass=np.array(mass, dtype=float),
+                          lower=lower, upper=upper, geometry=g)
