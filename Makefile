@@ -5,10 +5,14 @@ PYTHON ?= python3
 VENV   ?= .venv
 VPY    := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+# Second venv with Ubuntu 24.04's numpy/scipy (see requirements-ubuntu2404.txt).
+CVENV  ?= .venv-ubuntu2404
+CPY    := $(CVENV)/bin/python
+CSTAMP := $(CVENV)/.installed
 # pytest arguments, e.g. make test PYTEST_ARGS="-k allocation"
 PYTEST_ARGS ?=
 
-.PHONY: all venv test demo bench clean
+.PHONY: all venv test test-main test-ubuntu2404 demo bench clean
 
 all: test
 
@@ -24,8 +28,19 @@ $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 
 venv: $(STAMP)
 
-test: $(STAMP)
+$(CSTAMP): requirements-ubuntu2404.txt
+	@test -x $(CPY) || $(PYTHON) -m venv $(CVENV)
+	$(CPY) -m pip install --disable-pip-version-check -q -r requirements-ubuntu2404.txt
+	@touch $(CSTAMP)
+
+# Every test on the pinned venv, then all but the DDS end-to-end tests on Ubuntu 24.04's numpy/scipy.
+test: test-main test-ubuntu2404
+
+test-main: $(STAMP)
 	$(VPY) -m pytest $(PYTEST_ARGS)
+
+test-ubuntu2404: $(CSTAMP) $(STAMP)
+	PYTHONPATH=$(CURDIR) $(CPY) -m pytest -q -m "not ros" -p no:cacheprovider $(PYTEST_ARGS)
 
 demo: $(STAMP)
 	$(VENV)/bin/rcdpr demo
@@ -35,4 +50,4 @@ bench: $(STAMP)
 	$(VPY) benchmarks/bench_allocation.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache
+	rm -rf $(VENV) $(CVENV) build *.egg-info .pytest_cache
