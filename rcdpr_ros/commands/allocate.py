@@ -1,0 +1,65 @@
+"""``rcdpr allocate``: cable tensions and slider forces for one pose and desired wrench.
+
+Exit code 0 when the wrench is met (status ``optimal``), 1 when only the least-violation answer
+exists (status ``infeasible_least_violation``), 2 for invalid input (one-line error).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..core.allocation import SOLVERS, AllocationSettings, TensionAllocator, allocation_problem
+from ..core.robot import load_robot
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        'allocate', help='tension distribution: cable tensions and slider forces for a wrench',
+        description='Solve the tension-distribution QP at one configuration: x = [T; F] with J x = w, '
+                    'slider equilibrium rows (statics) and actuator bounds. Exit code 0: wrench met; '
+                    '1: infeasible, least-violation answer; 2: invalid input.')
+    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. paper_4prpr) or YAML path')
+    parser.add_argument('--pose', nargs=3, type=float, metavar=('X', 'Y', 'PHI'), required=True,
+                        help='platform pose (m, m, rad)')
+    parser.add_argument('--wrench', nargs=3, type=float, metavar=('FX', 'FY', 'MZ'), required=True,
+                        help='desired platform wrench (N, N, N m) in --frame')
+    parser.add_argument('--sliders', nargs='+', type=float, metavar='S',
+                        help='slider coordinates (m), one per slider; default: the robot home')
+    parser.add_argument('--slider-accel', nargs='+', type=float, metavar='A',
+                        help='desired slider accelerations (m/s^2), one per slider; default 0')
+    parser.add_argument('--formulation', choices=('statics', 'paper'), default='statics',
+                        help='wrench model (default: statics)')
+    parser.add_argument('--frame', choices=('platform', 'world'), default='platform',
+                        help='frame of --wrench and of the achieved wrench (default: platform)')
+    parser.add_argument('--solver', default='daqp',
+                        help=f'one of {", ".join(SOLVERS)} or qpsolvers:<name> (default: daqp)')
+    parser.add_argument('--tension-reference', type=float, metavar='T',
+                        help='reference tension T_ref (N); default: middle of the tension range')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    robot = load_robot(args.robot)
+    settings = AllocationSettings(tension_reference=args.tension_reference)
+    problem = allocation_problem(robot, args.pose, args.sliders, args.wrench, frame=args.frame,
+                                 formulation=args.formulation, slider_accel=args.slider_accel)
+    result = TensionAllocator(args.solver, settings).solve(problem)
+    out = result.as_dict()
+    out.update({'robot': robot.name, 'pose': list(args.pose), 'wrench': list(args.wrench),
+                'frame': args.frame, 'formulation': args.formulation})
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f'{robot.name}  pose {args.pose}  wrench {args.wrench} ({args.frame} frame, '
+              f'{args.formulation})')
+        print(f'status {result.status}  solver {result.solver}  solve time {result.solve_time * 1e6:.1f} us')
+        for name, value in zip(result.columns, result.x):
+            print(f'  {name:<12} {value: .6g} N')
+        print(f'achieved wrench {[round(v, 9) for v in result.achieved_wrench.tolist()]}')
+        print(f'residual: wrench {result.residual.wrench:.3g}, slider rows {result.residual.equality:.3g}')
+        if result.active_bounds:
+            print(f'at bounds: {", ".join(result.active_bound_names)}')
+        if result.message:
+            print(f'note: {result.message}')
+    return 0 if result.ok else 1
