@@ -1,0 +1,642 @@
+r"""The one place where ROS messages become numpy arrays and back.
+
+Every node of rcdpr_ros converts its inputs here, calls :mod:`rcdpr_ros.core` with arrays, and
+converts the results back here. Conversions validate what they read and raise
+:class:`ConversionError` (an :class:`~rcdpr_ros.core.errors.InputError`) whose message names the
+message field and the offending value, so a node can log it and publish a diagnostic.
+
+Conventions (SI units; see ``msg_docs/`` for the topic contract)
+---------------------------------------------------------------
+* ``sensor_msgs/JointState``: entries are matched **by name**; arrays come back in the order the
+  caller asks for (the robot's ``joint_names``). Positions are slider coordinates and cable lengths
+  (m), velocities their rates (m/s), efforts the slider force and cable tension (N).
+* ``geometry_msgs/PoseStamped`` <-> ``(x, y, phi)``: the plane is z = 0 of ``frame_id``; ``phi`` is the
+  rotation about z, ``q = (0, 0, sin(phi/2), cos(phi/2))``.
+* ``geometry_msgs/WrenchStamped`` <-> ``(f_x, f_y, m_z)`` (N, N, N m) and the frame it is expressed in.
+* ``std_msgs/Float64MultiArray`` matrices: row-major, two ``layout.dim`` entries labelled
+  ``rows:<name>,<name>,...`` and ``cols:<name>,...``. Example: a wrench matrix has
+  ``dim[0] = {label: 'rows:fx,fy,mz', size: 3, stride: 3*m}`` and
+  ``dim[1] = {label: 'cols:cable1,...,slider1', size: m, stride: m}``; ``data_offset = 0``.
+* Actuator commands (``std_msgs/Float64MultiArray``): the ros2_control forward-command convention,
+  flat ``data`` in the robot's ``actuator_names`` order (cable tensions in N, then active slider
+  forces in N). The writer may add one ``layout.dim`` labelled ``actuators:<name>,...``; when present
+  the reader checks that it matches the expected order (it catches a stale order after a change of
+  slider status).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PoseStamped, WrenchStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension
+from visualization_msgs.msg import Marker
+
+from rcdpr_ros.core.errors import InputError
+
+__all__ = [
+    'ConversionError', 'JointStateArrays', 'LabelledMatrix',
+    'joint_state_to_arrays', 'joint_state_from_arrays',
+    'pose_from_msg', 'pose_to_msg', 'wrench_from_msg', 'wrench_to_msg',
+    'matrix_from_msg', 'matrix_to_msg', 'actuator_command_from_msg', 'actuator_command_to_msg',
+    'diagnostic_status', 'diagnostic_array', 'triangle_list_marker', 'stamp_from_seconds',
+    'stamp_to_seconds', 'DIAGNOSTIC_LEVELS', 'WRENCH_ROWS',
+]
+
+#: Row labels of a planar wrench ``(f_x, f_y, m_z)``.
+WRENCH_ROWS = ('fx', 'fy', 'mz')
+#: Diagnostic level names accepted by :func:`diagnostic_status`.
+DIAGNOSTIC_LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
+                     'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
+#: Largest |q_x|, |q_y| of a unit quaternion accepted as a rotation about z.
+PLANAR_QUATERNION_TOLERANCE = 1e-6
+#: Largest relative deviation of the quaternion norm from 1.
+QUATERNION_NORM_TOLERANCE = 1e-3
+
+
+class ConversionError(InputError):
+    """A message cannot be converted; the message names the field and the offending value.
+
+    Attributes
+    ----------
+    field : str
+        The message field at fault, e.g. ``'JointState.position'``.
+    """
+
+    def __init__(self, field: str, problem: str):
+        super().__init__(f'{field}: {problem}')
+        self.field = field
+
+
+# ---------------------------------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------------------------------
+
+def _finite_vector(values: Any, field: str, size: int | None = None) -> np.ndarray:
+    try:
+        arr = np.asarray(values, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConversionError(field, f'not numeric ({values!r})') from exc
+    if arr.ndim != 1:
+        raise ConversionError(field, f'expected a flat sequence, got shape {arr.shape}')
+    if size is not None and arr.shape[0] != size:
+        raise ConversionError(field, f'expected {size} values, got {arr.shape[0]}')
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        raise ConversionError(f'{field}[{bad[0]}]', f'non-finite value {arr[bad[0]]}')
+    return arr
+
+
+def _finite_scalar(value: float, field: str) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConversionError(field, f'non-finite value {v}')
+    return v
+
+
+def stamp_from_seconds(seconds: float) -> Time:
+    """``builtin_interfaces/Time`` from a time in seconds (>= 0)."""
+    if not math.isfinite(seconds) or seconds < 0:
+        raise ConversionError('stamp', f'time must be finite and >= 0, got {seconds}')
+    sec = int(math.floor(seconds))
+    nanosec = int(round((seconds - sec) * 1e9))
+    if nanosec >= 1_000_000_000:
+        sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def stamp_to_seconds(stamp: Time) -> float:
+    """Seconds of a ``builtin_interfaces/Time``."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def _stamp(stamp: Any) -> Time:
+    """Accept ``None`` (zero time), a Time message, an rclpy Time (``to_msg``) or seconds."""
+    if stamp is None:
+        return Time()
+    if isinstance(stamp, Time):
+        return stamp
+    if hasattr(stamp, 'to_msg'):
+        return stamp.to_msg()
+    return stamp_from_seconds(float(stamp))
+
+
+def _check_names(names: Sequence[str], field: str) -> tuple:
+    names = tuple(str(n) for n in names)
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ConversionError(field, f'duplicate names {dup}')
+    return names
+
+
+# ---------------------------------------------------------------------------------------------------
+# sensor_msgs/JointState
+# ---------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class JointStateArrays:
+    """Joint state arrays in the order requested from :func:`joint_state_to_arrays`.
+
+    Attributes
+    ----------
+    names : tuple of str, (J,)
+    positions : ndarray, (J,)
+        m for sliders and cables.
+    velocities : ndarray (J,) or None
+        m/s; ``None`` when the message carried no velocities.
+    efforts : ndarray (J,) or None
+        N (slider force, cable tension); ``None`` when the message carried no efforts.
+    stamp : float
+        Header stamp (s).
+    """
+
+    names: tuple
+    positions: np.ndarray
+    velocities: np.ndarray | None
+    efforts: np.ndarray | None
+    stamp: float
+
+    def select(self, names: Sequence[str]) -> 'JointStateArrays':
+        """Subset in the order of ``names`` (e.g. the sliders, or the cables)."""
+        index = {n: k for k, n in enumerate(self.names)}
+        missing = [n for n in names if n not in index]
+        if missing:
+            raise ConversionError('JointStateArrays.names', f'no joint(s) {missing}')
+        idx = np.array([index[n] for n in names], dtype=int)
+        return JointStateArrays(names=tuple(names), positions=self.positions[idx],
+                                velocities=None if self.velocities is None else self.velocities[idx],
+                                efforts=None if self.efforts is None else self.efforts[idx],
+                                stamp=self.stamp)
+
+
+def joint_state_to_arrays(msg: JointState, joint_names: Sequence[str], *, allow_extra: bool = False,
+                          require_velocity: bool = False, require_effort: bool = False) -> JointStateArrays:
+    """Read a ``JointState`` by name into arrays ordered as ``joint_names``.
+
+    Parameters
+    ----------
+    msg : sensor_msgs.msg.JointState
+    joint_names : sequence of str, (J,)
+        Expected joints, in the order of the returned arrays (e.g. ``robot.joint_names``).
+    allow_extra : bool
+        Ignore joints of the message that are not in ``joint_names`` (default: reject them).
+    require_velocity, require_effort : bool
+        Reject a message whose ``velocity`` / ``effort`` is empty (by convention empty means
+        "not measured"; it is returned as ``None`` otherwise).
+
+    Raises
+    ------
+    ConversionError
+        Length of ``position`` (or a non-empty ``velocity`` / ``effort``) differs from ``name``;
+        duplicate, unknown or missing names; NaN or inf in a used entry. The message names the field,
+        the joint and the value.
+    """
+    names = tuple(msg.name)
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ConversionError('JointState.name', f'duplicate joint names {dup}')
+    n = len(names)
+    fields = {}
+    for field, required in (('position', True), ('velocity', require_velocity), ('effort', require_effort)):
+        values = getattr(msg, field)
+        if len(values) == 0 and not (required and n > 0) and field != 'position':
+            fields[field] = None
+            continue
+        if len(values) != n:
+            raise ConversionError(f'JointState.{field}', f'{len(values)} values for {n} names'
+                                  + (' (empty: not measured)' if len(values) == 0 else ''))
+        fields[field] = np.asarray(values, dtype=float)
+    wanted = _check_names(joint_names, 'joint_names')
+    index = {name: k for k, name in enumerate(names)}
+    missing = [j for j in wanted if j not in index]
+    if missing:
+        raise ConversionError('JointState.name', f'missing joint(s) {missing}; got {list(names)}')
+    if not allow_extra:
+        unknown = [j for j in names if j not in set(wanted)]
+        if unknown:
+            raise ConversionError('JointState.name', f'unknown joint(s) {unknown}; expected {list(wanted)}')
+    idx = np.array([index[j] for j in wanted], dtype=int)
+    out = {}
+    for field, values in fields.items():
+        if values is None:
+            out[field] = None
+            continue
+        sel = values[idx]
+        bad = np.flatnonzero(~np.isfinite(sel))
+        if bad.size:
+            j = wanted[bad[0]]
+            raise ConversionError(f'JointState.{field}[{index[j]}] ({j})', f'non-finite value {sel[bad[0]]}')
+        out[field] = sel
+    return JointStateArrays(names=wanted, positions=out['position'], velocities=out['velocity'],
+                            efforts=out['effort'], stamp=stamp_to_seconds(msg.header.stamp))
+
+
+def joint_state_from_arrays(names: Sequence[str], positions: Any, velocities: Any = None, efforts: Any = None,
+                            *, stamp: Any = None, frame_id: str = '') -> JointState:
+    """Build a ``JointState``; ``velocities`` / ``efforts`` omitted (``None``) stay empty.
+
+    Parameters
+    ----------
+    names : sequence of str, (J,)
+    positions, velocities, efforts : array_like, (J,)
+        m, m/s, N for this package's joints.
+    stamp : Time, rclpy Time, float seconds or None
+    """
+    names = _check_names(names, 'JointState.name')
+    msg = JointState()
+    msg.header.stamp = _stamp(stamp)
+    msg.header.frame_id = frame_id
+    msg.name = list(names)
+    msg.position = _finite_vector(positions, 'JointState.position', len(names)).tolist()
+    if velocities is not None:
+        msg.velocity = _finite_vector(velocities, 'JointState.velocity', len(names)).tolist()
+    if efforts is not None:
+        msg.effort = _finite_vector(efforts, 'JointState.effort', len(names)).tolist()
+    return msg
+
+
+# ---------------------------------------------------------------------------------------------------
+# geometry_msgs/PoseStamped, WrenchStamped
+# ---------------------------------------------------------------------------------------------------
+
+def pose_to_msg(pose: Any, frame_id: str = 'world', *, stamp: Any = None) -> PoseStamped:
+    """``PoseStamped`` of a planar pose ``(x, y, phi)`` (m, m, rad) in the plane z = 0 of ``frame_id``."""
+    x, y, phi = _finite_vector(pose, 'pose', 3)
+    msg = PoseStamped()
+    msg.header.stamp = _stamp(stamp)
+    msg.header.frame_id = frame_id
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = float(x), float(y), 0.0
+    msg.pose.orientation.z = math.sin(0.5 * phi)
+    msg.pose.orientation.w = math.cos(0.5 * phi)
+    return msg
+
+
+def pose_from_msg(msg: PoseStamped, *, expected_frame: str | None = None) -> tuple:
+    """Planar pose of a ``PoseStamped``.
+
+    Returns
+    -------
+    pose : ndarray, (3,)
+        ``(x, y, phi)`` with ``phi`` in ``(-pi, pi]`` (rad); ``position.z`` is not part of a planar pose
+        and is ignored.
+    frame_id : str
+
+    Raises
+    ------
+    ConversionError
+        Non-finite values, a quaternion that is not unit (norm off by more than 0.1 %), or a rotation
+        that is not about z (``|q_x|`` or ``|q_y|`` above 1e-6); wrong frame when ``expected_frame``
+        is given.
+    """
+    if expected_frame is not None and msg.header.frame_id != expected_frame:
+        raise ConversionError('PoseStamped.header.frame_id',
+                              f'expected {expected_frame!r}, got {msg.header.frame_id!r}')
+    p, q = msg.pose.position, msg.pose.orientation
+    x = _finite_scalar(p.x, 'PoseStamped.pose.position.x')
+    y = _finite_scalar(p.y, 'PoseStamped.pose.position.y')
+    quat = np.array([_finite_scalar(getattr(q, c), f'PoseStamped.pose.orientation.{c}') for c in 'xyzw'])
+    norm = float(np.linalg.norm(quat))
+    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+        raise ConversionError('PoseStamped.pose.orientation', f'not a unit quaternion (norm {norm:.6g}): '
+                              f'{quat.tolist()}')
+    quat = quat / norm
+    if abs(quat[0]) > PLANAR_QUATERNION_TOLERANCE or abs(quat[1]) > PLANAR_QUATERNION_TOLERANCE:
+        raise ConversionError('PoseStamped.pose.orientation',
+                              f'not a rotation about z (non-planar): x={quat[0]:.6g}, y={quat[1]:.6g}')
+    phi = 2.0 * math.atan2(quat[2], quat[3])
+    phi = -((-phi + math.pi) % (2 * math.pi) - math.pi)  # (-pi, pi]
+    return np.array([x, y, phi]), msg.header.frame_id
+
+
+def wrench_to_msg(wrench: Any, frame_id: str, *, stamp: Any = None) -> WrenchStamped:
+    """``WrenchStamped`` of a planar wrench ``(f_x, f_y, m_z)`` (N, N, N m) expressed in ``frame_id``."""
+    fx, fy, mz = _finite_vector(wrench, 'wrench', 3)
+    msg = WrenchStamped()
+    msg.header.stamp = _stamp(stamp)
+    msg.header.frame_id = frame_id
+    msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z = float(fx), float(fy), float(mz)
+    return msg
+
+
+def wrench_from_msg(msg: WrenchStamped, *, expected_frame: str | None = None,
+                    out_of_plane_tolerance: float = 1e-9) -> tuple:
+    """Planar wrench of a ``WrenchStamped``.
+
+    Returns
+    -------
+    wrench : ndarray, (3,)
+        ``(f_x, f_y, m_z)`` (N, N, N m).
+    frame_id : str
+
+    Raises
+    ------
+    ConversionError
+        Non-finite values; an out-of-plane component (``force.z``, ``torque.x``, ``torque.y``) larger
+        than ``out_of_plane_tolerance``, which a planar robot cannot produce; wrong frame.
+    """
+    if expected_frame is not None and msg.header.frame_id != expected_frame:
+        raise ConversionError('WrenchStamped.header.frame_id',
+                              f'expected {expected_frame!r}, got {msg.header.frame_id!r}')
+    f, t = msg.wrench.force, msg.wrench.torque
+    for name, value in (('force.z', f.z), ('torque.x', t.x), ('torque.y', t.y)):
+        v = _finite_scalar(value, f'WrenchStamped.wrench.{name}')
+        if abs(v) > out_of_plane_tolerance:
+            raise ConversionError(f'WrenchStamped.wrench.{name}', f'out-of-plane component {v} '
+                                  f'(a planar robot has only force.x, force.y, torque.z)')
+    w = np.array([_finite_scalar(f.x, 'WrenchStamped.wrench.force.x'),
+                  _finite_scalar(f.y, 'WrenchStamped.wrench.force.y'),
+                  _finite_scalar(t.z, 'WrenchStamped.wrench.torque.z')])
+    return w, msg.header.frame_id
+
+
+# ---------------------------------------------------------------------------------------------------
+# std_msgs/Float64MultiArray: labelled matrices and actuator commands
+# ---------------------------------------------------------------------------------------------------
+
+def _label(kind: str, names: Sequence[str], field: str) -> str:
+    names = _check_names(names, field)
+    for n in names:
+        if not n or ',' in n or ':' in n:
+            raise ConversionError(field, f'name {n!r} must be non-empty without "," or ":"')
+    return f'{kind}:' + ','.join(names)
+
+
+def _parse_label(label: str, kind: str, field: str) -> tuple:
+    prefix = f'{kind}:'
+    if not label.startswith(prefix):
+        raise ConversionError(field, f'label {label!r} does not start with {prefix!r}')
+    body = label[len(prefix):]
+    names = tuple(body.split(',')) if body else ()
+    if any(not n for n in names):
+        raise ConversionError(field, f'label {label!r} has an empty name')
+    return _check_names(names, field)
+
+
+@dataclass(frozen=True)
+class LabelledMatrix:
+    """A matrix with row and column names, as read by :func:`matrix_from_msg`.
+
+    Attributes
+    ----------
+    matrix : ndarray, (r, c)
+    row_names : tuple of str, (r,)
+    col_names : tuple of str, (c,)
+    """
+
+    matrix: np.ndarray
+    row_names: tuple
+    col_names: tuple
+
+
+def matrix_to_msg(matrix: Any, row_names: Sequence[str], col_names: Sequence[str]) -> Float64MultiArray:
+    """Row-major ``Float64MultiArray`` with labelled ``rows:`` / ``cols:`` dimensions.
+
+    Parameters
+    ----------
+    matrix : array_like, (r, c)
+    row_names : sequence of str, (r,)
+        E.g. :data:`WRENCH_ROWS` for a wrench matrix.
+    col_names : sequence of str, (c,)
+        E.g. the robot's ``actuator_names``.
+    """
+    try:
+        m = np.asarray(matrix, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConversionError('matrix', f'not numeric ({matrix!r})') from exc
+    if m.ndim != 2:
+        raise ConversionError('matrix', f'expected a 2-D array, got shape {m.shape}')
+    r, c = m.shape
+    if len(row_names) != r or len(col_names) != c:
+        raise ConversionError('matrix', f'shape {m.shape} does not match {len(row_names)} row names and '
+                              f'{len(col_names)} column names')
+    _finite_vector(m.ravel(), 'matrix')
+    msg = Float64MultiArray()
+    msg.layout.data_offset = 0
+    msg.layout.dim = [
+        MultiArrayDimension(label=_label('rows', row_names, 'row_names'), size=r, stride=r * c),
+        MultiArrayDimension(label=_label('cols', col_names, 'col_names'), size=c, stride=c),
+    ]
+    msg.data = m.ravel().tolist()
+    return msg
+
+
+def matrix_from_msg(msg: Float64MultiArray, *, expected_rows: Sequence[str] | None = None,
+                    expected_cols: Sequence[str] | None = None) -> LabelledMatrix:
+    """Matrix and names of a ``Float64MultiArray`` written by :func:`matrix_to_msg`.
+
+    Raises
+    ------
+    ConversionError
+        Not two dimensions; labels not ``rows:...`` / ``cols:...`` or with a name count different from
+        the size; strides not row-major; data of the wrong length or non-finite; names different from
+        ``expected_rows`` / ``expected_cols`` when given.
+    """
+    dims = msg.layout.dim
+    if len(dims) != 2:
+        raise ConversionError('Float64MultiArray.layout.dim', f'expected 2 dimensions, got {len(dims)}')
+    rows = _parse_label(dims[0].label, 'rows', 'Float64MultiArray.layout.dim[0].label')
+    cols = _parse_label(dims[1].label, 'cols', 'Float64MultiArray.layout.dim[1].label')
+    r, c = int(dims[0].size), int(dims[1].size)
+    if len(rows) != r:
+        raise ConversionError('Float64MultiArray.layout.dim[0]', f'size {r} but {len(rows)} row names')
+    if len(cols) != c:
+        raise ConversionError('Float64MultiArray.layout.dim[1]', f'size {c} but {len(cols)} column names')
+    if int(dims[0].stride) != r * c or int(dims[1].stride) != c:
+        raise ConversionError('Float64MultiArray.layout.dim', f'strides ({dims[0].stride}, {dims[1].stride}) '
+                              f'are not row-major ({r * c}, {c})')
+    off = int(msg.layout.data_offset)
+    data = _finite_vector(msg.data, 'Float64MultiArray.data')
+    if data.shape[0] != off + r * c:
+        raise ConversionError('Float64MultiArray.data', f'{data.shape[0]} values, expected data_offset {off} '
+                              f'+ {r} x {c}')
+    if expected_rows is not None and tuple(expected_rows) != rows:
+        raise ConversionError('Float64MultiArray.layout.dim[0].label',
+                              f'rows {list(rows)} differ from expected {list(expected_rows)}')
+    if expected_cols is not None and tuple(expected_cols) != cols:
+        raise ConversionError('Float64MultiArray.layout.dim[1].label',
+                              f'columns {list(cols)} differ from expected {list(expected_cols)}')
+    return LabelledMatrix(matrix=data[off:].reshape(r, c), row_names=rows, col_names=cols)
+
+
+def actuator_command_to_msg(values: Any, actuator_names: Sequence[str], *,
+                            label: bool = True) -> Float64MultiArray:
+    """Actuator command (ros2_control forward-command convention) for ``sim_hardware`` or a driver.
+
+    Parameters
+    ----------
+    values : array_like, (m,)
+        Cable tensions then active slider forces (N), in ``actuator_names`` order.
+    actuator_names : sequence of str, (m,)
+        The robot's ``actuator_names``.
+    label : bool
+        Add one ``layout.dim`` labelled ``actuators:<names>`` so the receiver can check the order
+        (readers that ignore the layout, like ros2_control's forward controllers, are unaffected).
+    """
+    names = _check_names(actuator_names, 'actuator_names')
+    v = _finite_vector(values, 'actuator command', len(names))
+    msg = Float64MultiArray()
+    if label:
+        msg.layout.dim = [MultiArrayDimension(label=_label('actuators', names, 'actuator_names'),
+                                              size=len(names), stride=len(names))]
+    msg.data = v.tolist()
+    return msg
+
+
+def actuator_command_from_msg(msg: Float64MultiArray, actuator_names: Sequence[str]) -> np.ndarray:
+    """Command vector ``(m,)`` of an actuator command message, in ``actuator_names`` order.
+
+    Raises
+    ------
+    ConversionError
+        Wrong number of values; NaN or inf; a non-zero ``data_offset``; an ``actuators:`` label whose
+        names differ from ``actuator_names`` (e.g. sent for another slider status).
+    """
+    names = tuple(actuator_names)
+    if msg.layout.data_offset != 0:
+        raise ConversionError('Float64MultiArray.layout.data_offset', f'must be 0, got {msg.layout.data_offset}')
+    if len(msg.layout.dim) > 1:
+        raise ConversionError('Float64MultiArray.layout.dim', f'expected at most 1 dimension, got '
+                              f'{len(msg.layout.dim)}')
+    if len(msg.layout.dim) == 1 and msg.layout.dim[0].label:
+        got = _parse_label(msg.layout.dim[0].label, 'actuators', 'Float64MultiArray.layout.dim[0].label')
+        if got != names:
+            raise ConversionError('Float64MultiArray.layout.dim[0].label',
+                                  f'actuators {list(got)} differ from expected {list(names)}')
+    if len(msg.data) != len(names):
+        raise ConversionError('Float64MultiArray.data', f'{len(msg.data)} values, expected {len(names)} '
+                              f'({", ".join(names)})')
+    v = np.asarray(msg.data, dtype=float)
+    bad = np.flatnonzero(~np.isfinite(v))
+    if bad.size:
+        raise ConversionError(f'Float64MultiArray.data[{bad[0]}] ({names[bad[0]]})', f'non-finite value {v[bad[0]]}')
+    return v
+
+
+# ---------------------------------------------------------------------------------------------------
+# diagnostic_msgs
+# ---------------------------------------------------------------------------------------------------
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return 'true' if value else 'false'
+    if isinstance(value, (float, np.floating)):
+        return f'{float(value):.6g}'
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_format_value(v) for v in value) + ']'
+    return str(value)
+
+
+def _level(level: Any) -> bytes:
+    if isinstance(level, str):
+        try:
+            return DIAGNOSTIC_LEVELS[level.upper()]
+        except KeyError as exc:
+            raise ConversionError('DiagnosticStatus.level', f'{level!r} is not one of '
+                                  f'{sorted(DIAGNOSTIC_LEVELS)}') from exc
+    if isinstance(level, bytes):
+        if level not in DIAGNOSTIC_LEVELS.values():
+            raise ConversionError('DiagnosticStatus.level', f'invalid level {level!r}')
+        return level
+    if isinstance(level, (int, np.integer)) and 0 <= int(level) <= 3:
+        return bytes([int(level)])
+    raise ConversionError('DiagnosticStatus.level', f'invalid level {level!r}')
+
+
+def diagnostic_status(name: str, level: Any, message: str, values: Mapping[str, Any] | None = None, *,
+                      hardware_id: str = '') -> DiagnosticStatus:
+    """``DiagnosticStatus`` with one ``KeyValue`` per entry of ``values``.
+
+    Parameters
+    ----------
+    name : str
+        Conventionally ``'<node name>: <what>'``.
+    level : 'OK' | 'WARN' | 'ERROR' | 'STALE', an int 0..3, or a ``DiagnosticStatus`` byte constant
+    values : mapping
+        Values are formatted as text: floats with 6 significant digits, booleans as ``true``/``false``,
+        sequences and arrays as ``[a, b, ...]``.
+    """
+    st = DiagnosticStatus()
+    st.level = _level(level)
+    st.name = str(name)
+    st.message = str(message)
+    st.hardware_id = str(hardware_id)
+    st.values = [KeyValue(key=str(k), value=_format_value(v)) for k, v in (values or {}).items()]
+    return st
+
+
+def diagnostic_array(statuses: Iterable[DiagnosticStatus], *, stamp: Any = None) -> DiagnosticArray:
+    """``DiagnosticArray`` for ``/diagnostics``."""
+    arr = DiagnosticArray()
+    arr.header.stamp = _stamp(stamp)
+    arr.status = list(statuses)
+    return arr
+
+
+# ---------------------------------------------------------------------------------------------------
+# visualization_msgs/Marker
+# ---------------------------------------------------------------------------------------------------
+
+def triangle_list_marker(vertices: Any, triangles: Any, *, frame_id: str, scale: Any = 1.0,
+                         offset: Any = (0.0, 0.0, 0.0), ns: str = '', marker_id: int = 0,
+                         color: Sequence[float] = (0.2, 0.6, 1.0, 0.5), stamp: Any = None) -> Marker:
+    """``Marker`` of type ``TRIANGLE_LIST`` for a triangulated surface (e.g. an available wrench set).
+
+    Parameters
+    ----------
+    vertices : array_like, (V, 3)
+        Vertex coordinates, e.g. wrenches ``(f_x, f_y, m_z)`` in N, N, N m.
+    triangles : array_like of int, (T, 3)
+        Vertex indices of each triangle.
+    frame_id : str
+        Frame in which the marker is drawn.
+    scale : float or array_like (3,)
+        Factor(s) from vertex units to metres in RViz, e.g. ``(0.01, 0.01, 0.1)`` draws 1 N as 1 cm
+        and 1 N m as 10 cm. (``Marker.scale`` itself is 1 for a triangle list.)
+    offset : array_like, (3,)
+        Position (m) of the vertex origin in ``frame_id``.
+    color : (r, g, b, a) in [0, 1]
+    """
+    try:
+        v = np.asarray(vertices, dtype=float)
+        t = np.asarray(triangles)
+    except (TypeError, ValueError) as exc:
+        raise ConversionError('vertices', f'not numeric ({exc})') from exc
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ConversionError('vertices', f'expected shape (V, 3), got {v.shape}')
+    _finite_vector(v.ravel(), 'vertices')
+    if t.size == 0:
+        t = t.reshape(0, 3)
+    if t.ndim != 2 or t.shape[1] != 3:
+        raise ConversionError('triangles', f'expected shape (T, 3), got {t.shape}')
+    if not np.issubdtype(t.dtype, np.integer):
+        raise ConversionError('triangles', f'expected integer indices, got dtype {t.dtype}')
+    if t.size and (t.min() < 0 or t.max() >= v.shape[0]):
+        raise ConversionError('triangles', f'index out of range 0..{v.shape[0] - 1}: min {t.min()}, max {t.max()}')
+    s = np.broadcast_to(np.asarray(scale, dtype=float), (3,))
+    _finite_vector(s, 'scale', 3)
+    o = _finite_vector(offset, 'offset', 3)
+    c = _finite_vector(color, 'color', 4)
+    if np.any((c < 0) | (c > 1)):
+        raise ConversionError('color', f'components must be in [0, 1], got {c.tolist()}')
+    m = Marker()
+    m.header.stamp = _stamp(stamp)
+    m.header.frame_id = frame_id
+    m.ns = ns
+    m.id = int(marker_id)
+    m.type = Marker.TRIANGLE_LIST
+    m.action = Marker.ADD
+    m.pose.orientation.w = 1.0
+    m.scale.x = m.scale.y = m.scale.z = 1.0
+    m.color = ColorRGBA(r=float(c[0]), g=float(c[1]), b=float(c[2]), a=float(c[3]))
+    pts = v[t.ravel()] * s + o
+    m.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in pts]
+    return m

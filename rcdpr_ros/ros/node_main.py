@@ -1,0 +1,62 @@
+"""The ``main()`` of every rcdpr_ros node (the ROS 2 Jazzy pattern of ``demo_nodes_py`` talker).
+
+Usage in a node module::
+
+    def main(args=None):
+        return run_node(SimHardware, args)
+
+    if __name__ == '__main__':
+        sys.exit(main())
+
+``run_node`` initialises rclpy (parsing ``--ros-args``), builds the node, spins it until Ctrl-C
+(SIGINT) or an external shutdown (SIGTERM is turned into a shutdown by rclpy's signal handler), then
+destroys the node and shuts rclpy down. Exit codes: 0 after a normal stop, 2 when the node could
+not be built because of bad configuration (the one-line reason goes to stderr), 1 on any other
+error (with the traceback).
+"""
+from __future__ import annotations
+
+import sys
+import traceback
+from typing import Callable, Sequence
+
+import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+
+from rcdpr_ros.core.errors import RcdprError
+
+__all__ = ['run_node', 'EXIT_OK', 'EXIT_ERROR', 'EXIT_CONFIG']
+
+EXIT_OK, EXIT_ERROR, EXIT_CONFIG = 0, 1, 2
+
+
+def run_node(node_factory: Callable[[], 'rclpy.node.Node'], args: Sequence[str] | None = None) -> int:
+    """Initialise rclpy, build ``node_factory()``, spin until shutdown, clean up; return the exit code.
+
+    Parameters
+    ----------
+    node_factory : callable
+        Usually the node class; called with no argument after ``rclpy.init``.
+    args : sequence of str, optional
+        Command-line arguments (``sys.argv`` when ``None``), including ``--ros-args ...``.
+    """
+    rclpy.init(args=list(args) if args is not None else None)
+    node = None
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (RcdprError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
+        name = getattr(node_factory, '__name__', 'node')
+        print(f'{name}: configuration error: {exc}', file=sys.stderr, flush=True)
+        return EXIT_CONFIG
+    except Exception:  # noqa: BLE001 - report and exit non-zero instead of a bare crash
+        traceback.print_exc()
+        return EXIT_ERROR
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return EXIT_OK
