@@ -529,3 +529,18 @@ def test_result_as_dict_is_json_ready_and_names_active_bounds():
     assert out['status'] == 'optimal' and out['tensions'] == pytest.approx([1.0, 0.5])
     assert out['slider_forces'] == pytest.approx([0.2]) and out['active_bounds'] == ['cable1:upper']
     assert res.solve_time > 0.0 and res.iterations is not None
+
+
+def test_rate_limited_loop_agrees_with_quadprog_step_by_step():
+    """The persistent DAQP model (H switches when the rate term turns on, bounds move with x_prev)
+    against cold quadprog solves of the same sequence."""
+    rng = np.random.default_rng(17)
+    settings = AllocationSettings(tension_reference=1.8, rate_weight=0.7, max_step=0.05)
+    daqp_loop, quadprog_loop = TensionAllocator('daqp', settings), TensionAllocator('quadprog', settings)
+    statuses = set()
+    for problem in _trajectory(rng, 8, 4, 3, 4, steps=150):
+        a, b = daqp_loop.solve(problem), quadprog_loop.solve(problem)
+        assert a.status == b.status
+        statuses.add(a.status)
+        np.testing.assert_allclose(a.x, b.x, atol=1e-8)
+    assert STATUS_OPTIMAL in statuses

@@ -1,0 +1,291 @@
+#!/usr/bin/env python3
+"""Benchmark of the tension distribution: the default DAQP path versus qpsolvers + OSQP.
+
+For 4, 5, 8 and 12 actuators (bundled robots along a smooth path, a random 8-cable/4-slider problem and a
+6 x 12 spatial-sized random problem) it times, per solve and in the same run:
+
+* ``fast``   ``TensionAllocator.solve_fast`` (the control-loop hot path, persistent DAQP model),
+* ``full``   ``TensionAllocator.solve`` (same solver, plus the full ``AllocationResult``),
+* ``osqp``   ``qpsolvers.solve_qp(..., solver="osqp")`` with its default settings (the baseline),
+* ``osqp_tight`` the same with ``eps_abs = eps_rel = 1e-10`` and polishing (accuracy-matched baseline),
+
+and reports p50 / p99 / max (us), the speed-up of ``fast`` over the baseline, the largest equality
+residual ``|A x - b|_inf`` and the number of bound violations (no tolerance). Goals: p99 <= 25 us,
+>= 15x faster than the baseline, residual <= 1e-9, zero violations. Fixed iteration counts keep the
+run well under a minute. BLAS is pinned to one thread; the garbage collector is off inside timed
+loops (as a real-time loop would run). ``--json`` prints one JSON object; ``--check`` exits 1 when a
+goal is missed.
+"""
+from __future__ import annotations
+
+import os
+
+for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ[_var] = '1'
+
+import argparse  # noqa: E402
+import gc  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+try:  # optional: also pins BLAS libraries loaded before the environment took effect
+    from threadpoolctl import threadpool_limits
+except ImportError:  # pragma: no cover - not a dependency
+    threadpool_limits = None
+
+from rcdpr_ros.core.allocation import (STATUS_OPTIMAL, AllocationProblem, TensionAllocator,  # noqa: E402
+                                       allocation_problem)
+from rcdpr_ros.core.robot import load_robot  # noqa: E402
+from rcdpr_ros.core.wrench import effective_tension_bounds, wrench_jacobian  # noqa: E402
+
+P99_GOAL_US = 25.0
+SPEEDUP_GOAL = 15.0
+RESIDUAL_GOAL = 1e-9
+
+
+def robot_case(name: str, formulation: str, steps: int) -> list:
+    """Feasible problems along a smooth path of a bundled robot (sliders moving around home)."""
+    robot = load_robot(name)
+    half = 0.1 * min(robot.frame_size)
+    span = robot.slider_travel_max - robot.slider_travel_min
+    problems = []
+    k = 0
+    while len(problems) < steps:
+        t = 0.01 * k
+        k += 1
+        pose = np.array([half * np.sin(1.3 * t), half * np.sin(0.7 * t + 0.4), 0.1 * np.sin(0.9 * t)])
+        sliders = np.clip(robot.slider_home - np.sign(robot.slider_home) * (0.1 + 0.05 * np.sin(t)) * span,
+                          robot.slider_travel_min, robot.slider_travel_max)
+        jac = wrench_jacobian(robot, pose, sliders, formulation=formulation)
+        u = 0.5 + 0.35 * np.sin(2.1 * t + np.arange(jac.lower.size))
+        if formulation == 'paper':
+            x_f = jac.lower + u * (jac.upper - jac.lower)
+        else:
+            lo, hi = effective_tension_bounds(robot, jac.geometry)
+            if np.any(hi - lo <= 1e-6):
+                continue
+            tensions = lo + u[:robot.n_cables] * (hi - lo)
+            c = jac.geometry.rail_projection
+            x_f = np.concatenate([tensions, [c[robot.slider_chains[j]] * tensions[robot.slider_chains[j]]
+                                             for j in robot.active_sliders]])
+        problems.append(allocation_problem(robot, pose, sliders, jac.matrix @ x_f, formulation=formulation))
+    return problems
+
+
+def random_case(m: int, n: int, d: int, r: int, steps: int, seed: int) -> list:
+    """Random feasible problems along a smooth path (constraint matrix and wrench drift slowly)."""
+    rng = np.random.default_rng(seed)
+    A0, dA = rng.normal(size=(d + r, m)), rng.normal(size=(d + r, m))
+    lower, upper = np.zeros(m), np.ones(m)
+    problems = []
+    for k in range(steps):
+        A = A0 + 0.3 * np.sin(0.01 * k) * dA
+        x_f = 0.5 + 0.4 * np.sin(0.013 * k + np.arange(m))
+        b = A @ x_f
+        problems.append(AllocationProblem(matrix=A[:d], wrench=b[:d], lower=lower, upper=upper, n_cables=n,
+                                          equality_matrix=A[d:], equality_rhs=b[d:]))
+    return problems
+
+
+def cases(steps: int) -> list:
+    return [
+        ('paper_4rpr statics', 4, robot_case('paper_4rpr', 'statics', steps)),
+        ('paper_3rpr_1prpr statics', 5, robot_case('paper_3rpr_1prpr', 'statics', steps)),
+        ('paper_4prpr statics', 8, robot_case('paper_4prpr', 'statics', steps)),
+        ('paper_4prpr paper', 8, robot_case('paper_4prpr', 'paper', steps)),
+        ('lab_4prpr statics', 8, robot_case('lab_4prpr', 'statics', steps)),
+        ('random 8 cables + 4 sliders', 12, random_case(12, 8, 3, 4, steps, 6)),
+        ('random spatial 6 x 12', 12, random_case(12, 12, 6, 0, steps, 7)),
+    ]
+
+
+def percentiles(times: list) -> dict:
+    us = np.asarray(times) * 1e6
+    return {'p50_us': float(np.percentile(us, 50)), 'p99_us': float(np.percentile(us, 99)),
+            'max_us': float(np.max(us))}
+
+
+def accuracy(problems: list, xs: list) -> dict:
+    worst, violations, viol_max = 0.0, 0, 0.0
+    for p, x in zip(problems, xs):
+        x = np.asarray(x, dtype=float)
+        worst = max(worst, float(np.max(np.abs(p.constraint_matrix() @ x - p.constraint_rhs()))))
+        below, above = p.lower - x, x - p.upper
+        violations += int(np.sum(below > 0.0) + np.sum(above > 0.0))
+        viol_max = max(viol_max, float(np.max(below)), float(np.max(above)), 0.0)
+    return {'equality_residual_max': worst, 'bound_violations': violations, 'bound_violation_max': viol_max}
+
+
+def _timed_passes(solve, inputs: list, passes: int) -> tuple:
+    """Time ``solve(item)`` per item over ``passes`` passes of the whole sequence (state reset between
+    passes by the caller's ``solve`` factory). Returns all times, per-pass p99, last pass answers."""
+    clock = time.perf_counter
+    times, pass_p99 = [], []
+    xs, optimal = [], 0
+    for _ in range(passes):
+        step = solve()
+        block, xs, optimal = [], [], 0
+        gc.collect()
+        gc.disable()
+        try:
+            for item in inputs:
+                t0 = clock()
+                x, status = step(item)
+                block.append(clock() - t0)
+                xs.append(x)
+                optimal += status == STATUS_OPTIMAL
+        finally:
+            gc.enable()
+        times += block
+        pass_p99.append(float(np.percentile(np.asarray(block) * 1e6, 99)))
+    return times, pass_p99, xs, optimal
+
+
+def time_fast(problems: list, passes: int) -> tuple:
+    args = [(p.matrix, p.wrench, p.lower, p.upper, p.n_cables,
+             p.equality_matrix if p.equality_matrix.shape[0] else None,
+             p.equality_rhs if p.equality_matrix.shape[0] else None) for p in problems]
+
+    def factory():
+        allocator = TensionAllocator()
+        for a in args[:200]:                   # warm-up: imports, workspace, branch caches
+            allocator.solve_fast(*a)
+        allocator.reset()
+        return lambda a: allocator.solve_fast(*a)
+
+    return _timed_passes(factory, args, passes)
+
+
+def time_full(problems: list, passes: int) -> tuple:
+    def factory():
+        allocator = TensionAllocator()
+        for p in problems[:200]:
+            allocator.solve(p)
+        allocator.reset()
+
+        def step(p):
+            res = allocator.solve(p)
+            return res.x, res.status
+        return step
+
+    return _timed_passes(factory, problems, passes)
+
+
+def time_qpsolvers_osqp(problems: list, weights_from: TensionAllocator, **osqp_settings) -> tuple:
+    """The textbook call: build P, q, A, b, lb, ub and call qpsolvers.solve_qp every cycle."""
+    import qpsolvers
+    settings = weights_from.settings
+    times, xs, optimal = [], [], 0
+    clock = time.perf_counter
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')
+        for p in problems[:20]:
+            qpsolvers.solve_qp(np.eye(p.n_actuators), np.zeros(p.n_actuators), A=p.constraint_matrix(),
+                               b=p.constraint_rhs(), lb=p.lower, ub=p.upper, solver='osqp', **osqp_settings)
+        gc.collect()
+        gc.disable()
+        try:
+            for p in problems:
+                t0 = clock()
+                n, m = p.n_cables, p.n_actuators
+                w, ref, _ = settings.vectors(n, m - n)
+                target = np.zeros(m)
+                target[:n] = 0.5 * (p.lower[:n] + p.upper[:n]) if ref is None else ref
+                x = qpsolvers.solve_qp(np.diag(2.0 * w), -2.0 * w * target, A=p.constraint_matrix(),
+                                       b=p.constraint_rhs(), lb=p.lower, ub=p.upper, solver='osqp',
+                                       **osqp_settings)
+                times.append(clock() - t0)
+                ok = x is not None and np.all(np.isfinite(x))
+                xs.append(x if ok else np.full(m, np.nan))
+                optimal += bool(ok)
+        finally:
+            gc.enable()
+    return times, xs, optimal
+
+
+def run(iterations: int, baseline_iterations: int, passes: int) -> dict:
+    started = time.perf_counter()
+    out = {'python': platform.python_version(), 'numpy': np.__version__, 'machine': platform.machine(),
+           'load_average': list(os.getloadavg()) if hasattr(os, 'getloadavg') else None,
+           'iterations': iterations, 'passes': passes, 'baseline_iterations': baseline_iterations,
+           'goals': {'p99_us': P99_GOAL_US, 'speedup': SPEEDUP_GOAL, 'equality_residual': RESIDUAL_GOAL},
+           'cases': []}
+    reference = TensionAllocator()
+    for name, m, problems in cases(iterations):
+        row = {'case': name, 'n_actuators': m, 'rows': int(problems[0].constraint_matrix().shape[0])}
+        for label, timer in (('fast', time_fast), ('full', time_full)):
+            times, pass_p99, xs, optimal = timer(problems, passes)
+            row[label] = {**percentiles(times), 'p99_us_quietest_pass': min(pass_p99), **accuracy(problems, xs),
+                          'optimal': optimal, 'solves': len(problems), 'passes': passes}
+        base = problems[:baseline_iterations]
+        times, xs, optimal = time_qpsolvers_osqp(base, reference)
+        row['osqp'] = {**percentiles(times), **accuracy(base, xs), 'optimal': optimal, 'solves': len(base)}
+        times, xs, optimal = time_qpsolvers_osqp(base, reference, eps_abs=1e-10, eps_rel=1e-10, polish=True)
+        row['osqp_tight'] = {**percentiles(times), **accuracy(base, xs), 'optimal': optimal, 'solves': len(base)}
+        row['speedup_p50'] = row['osqp']['p50_us'] / row['fast']['p50_us']
+        row['speedup_p99'] = row['osqp']['p99_us'] / row['fast']['p99_us']
+        f = row['fast']
+        row['goals_met'] = {'p99': f['p99_us'] <= P99_GOAL_US, 'p99_quietest_pass': f['p99_us_quietest_pass'] <= P99_GOAL_US, 'speedup': row['speedup_p50'] >= SPEEDUP_GOAL,
+                            'residual': f['equality_residual_max'] <= RESIDUAL_GOAL,
+                            'bounds': f['bound_violations'] == 0}
+        out['cases'].append(row)
+    out['runtime_s'] = time.perf_counter() - started
+    return out
+
+
+def print_table(out: dict) -> None:
+    print(f"tension distribution benchmark: python {out['python']}, numpy {out['numpy']}, "
+          f"{out['iterations']} solves per case x {out['passes']} passes ({out['baseline_iterations']} for OSQP), "
+          f"load average {out['load_average']}")
+    head = (f"{'case':<28} {'m':>2} {'path':<10} {'p50 us':>8} {'p99 us':>8} {'p99q us':>8} {'max us':>9} "
+            f"{'|Ax-b|max':>10} {'viol':>5} {'optimal':>9}")
+    print(head)
+    print('-' * len(head))
+    for row in out['cases']:
+        for label in ('fast', 'full', 'osqp', 'osqp_tight'):
+            r = row[label]
+            quiet = f"{r['p99_us_quietest_pass']:.1f}" if 'p99_us_quietest_pass' in r else '-'
+            print(f"{row['case'] if label == 'fast' else '':<28} {row['n_actuators'] if label == 'fast' else '':>2} "
+                  f"{label:<10} {r['p50_us']:8.1f} {r['p99_us']:8.1f} {quiet:>8} {r['max_us']:9.1f} "
+                  f"{r['equality_residual_max']:10.1e} {r['bound_violations']:5d} "
+                  f"{r['optimal']:>4}/{r['solves']:<4}")
+        goals = ', '.join(f"{k} {'ok' if v else 'MISSED'}" for k, v in row['goals_met'].items())
+        print(f"{'':<28}    speed-up fast vs osqp: p50 {row['speedup_p50']:.0f}x, p99 {row['speedup_p99']:.0f}x;"
+              f" goals: {goals}")
+    print("p99q: p99 of the quietest of the passes over the sequence (the machine's other load shows up in "
+          "p99 and max)")
+    print(f"runtime {out['runtime_s']:.1f} s")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--iterations', type=int, default=3000, help='solves per case and path (default 3000)')
+    parser.add_argument('--baseline-iterations', type=int, default=300,
+                        help='solves per case for the OSQP baselines (default 300)')
+    parser.add_argument('--passes', type=int, default=3,
+                        help='passes over each sequence for the DAQP paths (default 3)')
+    parser.add_argument('--check', action='store_true', help='exit 1 when a goal is missed')
+    args = parser.parse_args(argv)
+    if args.iterations < 250 or args.baseline_iterations < 30 or not 1 <= args.passes <= 10:
+        parser.error('--iterations must be >= 250, --baseline-iterations >= 30, --passes in 1..10')
+    if threadpool_limits is not None:
+        with threadpool_limits(limits=1):
+            out = run(args.iterations, min(args.baseline_iterations, args.iterations), args.passes)
+    else:
+        out = run(args.iterations, min(args.baseline_iterations, args.iterations), args.passes)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print_table(out)
+    missed = [row['case'] for row in out['cases'] if not all(row['goals_met'].values())]
+    return 1 if args.check and missed else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
