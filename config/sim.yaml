@@ -1,0 +1,25 @@
+# Parameters of the simulated closed loop: `rcdpr sim` and `ros2 launch rcdpr_ros sim.launch.py`.
+#
+# `/**:` applies to every node (the robot they all share); `/**/<node>:` to one node in any
+# namespace. `rcdpr sim --robot R` and the launch argument `robot:=R` override `robot`.
+# Doubles are written with a decimal point (ROS parameters are typed).
+/**:
+  ros__parameters:
+    robot: lab_4prpr
+
+/**/sim_hardware:
+  ros__parameters:
+    rate_hz: 1000.0               # physics step rate (Hz), fixed step 1 ms
+    publish_rate_hz: 100.0        # joint_states / platform_pose rate (Hz)
+    command_timeout_s: 0.5        # watchdog: safe hold after this long without a good command (s)
+    hold_tension: -1.0            # safe-hold tension (N); negative: T_min + 10 % of the range
+    winch_time_constant_s: 0.02   # winch tension loop lag (s)
+    winch_rate_limit: 0.0         # winch tension slew limit (N/s); 0: 10 T_max per second
+    initial_pose: [0.0, 0.0, 0.0] # x (m), y (m), phi (rad) in the world frame
+    frame_id: world
+    diagnostics_period_s: 1.0
+    # slider_status defaults to the robot file; e.g. [locked, locked, locked, active]
+    # actuator_names is read back (the command order); set it here only to assert an order.
+
+# Sections of the other nodes (model_node, tension_allocator, pose_controller) go below, as
+# `/**/<node>:` with `ros__parameters:`.
