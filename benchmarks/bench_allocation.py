@@ -8,6 +8,10 @@ For 4, 5, 8 and 12 actuators (bundled robots along a smooth path, a random 8-cab
 * ``full``   ``TensionAllocator.solve`` (same solver, plus the full ``AllocationResult``),
 * ``osqp``   ``qpsolvers.solve_qp(..., solver="osqp")`` with its default settings (the baseline),
 * ``osqp_tight`` the same with ``eps_abs = eps_rel = 1e-10`` and polishing (accuracy-matched baseline),
+* for the solver choice: ``daqp_floor`` (the persistent DAQP model's ``update`` + ``solve`` alone on
+  pre-stacked data: the binding's own cost), one-shot raw ``daqp.solve`` and ``quadprog.solve_qp`` on
+  pre-built arrays (unit weights, mid-range reference), and the ``quadprog`` and ``osqp_persistent``
+  solvers behind the same wrapper,
 
 and reports p50 / p99 / max (us), the speed-up of ``fast`` over the baseline, the largest equality
 residual ``|A x - b|_inf`` and the number of bound violations (no tolerance). Goals: p99 <= 25 us,
@@ -176,6 +180,92 @@ def time_full(problems: list, passes: int) -> tuple:
     return _timed_passes(factory, problems, passes)
 
 
+def time_allocator(problems: list, solver: str) -> tuple:
+    """Another solver behind the same wrapper (one pass, cold start)."""
+    def factory():
+        allocator = TensionAllocator(solver)
+        for p in problems[:20]:
+            allocator.solve(p)
+        allocator.reset()
+
+        def step(p):
+            res = allocator.solve(p)
+            return res.x, res.status
+        return step
+
+    return _timed_passes(factory, problems, 1)
+
+
+def time_daqp_floor(problems: list, passes: int) -> tuple:
+    """The persistent DAQP model alone on pre-stacked data (``update`` + ``solve``): what the Python
+    binding costs without any wrapper work (no copies, clip or checks)."""
+    import daqp
+    data = []
+    for p in problems:
+        A = np.ascontiguousarray(p.constraint_matrix())
+        b = p.constraint_rhs()
+        data.append((A, np.concatenate([p.upper, b]), np.concatenate([p.lower, b])))
+    p0 = problems[0]
+    m, rows = p0.n_actuators, data[0][0].shape[0]
+    n = p0.n_cables
+    w = np.ones(m)
+    f = np.zeros(m)
+    f[:n] = -(p0.lower[:n] + p0.upper[:n])
+    sense = np.concatenate([np.zeros(m, dtype=np.int32), np.full(rows, 5, dtype=np.int32)])
+
+    def factory():
+        model = daqp.Model()
+        settings = model.settings
+        settings['primal_tol'] = 1e-12
+        model.settings = settings
+        A, bu, bl = data[0]
+        model.setup(np.diag(2.0 * w), f, A, bu, bl, sense)
+
+        def step(item):
+            model.update(A=item[0], bupper=item[1], blower=item[2])
+            x, _, flag, _ = model.solve()
+            return x, STATUS_OPTIMAL if flag == 1 else 'failed'
+        return step
+
+    return _timed_passes(factory, data, passes)
+
+
+def _raw_objective(p):
+    n, m = p.n_cables, p.n_actuators
+    f = np.zeros(m)
+    f[:n] = -(p.lower[:n] + p.upper[:n])     # unit weights, T_ref at mid-range (the default)
+    return np.diag(2.0 * np.ones(m)), f
+
+
+def time_raw_one_shot(problems: list, solver: str) -> tuple:
+    """One-shot raw solver calls on pre-built arrays (no wrapper, no persistence, no clip)."""
+    import daqp
+    import quadprog
+    data = []
+    for p in problems:
+        H, f = _raw_objective(p)
+        A, b = np.ascontiguousarray(p.constraint_matrix()), p.constraint_rhs()
+        m, rows = p.n_actuators, A.shape[0]
+        if solver == 'daqp':
+            sense = np.concatenate([np.zeros(m, dtype=np.int32), np.full(rows, 5, dtype=np.int32)])
+            data.append((H, f, A, np.concatenate([p.upper, b]), np.concatenate([p.lower, b]), sense))
+        else:
+            C = np.hstack([A.T, np.eye(m), -np.eye(m)])
+            data.append((H, -f, C, np.concatenate([b, p.lower, -p.upper]), rows))
+
+    def factory():
+        if solver == 'daqp':
+            def step(item):
+                x, _, flag, _ = daqp.solve(*item, primal_tol=1e-12)
+                return x, STATUS_OPTIMAL if flag == 1 else 'failed'
+        else:
+            def step(item):
+                return quadprog.solve_qp(*item)[0], STATUS_OPTIMAL
+        return step
+
+    return _timed_passes(factory, data, 1)
+
+
 def time_qpsolvers_osqp(problems: list, weights_from: TensionAllocator, **osqp_settings) -> tuple:
     """The textbook call: build P, q, A, b, lb, ub and call qpsolvers.solve_qp every cycle."""
     import qpsolvers
@@ -222,7 +312,19 @@ def run(iterations: int, baseline_iterations: int, passes: int) -> dict:
             times, pass_p99, xs, optimal = timer(problems, passes)
             row[label] = {**percentiles(times), 'p99_us_quietest_pass': min(pass_p99), **accuracy(problems, xs),
                           'optimal': optimal, 'solves': len(problems), 'passes': passes}
+        times, pass_p99, xs, optimal = time_daqp_floor(problems, passes)
+        row['daqp_floor'] = {**percentiles(times), 'p99_us_quietest_pass': min(pass_p99),
+                             **accuracy(problems, xs), 'optimal': optimal, 'solves': len(problems)}
+        for label, solver in (('daqp_solve_raw', 'daqp'), ('quadprog_raw', 'quadprog')):
+            times, _, xs, optimal = time_raw_one_shot(problems, solver)
+            row[label] = {**percentiles(times), **accuracy(problems, xs), 'optimal': optimal,
+                          'solves': len(problems)}
         base = problems[:baseline_iterations]
+        times, _, xs, optimal = time_allocator(base, 'quadprog')
+        row['quadprog'] = {**percentiles(times), **accuracy(base, xs), 'optimal': optimal, 'solves': len(base)}
+        times, _, xs, optimal = time_allocator(base, 'osqp')
+        row['osqp_persistent'] = {**percentiles(times), **accuracy(base, xs), 'optimal': optimal,
+                                  'solves': len(base)}
         times, xs, optimal = time_qpsolvers_osqp(base, reference)
         row['osqp'] = {**percentiles(times), **accuracy(base, xs), 'optimal': optimal, 'solves': len(base)}
         times, xs, optimal = time_qpsolvers_osqp(base, reference, eps_abs=1e-10, eps_rel=1e-10, polish=True)
@@ -242,16 +344,17 @@ def print_table(out: dict) -> None:
     print(f"tension distribution benchmark: python {out['python']}, numpy {out['numpy']}, "
           f"{out['iterations']} solves per case x {out['passes']} passes ({out['baseline_iterations']} for OSQP), "
           f"load average {out['load_average']}")
-    head = (f"{'case':<28} {'m':>2} {'path':<10} {'p50 us':>8} {'p99 us':>8} {'p99q us':>8} {'max us':>9} "
+    head = (f"{'case':<28} {'m':>2} {'path':<15} {'p50 us':>8} {'p99 us':>8} {'p99q us':>8} {'max us':>9} "
             f"{'|Ax-b|max':>10} {'viol':>5} {'optimal':>9}")
     print(head)
     print('-' * len(head))
     for row in out['cases']:
-        for label in ('fast', 'full', 'osqp', 'osqp_tight'):
+        for label in ('fast', 'full', 'daqp_floor', 'daqp_solve_raw', 'quadprog_raw', 'quadprog',
+                      'osqp_persistent', 'osqp', 'osqp_tight'):
             r = row[label]
             quiet = f"{r['p99_us_quietest_pass']:.1f}" if 'p99_us_quietest_pass' in r else '-'
             print(f"{row['case'] if label == 'fast' else '':<28} {row['n_actuators'] if label == 'fast' else '':>2} "
-                  f"{label:<10} {r['p50_us']:8.1f} {r['p99_us']:8.1f} {quiet:>8} {r['max_us']:9.1f} "
+                  f"{label:<15} {r['p50_us']:8.1f} {r['p99_us']:8.1f} {quiet:>8} {r['max_us']:9.1f} "
                   f"{r['equality_residual_max']:10.1e} {r['bound_violations']:5d} "
                   f"{r['optimal']:>4}/{r['solves']:<4}")
         goals = ', '.join(f"{k} {'ok' if v else 'MISSED'}" for k, v in row['goals_met'].items())
