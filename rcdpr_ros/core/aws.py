@@ -22,14 +22,22 @@ of ``R`` to the facets of direction ``+-c`` is
 
 and the capacity margin is ``min_ij s_ij``: positive when ``R`` lies inside the AWS (the distance
 from ``R`` to the nearest facet), negative when some wrench of ``R`` cannot be produced. It is exact
-(equal to the hull-based distance) for full-dimensional zonotopes; :func:`capacity_margin` computes it
-for a whole batch of configurations at once.
+(equal to the hull-based ``min_facets (b - a . w)`` over the vertices of ``R``) for full-dimensional
+zonotopes; :func:`capacity_margin` computes it for a whole batch of configurations at once.
+
+Degenerate sets: a generator with a zero range (``lo_k = hi_k``) only shifts the centre and spans no
+facet, so its pairs are skipped (otherwise they would add directions that are not facet normals and
+make negative margins too negative). A flat (rank-2) AWS has no interior: the pair directions all
+give its plane normal, and the in-plane edge normals ``n x w_k`` are added, so the margin is ``<= 0``
+and is ``0`` exactly when ``R`` lies in the flat set. An AWS of rank <= 1 or with an empty interval
+(``lo_k > hi_k``) has margin ``-inf``.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import threading
 from functools import lru_cache
-from itertools import combinations
+from math import comb
 from typing import Any, Sequence
 
 import numpy as np
@@ -69,6 +77,9 @@ class RequiredWrenchSet:
             raise InputError(f'required: center and half_widths must have shape (3,), got {c.shape}, {h.shape}')
         if np.any(h < 0):
             raise InputError(f'required.half_widths: must be >= 0, got {h.tolist()}')
+        c, h = np.array(c), np.array(h)
+        c.setflags(write=False)
+        h.setflags(write=False)
         object.__setattr__(self, 'center', c)
         object.__setattr__(self, 'half_widths', h)
 
@@ -92,10 +103,13 @@ class RequiredWrenchSet:
         return np.unique(v, axis=0)
 
 
+_ORIGIN = RequiredWrenchSet.point()
+
+
 def as_required(required: Any) -> RequiredWrenchSet:
     """``None`` (origin), a wrench (3,), a (2, 3) ``[lower, upper]`` box, or a RequiredWrenchSet."""
     if required is None:
-        return RequiredWrenchSet.point()
+        return _ORIGIN
     if isinstance(required, RequiredWrenchSet):
         return required
     arr = np.asarray(required, dtype=float)
@@ -109,63 +123,289 @@ def as_required(required: Any) -> RequiredWrenchSet:
 # ======================================================================================================
 # Batched hyperplane shifting
 # ======================================================================================================
+#
+# Layout and algebra (all per configuration, vectorised over a chunk of B configurations held
+# component-major, i.e. every quantity is an array whose last axis is the batch):
+#
+# * Scaled generators ``g_k = r_k w_k`` (``r_k`` the half-range). A zero-range generator becomes the
+#   zero vector, so it spans no facet (its pairs get a zero normal and are skipped) and the support of
+#   every facet direction ``c = g_a x g_b`` is simply ``sum_k |c . g_k| = sum_k |det(g_a, g_b, g_k)|``.
+# * Pairs are stored in colexicographic order, ``(0,1), (0,2), (1,2), (0,3), ...``: the pairs ``(a, b)``
+#   with ``a < b`` form one contiguous block per ``b`` (cross products of a slice with one generator)
+#   and the pairs with ``b < c`` form a prefix (the triple products ``det(a, b, c) = c_ab . g_c`` of
+#   one block of triples). Only the C(m, 3) distinct triple products are computed; each triple
+#   ``(a, b, c)`` adds its ``|det|`` to the supports of the pairs ``(a, b)`` (a prefix add) and
+#   ``(a, c)``, ``(b, c)`` (a small 0/1 incidence matrix product into the block of ``c``).
+
+#: Relative size below which a facet normal ``|g_a x g_b|`` counts as zero (parallel or zero-range
+#: generators), relative to the mean squared scaled generator norm.
+_PARALLEL_TOL = 1e-10
+#: Relative thickness below which a zonotope counts as flat (rank 2).
+_FLAT_TOL = 1e-9
+#: Doubles of workspace per configuration above which the chunk is shortened (memory bound).
+_WORKSPACE_BUDGET = 1 << 20
+#: Chunks up to this many configurations use the gather-based path (fewer numpy calls).
+_SMALL_BATCH = 16
+
 
 @lru_cache(maxsize=64)
-def _pair_tables(m: int) -> tuple:
-    """Index tables for the pairs and triples of ``m`` generators (cached)."""
-    pairs = list(combinations(range(m), 2))
-    triples = list(combinations(range(m), 3))
+def _colex_tables(m: int) -> tuple:
+    """Offsets and incidence matrices of the colexicographic pair/triple layout (cached, read-only).
+
+    Returns
+    -------
+    pair_start : tuple of int
+        ``pair_start[b] = C(b, 2)``: first pair ``(0, b)`` of block ``b`` (pairs ``(a, b)``, ``a < b``).
+    triple_start : tuple of int
+        ``triple_start[c] = C(c, 3)``: first triple ``(0, 1, c)`` of block ``c``.
+    incidence : dict int -> ndarray (c, C(c, 2))
+        ``incidence[c][a, q] = 1`` when pair ``q`` of the prefix contains generator ``a``: it routes
+        ``|det(a, b, c)|`` to the pairs ``(a, c)`` and ``(b, c)``.
+    """
+    pair_start = tuple(comb(b, 2) for b in range(m + 1))
+    triple_start = tuple(comb(c, 3) for c in range(m + 1))
+    incidence = {}
+    for c in range(2, m):
+        e = np.zeros((c, comb(c, 2)))
+        q = 0
+        for b in range(1, c):
+            for a in range(b):
+                e[a, q] = e[b, q] = 1.0
+                q += 1
+        e.setflags(write=False)
+        incidence[c] = e
+    return pair_start, triple_start, incidence
+
+
+class _MarginWorkspace:
+    """Preallocated component-major buffers for one chunk size ``B`` and ``m`` generators."""
+
+    def __init__(self, m: int, batch: int) -> None:
+        n_pairs, n_triples = comb(m, 2), comb(m, 3)
+        self.m, self.batch = m, batch
+        self.w = np.empty((3, m, batch))        # generators
+        self.g = np.empty((3, m, batch))        # scaled generators r_k w_k
+        self.r = np.empty((m, batch))           # half ranges
+        self.mid = np.empty((m, batch))         # mid points
+        self.q = np.empty((3, batch))           # AWS centre minus required centre
+        self.c = np.empty((3, n_pairs, batch))  # facet normals g_a x g_b (colex pairs)
+        self.det = np.empty((max(n_triples, 1), batch))
+        self.support = np.empty((n_pairs, batch))
+        self.num = np.empty((n_pairs, batch))
+        self.norm = np.empty((n_pairs, batch))
+        self.tmp = np.empty((3, n_pairs, batch))
+
+
+_workspaces = threading.local()
+
+
+def _workspace(m: int, batch: int) -> _MarginWorkspace:
+    """Thread-local cached workspace (the ROS nodes may evaluate margins from several threads)."""
+    cache = getattr(_workspaces, 'by_shape', None)
+    if cache is None:
+        cache = _workspaces.by_shape = {}
+    ws = cache.get((m, batch))
+    if ws is None:
+        if len(cache) >= 8:
+            cache.clear()
+        ws = cache[(m, batch)] = _MarginWorkspace(m, batch)
+    return ws
+
+
+def _chunk_size(m: int, chunk: int) -> int:
+    per_config = 11 * m + 8 * comb(m, 2) + comb(m, 3) + 3
+    return int(max(16, min(chunk, _WORKSPACE_BUDGET // per_config)))
+
+
+def _prepare(ws: _MarginWorkspace, w_src: np.ndarray, lo_src: np.ndarray, hi_src: np.ndarray,
+             center: np.ndarray) -> tuple:
+    """Fill ``ws.w`` (generators), ``ws.g`` (scaled) and ``ws.q`` (centre - required) for one chunk.
+
+    Returns ``(all_empty, empty)``: every configuration has an empty interval, or the mask of those
+    that do (``None`` when none).
+    """
+    w, g, r, mid, q = ws.w, ws.g, ws.r, ws.mid, ws.q
+    np.copyto(w, w_src.transpose(1, 2, 0))
+    if not np.isfinite(w.sum()) and not np.isfinite(w).all():
+        raise InputError('wrench_matrices: contains non-finite values')
+    empty = None
+    if lo_src.ndim == 1:  # bounds shared by the whole chunk
+        if (lo_src > hi_src).any():
+            return True, None
+        rc, mc = 0.5 * (hi_src - lo_src), 0.5 * (hi_src + lo_src)
+        if not (np.isfinite(rc).all() and np.isfinite(mc).all()):
+            raise InputError(f'lower/upper: non-finite actuator bounds {lo_src.tolist()}, {hi_src.tolist()}')
+        np.multiply(w, rc[:, None], out=g)
+        np.einsum('xkb,k->xb', w, mc, out=q)
+    else:
+        with np.errstate(invalid='ignore'):  # empty intervals may come as [inf, -inf]
+            np.subtract(hi_src.T, lo_src.T, out=r)
+            np.add(hi_src.T, lo_src.T, out=mid)
+        r *= 0.5
+        mid *= 0.5
+        mask = (lo_src > hi_src).any(axis=1)
+        if mask.any():  # their bounds may be +-inf; their margin is -inf anyway
+            r[:, mask] = 0.0
+            mid[:, mask] = 0.0
+            empty = mask
+        with np.errstate(invalid='ignore'):
+            finite = bool(np.isfinite(r.sum()) and np.isfinite(mid.sum()))
+        if not finite and not (np.isfinite(r).all() and np.isfinite(mid).all()):
+            raise InputError('lower/upper: non-finite bounds in a non-empty actuator interval')
+        np.multiply(w, r, out=g)
+        np.einsum('xkb,kb->xb', w, mid, out=q)
+    if center.any():
+        q -= center[:, None]
+    return False, empty
+
+
+def _facets(ws: _MarginWorkspace, half: np.ndarray) -> None:
+    """Facet normals ``ws.c``, their norms ``ws.norm``, supports ``ws.support`` and the margin
+    numerators ``ws.num = support - |c . q| - sum_a h_a |c_a|`` (colex layout, see above)."""
+    m = ws.m
+    pair_start, triple_start, incidence = _colex_tables(m)
+    g, q, c, det, support, num, norm, tmp = ws.g, ws.q, ws.c, ws.det, ws.support, ws.num, ws.norm, ws.tmp
+    gx, gy, gz = g[0], g[1], g[2]
+    cx, cy, cz = c[0], c[1], c[2]
+    t = tmp[0]
+    # Facet normals, block b = pairs (a, b), a < b.
+    for b in range(1, m):
+        blk = slice(pair_start[b], pair_start[b] + b)
+        tb = t[:b]
+        np.multiply(gy[:b], gz[b], out=cx[blk])
+        np.multiply(gz[:b], gy[b], out=tb)
+        cx[blk] -= tb
+        np.multiply(gz[:b], gx[b], out=cy[blk])
+        np.multiply(gx[:b], gz[b], out=tb)
+        cy[blk] -= tb
+        np.multiply(gx[:b], gy[b], out=cz[blk])
+        np.multiply(gy[:b], gx[b], out=tb)
+        cz[blk] -= tb
+    # Distinct triple products, block k = det(a, b, k) for the prefix pairs (a, b), b < k.
+    for k in range(2, m):
+        np.einsum('xpb,xb->pb', c[:, :pair_start[k]], g[:, k], out=det[triple_start[k]:triple_start[k + 1]])
+    np.abs(det, out=det)
+    support[0] = 0.0
+    for k in range(2, m):
+        d = det[triple_start[k]:triple_start[k + 1]]
+        np.matmul(incidence[k], d, out=support[pair_start[k]:pair_start[k] + k])
+        support[:pair_start[k]] += d
+    np.einsum('xpb,xb->pb', c, q, out=num)
+    np.abs(num, out=num)
+    np.subtract(support, num, out=num)
+    for a in range(3):
+        if half[a]:
+            np.abs(c[a], out=t)
+            t *= half[a]
+            num -= t
+    np.square(c, out=tmp)
+    np.add(tmp[0], tmp[1], out=norm)
+    norm += tmp[2]
+    np.sqrt(norm, out=norm)
+
+
+def _facets_small(ws: _MarginWorkspace, half: np.ndarray) -> None:
+    """Same results as :func:`_facets` with few, gather-based numpy calls (small batches: call
+    overhead dominates there)."""
+    pi, pj = _colex_pairs(ws.m)
+    g, q = ws.g, ws.q
+    ga, gb = g[:, pi], g[:, pj]
+    c = ws.c
+    np.subtract(ga[1] * gb[2], ga[2] * gb[1], out=c[0])
+    np.subtract(ga[2] * gb[0], ga[0] * gb[2], out=c[1])
+    np.subtract(ga[0] * gb[1], ga[1] * gb[0], out=c[2])
+    ws.support[...] = np.abs(np.einsum('xpb,xkb->pkb', c, g)).sum(axis=1)
+    num = ws.support - np.abs(np.einsum('xpb,xb->pb', c, q))
+    if half.any():
+        num -= np.einsum('x,xpb->pb', half, np.abs(c))
+    ws.num[...] = num
+    ws.norm[...] = np.sqrt(np.einsum('xpb,xpb->pb', c, c))
+
+
+@lru_cache(maxsize=64)
+def _colex_pairs(m: int) -> tuple:
+    """Index arrays ``(a, b)`` of the pairs in colexicographic order."""
+    pairs = [(a, b) for b in range(1, m) for a in range(b)]
     pi = np.array([p[0] for p in pairs], dtype=np.intp)
     pj = np.array([p[1] for p in pairs], dtype=np.intp)
-    pair_index = {p: q for q, p in enumerate(pairs)}
-    # For each triple (a, b, c): its det is c_ab . w_c; it contributes r_c |det| to pair (a, b),
-    # r_b |det| to (a, c) and r_a |det| to (b, c).
-    t_pair = np.array([pair_index[(a, b)] for a, b, c in triples], dtype=np.intp)
-    t_k = np.array([c for a, b, c in triples], dtype=np.intp)
-    contrib = []  # (pair, triple, third index)
-    for t, (a, b, c) in enumerate(triples):
-        contrib += [(pair_index[(a, b)], t, c), (pair_index[(a, c)], t, b), (pair_index[(b, c)], t, a)]
-    contrib.sort()
-    c_triple = np.array([x[1] for x in contrib], dtype=np.intp)
-    c_third = np.array([x[2] for x in contrib], dtype=np.intp)
-    return pi, pj, t_pair, t_k, c_triple, c_third, len(pairs), max(m - 2, 0)
+    pi.setflags(write=False)
+    pj.setflags(write=False)
+    return pi, pj
 
 
-def _margin_chunk(w: np.ndarray, lo: np.ndarray, hi: np.ndarray, center: np.ndarray,
-                  half: np.ndarray) -> np.ndarray:
-    """Capacity margins of one chunk, component-major inputs: ``w`` (3, m, B), ``lo``/``hi`` (m, B)."""
-    m, batch = w.shape[1], w.shape[2]
-    pi, pj, t_pair, t_k, c_triple, c_third, n_pairs, per_pair = _pair_tables(m)
-    wi, wj = w[:, pi, :], w[:, pj, :]
-    cx = wi[1] * wj[2] - wi[2] * wj[1]
-    cy = wi[2] * wj[0] - wi[0] * wj[2]
-    cz = wi[0] * wj[1] - wi[1] * wj[0]
-    r = 0.5 * (hi - lo)
-    mid = 0.5 * (hi + lo)
-    if per_pair:
-        wk = w[:, t_k, :]
-        det = np.abs(cx[t_pair] * wk[0] + cy[t_pair] * wk[1] + cz[t_pair] * wk[2])
-        support = (det[c_triple] * r[c_third]).reshape(n_pairs, per_pair, batch).sum(axis=1)
+def _margin_chunk(ws: _MarginWorkspace, w_src: np.ndarray, lo_src: np.ndarray, hi_src: np.ndarray,
+                  center: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Capacity margins of one chunk of ``B = ws.batch`` configurations.
+
+    Parameters
+    ----------
+    w_src : ndarray (B, 3, m)
+        Generators, configuration-major (a view into the caller's array).
+    lo_src, hi_src : ndarray (B, m), or (m,) when the bounds are the same for the whole batch.
+    center, half : ndarray (3,)
+        Required wrench box.
+    """
+    m, batch = ws.m, ws.batch
+    all_empty, empty = _prepare(ws, w_src, lo_src, hi_src, center)
+    if all_empty:
+        return np.full(batch, -np.inf)
+    if batch <= _SMALL_BATCH:
+        _facets_small(ws, half)
     else:
-        support = np.zeros((n_pairs, batch))
-    cen = np.einsum('xkb,kb->xb', w, mid) - center.reshape(3, -1)
-    offset = np.abs(cx * cen[0] + cy * cen[1] + cz * cen[2])
-    if np.any(half):
-        h = half.reshape(3, -1)
-        support = support - (np.abs(cx) * h[0] + np.abs(cy) * h[1] + np.abs(cz) * h[2])
-    norm = np.sqrt(cx * cx + cy * cy + cz * cz)
-    scale = np.einsum('xkb,xkb->b', w, w) / max(m, 1)
-    valid = norm > 1e-10 * scale
+        _facets(ws, half)
+    g, q, c, support, num, norm = ws.g, ws.q, ws.c, ws.support, ws.num, ws.norm
     with np.errstate(divide='ignore', invalid='ignore'):
-        s = np.where(valid, (support - offset) / np.where(valid, norm, 1.0), np.inf)
-    margin = s.min(axis=0) if n_pairs else np.full(batch, -np.inf)
-    margin[~valid.any(axis=0)] = -np.inf  # rank <= 1: no interior at all
-    margin[np.any(lo > hi, axis=0)] = -np.inf  # empty AWS
+        np.divide(num, norm, out=num)
+    margin = num.min(axis=0)
+    # Parallel or zero-range generators give (near) zero normals: skip those pairs.
+    scale = np.einsum('xkb,xkb->b', g, g)
+    scale *= _PARALLEL_TOL / m
+    norm_min = norm.min(axis=0)
+    norm_max = norm.max(axis=0)
+    bad = np.flatnonzero(norm_min <= scale)
+    if bad.size:
+        sub = num[:, bad]
+        sub[norm[:, bad] <= scale[bad]] = np.inf
+        margin[bad] = sub.min(axis=0)
+    # Rank <= 1 (no facet at all): no usable AWS.
+    margin[norm_max <= scale] = -np.inf
+    # Flat (rank-2) zonotopes: the facet directions above are all the plane normal, so they only
+    # test the distance to the plane; add the in-plane edge normals.
+    cand = np.flatnonzero((margin <= _FLAT_TOL * np.sqrt(norm_max)) & (norm_max > scale))
+    if cand.size:
+        thick = support[:, cand].max(axis=0)
+        flat = cand[thick <= _FLAT_TOL * norm_max[cand] ** 1.5]
+        if flat.size:
+            margin[flat] = np.minimum(margin[flat], _in_plane_margin(g[:, :, flat], c[:, :, flat],
+                                                                     norm[:, flat], q[:, flat], half))
+    if empty is not None:
+        margin[empty] = -np.inf
     return margin
 
 
+def _in_plane_margin(g: np.ndarray, c: np.ndarray, norm: np.ndarray, q: np.ndarray,
+                     half: np.ndarray) -> np.ndarray:
+    """Signed margin of flat zonotopes in their own plane (edge normals ``n x g_k``).
+
+    ``g`` (3, m, F) scaled generators, ``c`` (3, P, F) pair normals with ``norm`` (P, F), ``q`` (3, F)
+    centre minus required centre. Returns (F,).
+    """
+    idx = np.argmax(norm, axis=0)
+    cols = np.arange(norm.shape[1])
+    n = c[:, idx, cols] / norm[idx, cols]                       # (3, F) unit plane normal
+    e = np.cross(n[:, None, :], g, axis=0)                       # (3, m, F) in-plane edge normals
+    e_norm = np.sqrt(np.einsum('xkf,xkf->kf', e, e))
+    sup = np.abs(np.einsum('xkf,xjf->kjf', e, g)).sum(axis=1)    # (m, F)
+    off = np.abs(np.einsum('xkf,xf->kf', e, q))
+    box = np.einsum('x,xkf->kf', half, np.abs(e))
+    scale = _PARALLEL_TOL * np.einsum('xkf,xkf->f', g, g) / g.shape[1]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        s = np.where(e_norm > np.sqrt(scale), (sup - box - off) / e_norm, np.inf)
+    return s.min(axis=0)
+
+
 def capacity_margin(wrench_matrices: Any, lower: Any, upper: Any, required: Any = None, *,
-                    chunk: int = 4096) -> np.ndarray:
+                    chunk: int = 2048) -> np.ndarray:
     r"""Capacity margin of the zonotope AWS for a batch of configurations (hyperplane shifting).
 
     Parameters
@@ -173,7 +413,8 @@ def capacity_margin(wrench_matrices: Any, lower: Any, upper: Any, required: Any 
     wrench_matrices : array_like, (..., 3, m)
         Wrench Jacobians (columns are generators, rows ``(f_x, f_y, m_z)``).
     lower, upper : array_like, (..., m) or (m,)
-        Actuator bounds (N); ``lower > upper`` anywhere means an empty AWS (margin ``-inf``).
+        Actuator bounds (N); ``lower > upper`` anywhere means an empty AWS (margin ``-inf``). Bounds
+        shared by the whole batch (shape ``(m,)``) take a faster path.
     required : None, (3,), (2, 3) or RequiredWrenchSet
         Required wrench set (default: the zero wrench).
     chunk : int
@@ -182,26 +423,47 @@ def capacity_margin(wrench_matrices: Any, lower: Any, upper: Any, required: Any 
     Returns
     -------
     ndarray, (...)
-        Signed margin (N-ish units of the wrench space): ``>= 0`` iff the required set lies in the AWS.
-        ``-inf`` for an empty AWS or one of rank <= 1.
+        Signed margin (units of the wrench space): the smallest distance from the required set to a
+        facet plane of the AWS, ``>= 0`` iff the required set lies in the AWS. Generators with a zero
+        range span no facet. A flat (rank-2) AWS has margin ``<= 0`` (``0`` when the required set lies
+        in it). ``-inf`` for an empty AWS or one of rank <= 1.
+
+    Raises
+    ------
+    InputError
+        Wrong shapes, non-finite generators or non-finite bounds of a non-empty interval.
     """
     w = np.asarray(wrench_matrices, dtype=float)
     if w.ndim < 2 or w.shape[-2] != 3:
         raise InputError(f'wrench_matrices: expected shape (..., 3, m), got {w.shape}')
     m = w.shape[-1]
     batch_shape = w.shape[:-2]
-    lo = np.broadcast_to(np.asarray(lower, dtype=float), batch_shape + (m,))
-    hi = np.broadcast_to(np.asarray(upper, dtype=float), batch_shape + (m,))
+    lo = np.asarray(lower, dtype=float)
+    hi = np.asarray(upper, dtype=float)
+    try:
+        if lo.ndim <= 1 and hi.ndim <= 1:
+            lo, hi = np.broadcast_to(lo, (m,)), np.broadcast_to(hi, (m,))
+            shared = True
+        else:
+            lo = np.broadcast_to(lo, batch_shape + (m,)).reshape(-1, m)
+            hi = np.broadcast_to(hi, batch_shape + (m,)).reshape(-1, m)
+            shared = False
+    except ValueError as exc:
+        raise InputError(f'lower/upper: shapes {np.shape(lower)}, {np.shape(upper)} do not match the '
+                         f'{m} generators of batch {batch_shape}') from exc
     req = as_required(required)
     wf = w.reshape(-1, 3, m)
-    lof, hif = lo.reshape(-1, m), hi.reshape(-1, m)
     total = wf.shape[0]
-    out = np.empty(total)
-    for start in range(0, total, chunk):
-        sl = slice(start, min(start + chunk, total))
-        out[sl] = _margin_chunk(np.ascontiguousarray(wf[sl].transpose(1, 2, 0)),
-                                np.ascontiguousarray(lof[sl].T), np.ascontiguousarray(hif[sl].T),
-                                req.center, req.half_widths)
+    out = np.full(total, -np.inf)
+    if m < 2 or total == 0:
+        return out.reshape(batch_shape)
+    size = _chunk_size(m, chunk)
+    center, half = req.center, req.half_widths
+    for start in range(0, total, size):
+        stop = min(start + size, total)
+        ws = _workspace(m, stop - start)
+        out[start:stop] = _margin_chunk(ws, wf[start:stop], lo if shared else lo[start:stop],
+                                        hi if shared else hi[start:stop], center, half)
     return out.reshape(batch_shape)
 
 
@@ -405,11 +667,25 @@ class Polytope:
         return self.generators @ (0.5 * (self.lower + self.upper))
 
     def contains(self, wrench: Any, tol: float = 1e-9) -> np.ndarray:
-        """Whether wrenches ``(..., 3)`` lie in the AWS (H-representation test)."""
-        w = np.asarray(wrench, dtype=float)
-        if self.empty or self.A.shape[0] == 0:
+        """Whether wrenches ``(..., 3)`` lie in the AWS (within ``tol``, in wrench units).
+
+        Full-dimensional sets use the H-representation; a flat set has none, so each wrench is tested
+        by the hyperplane-shifting margin of the AWS translated by that wrench (it is appended as a
+        zero-range generator ``-w``, which only shifts the centre).
+        """
+        w = as_array(wrench, 'wrench', (3,))
+        if self.empty:
             return np.zeros(w.shape[:-1], dtype=bool)
-        return np.all(w @ self.A.T <= self.b + tol, axis=-1)
+        if not self.degenerate:
+            return np.all(w @ self.A.T <= self.b + tol, axis=-1)
+        m = self.generators.shape[1]
+        flat = w.reshape(-1, 3)
+        gens = np.empty((flat.shape[0], 3, m + 1))
+        gens[:, :, :m] = self.generators
+        gens[:, :, m] = -flat
+        lo = np.append(self.lower, 1.0)
+        hi = np.append(self.upper, 1.0)
+        return (capacity_margin(gens, lo, hi) >= -tol).reshape(w.shape[:-1])
 
     def capacity_margin(self, required: Any = None) -> float:
         """Hull-based capacity margin: ``min_facets (b - a . v)`` over the required set's vertices."""
