@@ -201,7 +201,8 @@ class AccommodationReport:
     dependent_triples : list of list of tuple
         Per chain, the 3-joint subsets (joint names) whose columns are linearly dependent.
     singular : ndarray of bool (n,)
-        ``theta2 = 0`` (cable along the rail) or ``l3 = 0``: a 3-column subset becomes dependent.
+        ``sin(theta2) = 0`` (cable along the rail) or ``l3 = 0`` on a PRPR chain: two of the four
+        3-column subsets become dependent, the rank stays 3 (it drops to 2 only when both hold).
     """
 
     ranks: np.ndarray
@@ -212,9 +213,13 @@ class AccommodationReport:
 def accommodation_report(robot: Robot, pose: Any, sliders: Any = None, tol: float = 1e-9) -> AccommodationReport:
     """Rank analysis of the passive accommodation Jacobians (paper Case 1).
 
-    The paper states that the rank drops to 2 when ``l3 = 0`` or ``theta2 = 0``; in fact only one
-    3-column subset becomes dependent there (slider and cable columns parallel, or pivot and contact
-    revolutes coincident) while the full 3 x 4 Jacobian keeps rank 3 unless both happen at once.
+    The paper states that the rank drops to 2 when ``l3 = 0`` or ``theta2 = 0``. In fact the full
+    3 x 4 Jacobian keeps rank 3 there: at ``sin(theta2) = 0`` the slider and cable columns are
+    parallel, so the two triples containing both (``l1, theta2, l3`` and ``l1, l3, gamma``) become
+    dependent while ``(l1, theta2, gamma)`` and ``(theta2, l3, gamma)`` stay independent; at ``l3 = 0``
+    the pivot and contact revolutes coincide, so the two triples containing ``theta2`` and ``gamma``
+    become dependent. The rank drops to 2 only when both conditions hold at once: the chain then
+    spans only translation along the rail and rotation about the coincident pivot and contact point.
     """
     from itertools import combinations
     ranks, triples, singular = [], [], []
