@@ -234,6 +234,9 @@ class Robot:
         ----------
         status : mapping name -> status, or sequence of statuses in slider order.
         """
+        if isinstance(status, str):
+            raise ConfigError(f'slider_status: expected a mapping name -> status or a sequence of '
+                              f'{self.n_sliders} statuses, got the string {status!r}')
         if isinstance(status, Mapping):
             unknown = set(status) - set(self.slider_names)
             if unknown:
@@ -300,6 +303,12 @@ def _interval(value: Any, where: str, *, nonneg: bool = False) -> tuple:
     return (float(lo), float(hi))
 
 
+def _name(value: Any, where: str) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise ConfigError(f'{where}: expected a non-empty string, got {type(value).__name__} {value!r}')
+    return value
+
+
 def _status(value: Any, where: str, allowed: Iterable[str] = STATUSES) -> str:
     allowed = tuple(allowed)
     if value not in allowed:
@@ -315,7 +324,7 @@ def _joint_type(joint: Mapping, where: str) -> str:
 
 
 def _parse_chain(raw: Mapping, where: str) -> Chain:
-    name = str(_field(raw, 'name', where))
+    name = _name(_field(raw, 'name', where), f'{where}.name')
     joints = _field(raw, 'joints', where)
     if not isinstance(joints, list):
         raise ConfigError(f'{where}.joints: expected a list of joints, got {joints!r}')
@@ -341,7 +350,7 @@ def _parse_chain(raw: Mapping, where: str) -> Chain:
         if not travel[0] <= home <= travel[1]:
             raise ConfigError(f'{jw}.rail.home: {home} outside travel {list(travel)}')
         slider = Slider(
-            name=str(_field(j, 'name', jw)),
+            name=_name(_field(j, 'name', jw), f'{jw}.name'),
             rail=Rail(origin=origin, direction=direction / norm, travel=travel, home=home),
             status=_status(_field(j, 'status', jw), f'{jw}.status'),
             force_limits=_interval(_field(j, 'force', jw), f'{jw}.force'),
@@ -363,9 +372,10 @@ def _parse_chain(raw: Mapping, where: str) -> Chain:
         raise ConfigError(f'{cw}.length: zero-length cable range {list(length)}')
     attachment = _vector(_field(contact_j, 'attachment', f'{where}.joints[{base + 2}]'),
                          f'{where}.joints[{base + 2}].attachment')
-    return Chain(name=name, cable=str(_field(cable_j, 'name', cw)),
-                 pivot=str(_field(pivot_j, 'name', f'{where}.joints[{base}]')),
-                 contact=str(_field(contact_j, 'name', f'{where}.joints[{base + 2}]')),
+    return Chain(name=name, cable=_name(_field(cable_j, 'name', cw), f'{cw}.name'),
+                 pivot=_name(_field(pivot_j, 'name', f'{where}.joints[{base}]'), f'{where}.joints[{base}].name'),
+                 contact=_name(_field(contact_j, 'name', f'{where}.joints[{base + 2}]'),
+                               f'{where}.joints[{base + 2}].name'),
                  attachment=attachment, tension_limits=tension, length_limits=length,
                  slider=slider, anchor=anchor)
 
@@ -381,7 +391,7 @@ def robot_from_dict(raw: Mapping, source: str = 'robot') -> Robot:
     """
     if not isinstance(raw, Mapping):
         raise ConfigError(f'{source}: expected a mapping at top level, got {type(raw).__name__}')
-    name = str(_field(raw, 'name', source))
+    name = _name(_field(raw, 'name', source), f'{source}.name')
     frame = _field(raw, 'frame', source)
     frame_size = (_number(_field(frame, 'width', f'{source}.frame'), f'{source}.frame.width', positive=True),
                   _number(_field(frame, 'height', f'{source}.frame'), f'{source}.frame.height', positive=True))
