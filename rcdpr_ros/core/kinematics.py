@@ -298,7 +298,6 @@ def forward_kinematics(robot: Robot, lengths: Any, sliders: Any = None, initial_
     if residual_limit is None:
         residual_limit = 1e-6 + 1e-3 * float(np.max(lengths))
     lam = 1e-6
-    a = exit_points(robot, s)
 
     def residual_and_jacobian(p: np.ndarray):
         g = cable_geometry(robot, p, s, check=False)
@@ -331,7 +330,6 @@ def forward_kinematics(robot: Robot, lengths: Any, sliders: Any = None, initial_
             lam *= 10.0
             if lam > 1e8:
                 break
-    del a
     res = float(np.max(np.abs(r)))
     x[2] = float(wrap_angle(x[2]))
     if not converged and res < 1e-12:
