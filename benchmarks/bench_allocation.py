@@ -332,7 +332,9 @@ def run(iterations: int, baseline_iterations: int, passes: int) -> dict:
         row['speedup_p50'] = row['osqp']['p50_us'] / row['fast']['p50_us']
         row['speedup_p99'] = row['osqp']['p99_us'] / row['fast']['p99_us']
         f = row['fast']
-        row['goals_met'] = {'p99': f['p99_us'] <= P99_GOAL_US, 'p99_quietest_pass': f['p99_us_quietest_pass'] <= P99_GOAL_US, 'speedup': row['speedup_p50'] >= SPEEDUP_GOAL,
+        row['goals_met'] = {'p99': f['p99_us'] <= P99_GOAL_US,
+                            'p99_quietest_pass': f['p99_us_quietest_pass'] <= P99_GOAL_US,
+                            'speedup': row['speedup_p50'] >= SPEEDUP_GOAL,
                             'residual': f['equality_residual_max'] <= RESIDUAL_GOAL,
                             'bounds': f['bound_violations'] == 0}
         out['cases'].append(row)

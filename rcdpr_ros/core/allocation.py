@@ -62,8 +62,8 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from dataclasses import dataclass, field
-from typing import Any, Mapping, NamedTuple, Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -826,7 +826,7 @@ def _osqp_solve(ws: _Workspace, b: np.ndarray, changed: int) -> tuple:
             if changed & H_CHANGED:
                 kwargs['Px'] = 2.0 * ws.hdiag
             ws.osqp.update(**kwargs)
-        res = ws.osqp.solve()
+        res = ws.osqp.solve(raise_error=False)
     except Exception:  # noqa: BLE001
         ws.osqp = None
         return None, _FAILED, None
