@@ -301,6 +301,13 @@ def test_per_column_setting_of_the_wrong_length_is_named_at_solve():
         allocator.solve(AllocationProblem(**_fields()))
 
 
+def test_per_column_setting_of_the_wrong_length_is_named_by_solve_fast():
+    allocator = TensionAllocator(settings=AllocationSettings(max_step=(1.0, 2.0, 3.0)))
+    f = _fields()
+    with pytest.raises(ConfigError, match='max_step.*3 entries.*4'):
+        allocator.solve_fast(f['matrix'], f['wrench'], f['lower'], f['upper'], 4)
+
+
 def test_unknown_solver_is_a_config_error():
     with pytest.raises(ConfigError, match='solver'):
         TensionAllocator('simplex')

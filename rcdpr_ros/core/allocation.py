@@ -962,6 +962,8 @@ class TensionAllocator:
             if ws is None or ws.key != (d, r, m, n_cables):
                 ws = self._workspace(d, r, m, n_cables)
             changed = ws.load(matrix, wrench, lower, upper, equality_matrix, equality_rhs, ws.x_prev)
+        except RcdprError:      # e.g. ConfigError: a per-column setting does not fit this problem
+            raise
         except (ValueError, TypeError, AttributeError, IndexError) as exc:
             problem = AllocationProblem(matrix=matrix, wrench=wrench, lower=lower, upper=upper,
                                         n_cables=n_cables, equality_matrix=equality_matrix,
