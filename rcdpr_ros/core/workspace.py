@@ -26,6 +26,7 @@ import csv
 import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -33,7 +34,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from .aws import RequiredWrenchSet, as_required
-from .errors import InputError
+from .errors import InputError, RcdprError
 from .kinematics import as_array
 from .reconfiguration import DEFAULT_TOLERANCE, cable_lengths_ok, configuration_margin, plan_sliders_batch
 from .robot import Robot
@@ -372,7 +373,8 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
     budget, min_gap, movable, tolerance, seed
         Planner options (see :func:`~rcdpr_ros.core.reconfiguration.plan_sliders`).
     workers : int
-        Processes to spread the chunks over (1: in this process).
+        Processes to spread the chunks over (1: in this process). The pool uses the ``forkserver`` (or
+        ``spawn``) start method, so a calling script needs the ``if __name__ == '__main__':`` guard.
     chunk : int, optional
         Poses per chunk (default :data:`CHUNK_FIXED` or :data:`CHUNK_OPTIMAL`).
     progress : callable(done, total), optional
@@ -420,17 +422,21 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
             if progress is not None:
                 progress(done, total)
     else:
-        with ProcessPoolExecutor(max_workers=int(workers), mp_context=_pool_context(),
-                                 initializer=_worker_init, initargs=(job,)) as pool:
-            futures = {pool.submit(_worker_chunk, poses[a:b]): (a, b) for a, b in bounds}
-            for fut in as_completed(futures):
-                a, b = futures[fut]
-                m, st, sl, ev = fut.result()
-                margin[a:b], status[a:b], slider_out[a:b] = m, st, sl
-                evaluations += ev
-                done += b - a
-                if progress is not None:
-                    progress(done, total)
+        try:
+            with ProcessPoolExecutor(max_workers=int(workers), mp_context=_pool_context(),
+                                     initializer=_worker_init, initargs=(job,)) as pool:
+                futures = {pool.submit(_worker_chunk, poses[a:b]): (a, b) for a, b in bounds}
+                for fut in as_completed(futures):
+                    a, b = futures[fut]
+                    m, st, sl, ev = fut.result()
+                    margin[a:b], status[a:b], slider_out[a:b] = m, st, sl
+                    evaluations += ev
+                    done += b - a
+                    if progress is not None:
+                        progress(done, total)
+        except BrokenProcessPool as exc:
+            raise RcdprError(f'workers: the process pool broke ({exc}); a script that sweeps with workers > 1 '
+                             "must guard its entry point with `if __name__ == '__main__':`") from exc
     shape = grid.shape
     return WorkspaceMap(robot=robot.name, formulation=formulation, slider_mode=sliders, required=req, grid=grid,
                         margin=margin.reshape(shape), status=status.reshape(shape),

@@ -1,0 +1,451 @@
+r"""Figures: the paper's AWS polytopes (Figures 3 and 4), closure vs slider position, workspace maps.
+
+Every figure is built in two steps: a ``*_data`` function computes what is drawn from the core
+(pure numpy, testable), and a ``render_*`` function draws it with matplotlib (Agg canvas, imported
+lazily) and writes the image files plus a data file with exactly the arrays that were plotted.
+
+Paper figures
+-------------
+Figure 3 of Raman, Schmid & Krovi shows the AWS of the 4-RPR robot (``paper_4rpr``) at
+``phi = 0, -0.35, +0.35`` rad, Figure 4 the 3-RPR + 1-PRPR robot (``paper_3rpr_1prpr``) at
+``phi = 0, -0.4, +0.4`` rad, both at the frame centre with the sliders at home. Each panel draws the
+AWS in ``(f_x [N], f_y [N], m_z [N m])`` (platform frame) as a translucent hull, the sub-polytope
+with cable 1 at its maximum tension (red) and at its minimum (green)
+(:meth:`~rcdpr_ros.core.aws.Polytope.with_actuator_fixed`), the hull vertices (dots) and the
+images of extreme actuator combinations that are not hull vertices (rings, the paper's "internal
+vertices"). One row per formulation (``paper``, ``statics``); all panels of a figure share axis
+limits, so the rows compare directly.
+"""
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..core.aws import Polytope, available_wrench_set, closure_intervals
+from ..core.errors import InputError
+from ..core.robot import Robot, load_robot
+from ..core.workspace import WorkspaceMap
+
+#: The paper's figures: stem -> (robot, orientations in rad).
+PAPER_FIGURES = {
+    'fig3_paper_4rpr': ('paper_4rpr', (0.0, -0.35, 0.35)),
+    'fig4_paper_3rpr_1prpr': ('paper_3rpr_1prpr', (0.0, -0.4, 0.4)),
+}
+FORMULATIONS = ('paper', 'statics')
+IMAGE_FORMATS = ('png', 'svg')
+AXIS_LABELS = ('$f_x$ [N]', '$f_y$ [N]', '$m_z$ [N m]')
+_COLORS = {'aws': '#4c72b0', 'max': '#d62728', 'min': '#2ca02c'}
+
+
+def _figure(width: float, height: float) -> Any:
+    """A matplotlib Figure on the Agg canvas (no pyplot, no display)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Any, out_dir: Path, stem: str, formats: Sequence[str], dpi: int) -> list:
+    paths = []
+    for fmt in formats:
+        if fmt not in IMAGE_FORMATS:
+            raise InputError(f'formats: {fmt!r} is not one of {IMAGE_FORMATS}')
+        path = out_dir / f'{stem}.{fmt}'
+        meta = {'Software': None} if fmt == 'png' else {'Date': None}  # reproducible files
+        fig.savefig(path, dpi=dpi, format=fmt, metadata=meta)
+        paths.append(path)
+    return paths
+
+
+# ======================================================================================================
+# Polytope geometry for drawing
+# ======================================================================================================
+
+@dataclass(frozen=True)
+class PolytopeView:
+    """What is drawn of one polytope.
+
+    Attributes
+    ----------
+    label : str
+        ``'aws'``, ``'<actuator>_max'`` or ``'<actuator>_min'``.
+    vertices : ndarray (V, 3)
+        Hull vertices (``(f_x, f_y, m_z)``, N, N, N m) — for a degenerate set, its distinct images.
+    facets : list of ndarray (n_i, 3)
+        Facet polygons, vertices in boundary order (a flat set is one polygon).
+    internal_points : ndarray (I, 3)
+        Images of extreme combinations that are not hull vertices.
+    volume : float
+    """
+
+    label: str
+    vertices: np.ndarray
+    facets: list
+    internal_points: np.ndarray
+    volume: float
+
+
+def _order_polygon(points: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Points of a convex planar polygon in boundary order around ``normal``."""
+    c = points.mean(axis=0)
+    e1 = points[np.argmax(np.linalg.norm(points - c, axis=1))] - c
+    e1 /= max(np.linalg.norm(e1), 1e-300)
+    e2 = np.cross(normal, e1)
+    ang = np.arctan2((points - c) @ e2, (points - c) @ e1)
+    return points[np.argsort(ang)]
+
+
+def facet_polygons(poly: Polytope) -> list:
+    """Facet polygons of a polytope, each ``(n_i, 3)`` in boundary order.
+
+    Full-dimensional: one polygon per H-representation row (vertices on the plane ``a . v = b``).
+    Flat (rank 2): the planar hull of the images as one polygon. Lower rank or empty: no polygon.
+    """
+    if poly.empty:
+        return []
+    if not poly.degenerate:
+        scale = max(float(np.abs(poly.vertices).max()), 1e-12)
+        out = []
+        for a, b in zip(poly.A, poly.b):
+            on = np.abs(poly.vertices @ a - b) <= 1e-7 * scale
+            if on.sum() >= 3:
+                out.append(_order_polygon(poly.vertices[on], a))
+        return out
+    pts = np.unique(np.round(poly.images, 12), axis=0)
+    centred = pts - pts.mean(axis=0)
+    if len(pts) < 3:
+        return []
+    _, sv, vt = np.linalg.svd(centred, full_matrices=False)
+    if sv.size < 2 or sv[1] <= 1e-9 * max(sv[0], 1e-300):
+        return []
+    from scipy.spatial import ConvexHull
+    hull = ConvexHull(centred @ vt[:2].T)
+    return [pts[hull.vertices]]
+
+
+def polytope_view(poly: Polytope, label: str) -> PolytopeView:
+    """The drawable view of ``poly``."""
+    vertices = poly.vertices if len(poly.vertices) else np.zeros((0, 3))
+    return PolytopeView(label=label, vertices=np.array(vertices, dtype=float), facets=facet_polygons(poly),
+                        internal_points=np.array(poly.internal_points, dtype=float).reshape(-1, 3),
+                        volume=float(poly.volume))
+
+
+# ======================================================================================================
+# Paper figures (3 and 4)
+# ======================================================================================================
+
+@dataclass(frozen=True)
+class PaperPanel:
+    """One panel: the AWS of one formulation at one orientation, with the fixed-actuator sub-polytopes."""
+
+    formulation: str
+    pose: np.ndarray
+    aws: PolytopeView
+    at_max: PolytopeView
+    at_min: PolytopeView
+    polytope: Polytope
+
+
+@dataclass(frozen=True)
+class PaperFigureData:
+    """Data of a paper figure: ``panels[row][col]`` for formulation ``row`` and orientation ``col``."""
+
+    robot: str
+    actuator: str
+    position: np.ndarray
+    sliders: np.ndarray
+    orientations: tuple
+    formulations: tuple
+    panels: list
+    limits: np.ndarray  # (3, 2) shared axis limits (N, N, N m)
+
+
+def paper_figure_data(robot: Robot | str, orientations: Sequence[float], formulations: Sequence[str] = FORMULATIONS,
+                      position: Sequence[float] = (0.0, 0.0), sliders: Any = None,
+                      actuator: str = 'cable1') -> PaperFigureData:
+    """AWS polytopes of the paper figure panels (platform frame), computed with the core.
+
+    Parameters
+    ----------
+    robot : Robot or name
+    orientations : sequence of float
+        Platform orientations of the columns (rad).
+    formulations : sequence of {'paper', 'statics'}
+        One row each.
+    position : (2,)
+        Platform centre (m); the paper's figures are at the frame centre.
+    sliders : (k,), optional
+        Slider coordinates (m); home by default.
+    actuator : str
+        Actuator held at its maximum (red) and minimum (green) in the sub-polytopes.
+    """
+    robot = load_robot(robot) if isinstance(robot, str) else robot
+    s = robot.home_sliders() if sliders is None else np.asarray(sliders, dtype=float)
+    if actuator not in robot.actuator_names:
+        raise InputError(f'actuator: {actuator!r} is not one of {list(robot.actuator_names)}')
+    panels = []
+    for form in formulations:
+        row = []
+        for phi in orientations:
+            pose = np.array([position[0], position[1], float(phi)])
+            poly = available_wrench_set(robot, pose, s, form)
+            row.append(PaperPanel(formulation=form, pose=pose, aws=polytope_view(poly, 'aws'),
+                                  at_max=polytope_view(poly.with_actuator_fixed(actuator, 'max'), f'{actuator}_max'),
+                                  at_min=polytope_view(poly.with_actuator_fixed(actuator, 'min'), f'{actuator}_min'),
+                                  polytope=poly))
+        panels.append(row)
+    pts = np.vstack([p.polytope.images for row in panels for p in row])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = 0.06 * np.maximum(hi - lo, 1e-9)
+    return PaperFigureData(robot=robot.name, actuator=actuator, position=np.asarray(position, float), sliders=s,
+                           orientations=tuple(float(p) for p in orientations), formulations=tuple(formulations),
+                           panels=panels, limits=np.column_stack([lo - pad, hi + pad]))
+
+
+def _draw_view(ax: Any, view: PolytopeView, color: str, alpha: float, edge: str, lw: float) -> None:
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    if view.facets:
+        ax.add_collection3d(Poly3DCollection([f.tolist() for f in view.facets], facecolors=color, alpha=alpha,
+                                             edgecolors=edge, linewidths=lw))
+
+
+def render_paper_figure(data: PaperFigureData, out_dir: str | Path, stem: str,
+                        formats: Sequence[str] = IMAGE_FORMATS, dpi: int = 90) -> list:
+    """Draw a paper figure; writes ``<stem>.<fmt>`` and ``<stem>_data.npz``; returns the paths.
+
+    The NPZ holds, per panel ``r<row>c<col>``, the arrays that were drawn: ``..._aws_vertices``,
+    ``..._max_vertices``, ``..._min_vertices``, ``..._internal_points``, plus ``orientations``,
+    ``formulations``, ``limits``.
+    """
+    import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3-D projection)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    n_rows, n_cols = len(data.panels), len(data.orientations)
+    fig = _figure(4.3 * n_cols, 4.1 * n_rows + 0.6)
+    arrays = {'orientations': np.array(data.orientations), 'formulations': np.array(data.formulations),
+              'limits': data.limits, 'position': data.position, 'sliders': data.sliders}
+    for r, row in enumerate(data.panels):
+        for c, panel in enumerate(row):
+            ax = fig.add_subplot(n_rows, n_cols, r * n_cols + c + 1, projection='3d')
+            _draw_view(ax, panel.aws, _COLORS['aws'], 0.13, '#2b3f66', 0.6)
+            _draw_view(ax, panel.at_max, _COLORS['max'], 0.38, '#7f1010', 0.4)
+            _draw_view(ax, panel.at_min, _COLORS['min'], 0.38, '#145214', 0.4)
+            v = panel.aws.vertices
+            if len(v):
+                ax.scatter(v[:, 0], v[:, 1], v[:, 2], s=6, c='k', depthshade=False)
+            ip = panel.aws.internal_points
+            if len(ip):
+                ax.scatter(ip[:, 0], ip[:, 1], ip[:, 2], s=28, facecolors='none', edgecolors='k',
+                           linewidths=0.8, depthshade=False)
+            for k, setter in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
+                setter(*data.limits[k])
+            ax.set_xlabel(AXIS_LABELS[0], fontsize=8, labelpad=1)
+            ax.set_ylabel(AXIS_LABELS[1], fontsize=8, labelpad=1)
+            ax.set_zlabel(AXIS_LABELS[2], fontsize=8, labelpad=1)
+            ax.tick_params(labelsize=6, pad=0)
+            ax.view_init(elev=18, azim=-58)
+            poly = panel.polytope
+            ax.set_title(f'{panel.formulation}, $\\phi$ = {panel.pose[2]:+.2f} rad\n'
+                         f'{poly.n_images} images, {poly.n_hull_vertices} hull vertices, '
+                         f'V = {poly.volume:.3g}', fontsize=8)
+            key = f'r{r}c{c}'
+            arrays[f'{key}_aws_vertices'] = panel.aws.vertices
+            arrays[f'{key}_max_vertices'] = panel.at_max.vertices
+            arrays[f'{key}_min_vertices'] = panel.at_min.vertices
+            arrays[f'{key}_internal_points'] = panel.aws.internal_points
+    fig.suptitle(f'AWS of {data.robot} at ({data.position[0]:g}, {data.position[1]:g}) m, sliders at '
+                 f'{np.round(data.sliders, 3).tolist()} m; red: {data.actuator} at max, green: at min; '
+                 f'rings: internal images', fontsize=9)
+    fig.subplots_adjust(left=0.02, right=0.97, bottom=0.03, top=0.9, wspace=0.12, hspace=0.18)
+    paths = _save(fig, out, stem, formats, dpi)
+    npz = out / f'{stem}_data.npz'
+    np.savez_compressed(npz, **arrays)
+    return paths + [npz]
+
+
+def paper_figures(out_dir: str | Path, formats: Sequence[str] = IMAGE_FORMATS, actuator: str = 'cable1',
+                  position: Sequence[float] = (0.0, 0.0), dpi: int = 90) -> dict:
+    """Regenerate the paper's Figures 3 and 4 (both formulations); returns ``{stem: [paths]}``."""
+    out = {}
+    for stem, (name, phis) in PAPER_FIGURES.items():
+        data = paper_figure_data(name, phis, FORMULATIONS, position=position, actuator=actuator)
+        out[stem] = render_paper_figure(data, out_dir, stem, formats, dpi)
+    return out
+
+
+# ======================================================================================================
+# Closure interval vs slider coordinate
+# ======================================================================================================
+
+@dataclass(frozen=True)
+class ClosureCurve:
+    """Orientation intervals with wrench closure as a function of one slider's coordinate.
+
+    Attributes
+    ----------
+    robot, slider, formulation : str
+    position : ndarray (2,)
+        Platform position (m).
+    base_sliders : ndarray (k,)
+        Coordinates of the other sliders (m).
+    coordinates : ndarray (N,)
+        Slider coordinates swept (m), the home coordinate included.
+    intervals : list of list of [lo, hi]
+        Closure intervals (rad) at each coordinate (:func:`~rcdpr_ros.core.aws.closure_intervals`).
+    home : float
+        Home coordinate of the slider (m).
+    phi_range : tuple
+        Orientation range searched (rad).
+    """
+
+    robot: str
+    slider: str
+    formulation: str
+    position: np.ndarray
+    base_sliders: np.ndarray
+    coordinates: np.ndarray
+    intervals: list
+    home: float
+    phi_range: tuple
+
+    def at(self, coordinate: float) -> list:
+        """Intervals at the swept coordinate nearest to ``coordinate``."""
+        return self.intervals[int(np.argmin(np.abs(self.coordinates - coordinate)))]
+
+    def widths(self) -> np.ndarray:
+        """Total closure width (rad) at each coordinate."""
+        return np.array([sum(b - a for a, b in iv) for iv in self.intervals])
+
+
+def closure_curve(robot: Robot | str, slider: str, position: Sequence[float] = (0.0, 0.0), samples: int = 41,
+                  formulation: str = 'statics', sliders: Any = None,
+                  phi_range: Sequence[float] = (-np.pi / 2, np.pi / 2)) -> ClosureCurve:
+    """Closure intervals at ``position`` while ``slider`` sweeps its rail (others at ``sliders`` / home)."""
+    robot = load_robot(robot) if isinstance(robot, str) else robot
+    if slider not in robot.slider_names:
+        raise InputError(f'slider: {slider!r} is not one of {list(robot.slider_names)}')
+    if not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise InputError(f'samples: must be an integer >= 2, got {samples!r}')
+    j = robot.slider_names.index(slider)
+    base = robot.home_sliders() if sliders is None else np.asarray(sliders, dtype=float).copy()
+    home = float(robot.slider_home[j])
+    coords = np.unique(np.append(np.linspace(robot.slider_travel_min[j], robot.slider_travel_max[j], samples), home))
+    intervals = []
+    for s in coords:
+        cfg = base.copy()
+        cfg[j] = s
+        intervals.append(closure_intervals(robot, position, cfg, formulation, phi_range=tuple(phi_range)))
+    return ClosureCurve(robot=robot.name, slider=slider, formulation=formulation,
+                        position=np.asarray(position, dtype=float), base_sliders=base, coordinates=coords,
+                        intervals=intervals, home=home, phi_range=tuple(float(p) for p in phi_range))
+
+
+def render_closure_figure(curves: Sequence[ClosureCurve], out_dir: str | Path, stem: str,
+                          formats: Sequence[str] = IMAGE_FORMATS, dpi: int = 110) -> list:
+    """Plot closure interval bounds vs slider coordinate (one band per formulation); writes a CSV too."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fig = _figure(6.4, 4.2)
+    ax = fig.add_subplot(1, 1, 1)
+    colors = {'statics': '#4c72b0', 'paper': '#dd8452'}
+    rows = []
+    for curve in curves:
+        col = colors.get(curve.formulation, '#555555')
+        depth = max((len(iv) for iv in curve.intervals), default=0)
+        for n in range(depth):
+            lo = np.array([iv[n][0] if n < len(iv) else np.nan for iv in curve.intervals])
+            hi = np.array([iv[n][1] if n < len(iv) else np.nan for iv in curve.intervals])
+            ax.fill_between(curve.coordinates, lo, hi, color=col, alpha=0.25, linewidth=0,
+                            label=f'{curve.formulation}: closure' if n == 0 else None)
+            ax.plot(curve.coordinates, lo, color=col, lw=1.2)
+            ax.plot(curve.coordinates, hi, color=col, lw=1.2)
+        for s, iv in zip(curve.coordinates, curve.intervals):
+            rows.append([curve.formulation, f'{s:.9g}', ';'.join(f'{a:.9g}:{b:.9g}' for a, b in iv)])
+    if curves:
+        c0 = curves[0]
+        ax.axvline(c0.home, color='k', ls='--', lw=0.8, label=f'home ({c0.home:g} m)')
+        ax.set_ylim(c0.phi_range)
+        ax.set_title(f'{c0.robot}: orientations with wrench closure at ({c0.position[0]:g}, '
+                     f'{c0.position[1]:g}) m vs {c0.slider}', fontsize=9)
+        ax.set_xlabel(f'{c0.slider} coordinate [m]')
+    ax.set_ylabel('platform orientation $\\phi$ [rad]')
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=7, loc='best')
+    fig.tight_layout()
+    paths = _save(fig, out, stem, formats, dpi)
+    path_csv = out / f'{stem}.csv'
+    with path_csv.open('w', newline='') as fh:
+        wr = csv.writer(fh)
+        wr.writerow(['formulation', 'slider_coordinate_m', 'closure_intervals_rad'])
+        wr.writerows(rows)
+    return paths + [path_csv]
+
+
+# ======================================================================================================
+# Workspace heatmaps
+# ======================================================================================================
+
+def render_workspace_maps(maps: Sequence[WorkspaceMap], out_dir: str | Path, stem: str,
+                          formats: Sequence[str] = ('png',), dpi: int = 100, max_slices: int = 6) -> list:
+    """Heatmaps of capacity margin: one row per map, a panel per orientation slice and a union panel.
+
+    The union panel shows the largest margin over the orientations (a position is feasible if some
+    orientation is). Red: infeasible (margin < 0), blue: feasible, grey: excluded poses. The black
+    contour is the feasibility boundary. With more than ``max_slices`` orientations, evenly spaced
+    slices are drawn (the union always uses all of them).
+    """
+    from matplotlib import colormaps
+    from matplotlib.colors import Normalize, TwoSlopeNorm
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if not maps:
+        raise InputError('maps: nothing to draw')
+    nphi = maps[0].grid.phi.size
+    show = np.unique(np.linspace(0, nphi - 1, min(nphi, max_slices)).round().astype(int))
+    n_cols = show.size + 1
+    fig = _figure(2.7 * n_cols + 0.8, 2.6 * len(maps) + 0.5)
+    finite = np.concatenate([np.where(m.evaluated & np.isfinite(m.margin), m.margin, np.nan).ravel() for m in maps])
+    finite = finite[np.isfinite(finite)]
+    vmin = float(finite.min()) if finite.size else -1.0
+    vmax = float(finite.max()) if finite.size else 1.0
+    norm = TwoSlopeNorm(vmin=vmin, vcenter=0.0, vmax=vmax) if vmin < 0 < vmax else Normalize(vmin, vmax)
+    cmap = colormaps['RdBu'].with_extremes(bad='#bbbbbb')
+    im = None
+    for r, wmap in enumerate(maps):
+        g = wmap.grid
+        extent = (g.x[0] - g.cell[0] / 2, g.x[-1] + g.cell[0] / 2, g.y[0] - g.cell[1] / 2, g.y[-1] + g.cell[1] / 2)
+        panels = [(wmap.margin[:, :, k], wmap.evaluated[:, :, k], f'$\\phi$ = {g.phi[k]:+.2f} rad', wmap.feasible_area()[k])
+                  for k in show]
+        panels.append((wmap.margin_max, wmap.evaluated.any(axis=2), 'union over $\\phi$ (max margin)',
+                       wmap.union_area()))
+        for c, (m, ev, title, area) in enumerate(panels):
+            ax = fig.add_subplot(len(maps), n_cols, r * n_cols + c + 1)
+            data = np.where(ev, np.maximum(m, vmin), np.nan)
+            im = ax.imshow(np.ma.masked_invalid(data).T, origin='lower', extent=extent, cmap=cmap, norm=norm,
+                           interpolation='nearest', aspect='equal')
+            vals = data[np.isfinite(data)]
+            if vals.size and vals.min() < 0 < vals.max() and min(g.x.size, g.y.size) > 1:
+                ax.contour(g.x, g.y, np.ma.masked_invalid(data).T, levels=[0.0], colors='k', linewidths=0.7)
+            ax.set_title(f'{wmap.slider_mode} sliders, {title}\nfeasible {area:.3g} m$^2$', fontsize=7)
+            ax.tick_params(labelsize=6)
+            if r == len(maps) - 1:
+                ax.set_xlabel('x [m]', fontsize=7)
+            if c == 0:
+                ax.set_ylabel('y [m]', fontsize=7)
+    m0 = maps[0]
+    req = m0.required
+    fig.suptitle(f'{m0.robot} ({m0.formulation}): capacity margin, required box '
+                 f'[{", ".join(f"{v:g}" for v in req.center - req.half_widths)}] .. '
+                 f'[{", ".join(f"{v:g}" for v in req.center + req.half_widths)}] (N, N, N m)', fontsize=8)
+    fig.subplots_adjust(left=0.05, right=0.9, bottom=0.1, top=0.84, wspace=0.25, hspace=0.45)
+    cax = fig.add_axes([0.92, 0.15, 0.012, 0.65])
+    cb = fig.colorbar(im, cax=cax)
+    cb.set_label('capacity margin (N, N m)', fontsize=7)
+    cb.ax.tick_params(labelsize=6)
+    return _save(fig, out, stem, formats, dpi)

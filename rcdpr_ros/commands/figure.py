@@ -1,0 +1,81 @@
+"""``rcdpr figure``: the paper's AWS figures and the closure-vs-slider plot.
+
+``rcdpr figure paper`` regenerates Figures 3 and 4 (both formulations); ``rcdpr figure closure
+ROBOT --slider NAME`` plots the orientation interval with wrench closure against one slider's
+coordinate. Images go to ``--out`` with a data file of the plotted arrays next to them.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser('figure', help="figures: the paper's AWS polytopes, closure vs slider position",
+                                   description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest='figure', metavar='FIGURE')
+    sub.required = True
+
+    paper = sub.add_parser('paper', help="the paper's Figures 3 (paper_4rpr) and 4 (paper_3rpr_1prpr)",
+                           description='AWS polytopes in (f_x, f_y, m_z) at the frame centre, one row per '
+                                       'formulation (paper, statics), with the sub-polytopes of one actuator at its '
+                                       'maximum (red) and minimum (green).')
+    paper.add_argument('--out', default='.', metavar='DIR', help='output folder (default: current folder)')
+    paper.add_argument('--formats', nargs='+', choices=('png', 'svg'), default=['png', 'svg'],
+                       help='image formats (default png svg)')
+    paper.add_argument('--actuator', default='cable1', help='actuator of the red/green sub-polytopes (default cable1)')
+    paper.add_argument('--position', nargs=2, type=float, default=(0.0, 0.0), metavar=('X', 'Y'),
+                       help='platform position (m, default the frame centre)')
+    paper.add_argument('--dpi', type=int, default=90, help='PNG resolution (default 90)')
+    paper.add_argument('--json', action='store_true', help='print the written files as JSON')
+    paper.set_defaults(func=run_paper)
+
+    closure = sub.add_parser('closure', help='orientation interval with wrench closure vs one slider coordinate',
+                             description='Sweep one slider along its rail (others at home) and plot the bounds of '
+                                         'the orientation intervals with wrench closure at a platform position.')
+    closure.add_argument('robot', metavar='ROBOT', help='robot name or YAML path')
+    closure.add_argument('--slider', required=True, help='slider to sweep (e.g. slider1)')
+    closure.add_argument('--position', nargs=2, type=float, default=(0.0, 0.0), metavar=('X', 'Y'),
+                         help='platform position (m, default the frame centre)')
+    closure.add_argument('--samples', type=int, default=41, help='slider coordinates swept (default 41, plus home)')
+    closure.add_argument('--formulation', choices=('statics', 'paper', 'both'), default='both',
+                         help='wrench model(s) (default both)')
+    closure.add_argument('--out', default='.', metavar='DIR', help='output folder (default: current folder)')
+    closure.add_argument('--formats', nargs='+', choices=('png', 'svg'), default=['png'],
+                         help='image formats (default png)')
+    closure.add_argument('--json', action='store_true', help='print the curve(s) and files as JSON')
+    closure.set_defaults(func=run_closure)
+
+
+def run_paper(args: argparse.Namespace) -> int:
+    from ..analysis.figures import paper_figures
+    out = paper_figures(args.out, formats=args.formats, actuator=args.actuator, position=args.position, dpi=args.dpi)
+    files = {stem: [str(p) for p in paths] for stem, paths in out.items()}
+    if args.json:
+        print(json.dumps(files))
+    else:
+        for stem, paths in files.items():
+            print(f'{stem}: ' + ', '.join(paths))
+    return 0
+
+
+def run_closure(args: argparse.Namespace) -> int:
+    from ..analysis.figures import closure_curve, render_closure_figure
+    from ..core.robot import load_robot
+    robot = load_robot(args.robot)
+    forms = ('statics', 'paper') if args.formulation == 'both' else (args.formulation,)
+    curves = [closure_curve(robot, args.slider, args.position, args.samples, f) for f in forms]
+    paths = render_closure_figure(curves, args.out, f'closure_{robot.name}_{args.slider}', formats=args.formats)
+    if args.json:
+        print(json.dumps({'robot': robot.name, 'slider': args.slider, 'position': list(args.position),
+                          'curves': [{'formulation': c.formulation, 'coordinates': c.coordinates.tolist(),
+                                      'intervals': c.intervals, 'home': c.home} for c in curves],
+                          'files': [str(p) for p in paths]}))
+    else:
+        for c in curves:
+            w = c.widths()
+            k = int(w.argmax())
+            print(f'{robot.name} {c.formulation}: closure width {w[list(c.coordinates).index(c.home)]:.4f} rad at '
+                  f'home ({c.home:g} m), widest {w[k]:.4f} rad at {args.slider} = {c.coordinates[k]:.4f} m')
+        print('wrote ' + ', '.join(str(p) for p in paths))
+    return 0

@@ -1,0 +1,168 @@
+"""``rcdpr workspace``: wrench-feasible workspace maps over an (x, y, phi) grid.
+
+Writes ``workspace_<mode>.npz`` / ``.csv`` and a heatmap PNG per run into ``--out``; with
+``--sliders optimal`` the fixed-slider map is computed on the same grid too and the gain is reported.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Any, Sequence, TextIO
+
+import numpy as np
+
+from ..core.errors import InputError
+from ..core.robot import load_robot
+from ..core.workspace import (SWEEP_PLAN_BUDGET, compare_workspaces, orientation_range, sweep_workspace,
+                              workspace_grid)
+
+
+class ProgressBar:
+    """A one-line text progress bar on a stream (stderr), redrawn at most every ``interval`` seconds."""
+
+    def __init__(self, label: str, stream: TextIO | None = None, interval: float = 0.25, width: int = 30):
+        self.label = label
+        self.stream = sys.stderr if stream is None else stream
+        self.interval = interval
+        self.width = width
+        self.start = time.perf_counter()
+        self.last = -1e9
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.perf_counter()
+        if done < total and now - self.last < self.interval:
+            return
+        self.last = now
+        frac = done / total if total else 1.0
+        bar = '#' * int(round(frac * self.width))
+        elapsed = now - self.start
+        eta = elapsed / frac - elapsed if frac > 0 else float('nan')
+        self.stream.write(f'\r{self.label} [{bar:<{self.width}}] {100 * frac:5.1f}% {done}/{total} poses '
+                          f'{elapsed:6.1f} s' + (f' (eta {eta:.0f} s)' if done < total else '') + ' ' * 4)
+        if done >= total:
+            self.stream.write('\n')
+        self.stream.flush()
+
+
+def required_from_args(values: Sequence[float] | None) -> Any:
+    """``--required FXLO FYLO MZLO FXHI FYHI MZHI`` -> a (2, 3) box, or ``None`` (the zero wrench)."""
+    if values is None:
+        return None
+    arr = np.asarray(values, dtype=float).reshape(2, 3)
+    if np.any(arr[0] > arr[1]):
+        raise InputError(f'--required: lower corner {arr[0].tolist()} exceeds upper corner {arr[1].tolist()}')
+    return arr
+
+
+def add_planner_options(parser: argparse.ArgumentParser, budget: int) -> None:
+    parser.add_argument('--budget', type=int, default=budget,
+                        help=f'planner margin evaluations per pose (default {budget})')
+    parser.add_argument('--min-gap', type=float, default=0.0, metavar='M',
+                        help='least gap between sliders sharing a rail (m, default 0: they may meet, not cross)')
+    parser.add_argument('--allow-crossing', action='store_true', help='sliders on one rail may cross')
+    parser.add_argument('--movable', nargs='+', metavar='SLIDER',
+                        help='sliders the planner may move (default: every non-passive slider)')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the planner multi-start (default 0)')
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        'workspace', help='wrench-feasible workspace: capacity margin over an (x, y, phi) grid',
+        description='Capacity margin of the AWS over a cell-centred (x, y, phi) grid inside the frame. Poses '
+                    'where the platform leaves the frame or a cable is outside its length limits are excluded '
+                    'and counted. --sliders optimal places the sliders per pose with the planner and compares '
+                    'with fixed (home) sliders on the same grid.')
+    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. paper_4rpr) or YAML path')
+    parser.add_argument('--grid', nargs=2, type=int, default=(41, 41), metavar=('NX', 'NY'),
+                        help='cells along x and y (default 41 41)')
+    phi = parser.add_mutually_exclusive_group()
+    phi.add_argument('--orientations', nargs='+', type=float, metavar='PHI',
+                     help='platform orientations (rad); default 0')
+    phi.add_argument('--phi-range', nargs=3, type=float, metavar=('LO', 'HI', 'N'),
+                     help='N orientations from LO to HI (rad)')
+    parser.add_argument('--required', nargs=6, type=float,
+                        metavar=('FXLO', 'FYLO', 'MZLO', 'FXHI', 'FYHI', 'MZHI'),
+                        help='required wrench box (N, N, N m, platform frame); default: the zero wrench')
+    parser.add_argument('--sliders', choices=('fixed', 'optimal'), default='fixed',
+                        help='fixed (home) sliders, or optimal per pose compared with fixed (default fixed)')
+    parser.add_argument('--formulation', choices=('statics', 'paper'), default='statics',
+                        help='wrench model (default statics)')
+    parser.add_argument('--workers', type=int, default=1, help='processes for the sweep (default 1)')
+    parser.add_argument('--out', default='rcdpr_workspace', metavar='DIR',
+                        help='output folder (default ./rcdpr_workspace)')
+    parser.add_argument('--formats', nargs='+', choices=('png', 'svg'), default=['png'],
+                        help='heatmap formats (default png)')
+    parser.add_argument('--no-plots', action='store_true', help='write the NPZ/CSV data only')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    add_planner_options(parser, SWEEP_PLAN_BUDGET)
+    parser.set_defaults(func=run)
+
+
+def _print_summary(s: dict, stream: TextIO) -> None:
+    c = s['status_counts']
+    stream.write(f'{s["sliders"]} sliders: {s["poses"]} poses, {c["evaluated"]} evaluated, {c["outside_frame"]} '
+                 f'outside the frame, {c["cable_length"]} with a cable out of its length limits\n')
+    for sl in s['slices']:
+        stream.write(f'  phi {sl["phi"]:+.3f} rad: feasible area {sl["feasible_area_m2"]:.4f} m^2 '
+                     f'({100 * sl["feasible_fraction"]:.1f} % of the frame)\n')
+    mean = s['mean_margin']
+    stream.write(f'  union over phi: {s["union_area_m2"]:.4f} m^2 ({100 * s["union_fraction"]:.1f} %); feasible poses '
+                 f'{s["feasible_poses"]} ({100 * s["feasible_fraction"]:.1f} % of the grid, '
+                 f'{100 * s["feasible_fraction_of_evaluated"]:.1f} % of the evaluated); mean margin '
+                 f'{"n/a" if mean is None else f"{mean:.6g}"}; {s["evaluations"]} evaluations in '
+                 f'{s["elapsed_s"]:.2f} s\n')
+
+
+def run(args: argparse.Namespace) -> int:
+    robot = load_robot(args.robot)
+    if args.phi_range is not None:
+        lo, hi, n = args.phi_range
+        if n != int(n):
+            raise InputError(f'--phi-range: N must be an integer, got {n}')
+        phis = orientation_range(lo, hi, int(n))
+    else:
+        phis = np.asarray(args.orientations if args.orientations is not None else [0.0], dtype=float)
+    grid = workspace_grid(robot, args.grid[0], args.grid[1], phis)
+    required = required_from_args(args.required)
+    opts = dict(budget=args.budget, min_gap=None if args.allow_crossing else args.min_gap, movable=args.movable,
+                seed=args.seed, workers=args.workers)
+    show = not args.quiet
+
+    def bar(label: str) -> ProgressBar | None:
+        return ProgressBar(f'{robot.name} {label}') if show else None
+
+    maps = [sweep_workspace(robot, grid, args.formulation, required, 'fixed', progress=bar('fixed'), **opts)]
+    if args.sliders == 'optimal':
+        maps.append(sweep_workspace(robot, grid, args.formulation, required, 'optimal', progress=bar('optimal'),
+                                    **opts))
+    files = []
+    for m in maps:
+        files += list(m.save(args.out, f'workspace_{m.slider_mode}').values())
+    if not args.no_plots:
+        from ..analysis.figures import render_workspace_maps
+        files += [str(p) for p in render_workspace_maps(maps, args.out, f'workspace_{robot.name}_{args.sliders}',
+                                                        formats=args.formats)]
+    out = {'robot': robot.name, 'maps': {m.slider_mode: m.summary() for m in maps}, 'files': files}
+    if len(maps) == 2:
+        out['comparison'] = compare_workspaces(maps[0], maps[1])
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f'{robot.name} ({args.formulation}), grid {args.grid[0]} x {args.grid[1]} x {len(phis)} orientations, '
+          f'required {"zero wrench" if required is None else required.tolist()}')
+    for m in maps:
+        _print_summary(out['maps'][m.slider_mode], sys.stdout)
+    if 'comparison' in out:
+        c = out['comparison']
+        a, mm = c['union_area_m2'], c['mean_margin']
+        ratio = 'n/a' if a['ratio'] is None else f'{a["ratio"]:.3f} x'
+        margins = 'n/a' if mm['fixed'] is None else f'{mm["fixed"]:.6g} -> {mm["optimal"]:.6g}'
+        print(f'optimal vs fixed: feasible area {a["fixed"]:.4f} -> {a["optimal"]:.4f} m^2 (gain {a["gain"]:+.4f} m^2, '
+              f'{ratio}); feasible poses {c["feasible_poses"]["fixed"]} -> {c["feasible_poses"]["optimal"]}; mean '
+              f'margin {margins}; smallest per-pose gain {c["min_pose_gain"]:.3g}, {c["improved_poses"]} poses '
+              f'improved')
+    print('wrote ' + ', '.join(files))
+    return 0

@@ -1,0 +1,161 @@
+"""Figures and the reproduction report: files exist AND the plotted data / printed numbers match the core."""
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from rcdpr_ros.analysis.figures import (PAPER_FIGURES, closure_curve, facet_polygons, paper_figure_data,
+                                        render_closure_figure, render_paper_figure, render_workspace_maps)
+from rcdpr_ros.analysis.report import EXTENSION_REQUIRED, build_report, render_markdown
+from rcdpr_ros.cli import main
+from rcdpr_ros.core.aws import available_wrench_set, closure_intervals
+from rcdpr_ros.core.robot import load_robot
+from rcdpr_ros.core.workspace import compare_workspaces, sweep_workspace, workspace_grid
+
+PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
+
+
+def sorted_rows(a):
+    a = np.asarray(a, dtype=float).reshape(-1, 3)
+    return a[np.lexsort(np.round(a, 9).T[::-1])]
+
+
+@pytest.fixture(scope='module')
+def fig3(tmp_path_factory):
+    out = tmp_path_factory.mktemp('fig3')
+    name, phis = PAPER_FIGURES['fig3_paper_4rpr']
+    data = paper_figure_data(name, phis)
+    paths = render_paper_figure(data, out, 'fig3', formats=('png', 'svg'))
+    return data, paths
+
+
+def test_paper_figure_files_exist_and_plotted_vertices_match_the_core(fig3):
+    data, paths = fig3
+    png, svg, npz = paths
+    assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 20000
+    assert b'<svg' in svg.read_bytes()[:2000]
+    robot = load_robot('paper_4rpr')
+    with np.load(npz) as d:
+        assert list(d['formulations']) == ['paper', 'statics']
+        np.testing.assert_allclose(d['orientations'], [0.0, -0.35, 0.35])
+        for r, form in enumerate(('paper', 'statics')):
+            for c, phi in enumerate((0.0, -0.35, 0.35)):
+                poly = available_wrench_set(robot, [0.0, 0.0, phi], None, form)
+                key = f'r{r}c{c}'
+                np.testing.assert_allclose(sorted_rows(d[f'{key}_aws_vertices']), sorted_rows(poly.vertices), atol=1e-12)
+                for at in ('max', 'min'):
+                    sub = poly.with_actuator_fixed('cable1', at)
+                    np.testing.assert_allclose(sorted_rows(d[f'{key}_{at}_vertices']), sorted_rows(sub.vertices),
+                                               atol=1e-12)
+                assert len(d[f'{key}_aws_vertices']) == 14
+                # Every drawn vertex lies inside the shared axis limits.
+                v = d[f'{key}_aws_vertices']
+                assert np.all(v >= d['limits'][:, 0]) and np.all(v <= d['limits'][:, 1])
+        # At phi = 0 the two coincident internal images sit at the origin (drawn as one ring).
+        np.testing.assert_allclose(d['r0c0_internal_points'], [[0.0, 0.0, 0.0]], atol=1e-12)
+
+
+def test_facet_polygons_are_the_hull_facets(fig3):
+    data, _ = fig3
+    for panel in (data.panels[0][0], data.panels[1][2]):
+        poly = panel.polytope
+        facets = facet_polygons(poly)
+        assert len(facets) == poly.A.shape[0] == 12
+        corners = np.unique(np.round(np.vstack(facets), 9), axis=0)
+        np.testing.assert_allclose(sorted_rows(corners), sorted_rows(poly.vertices), atol=1e-9)
+        for f, a, b in zip(facets, poly.A, poly.b):
+            np.testing.assert_allclose(f @ a, b, atol=1e-9)
+    # A sub-polytope of the 5-actuator robot in the paper model is still full-dimensional (4 generators).
+    sub = paper_figure_data('paper_3rpr_1prpr', [0.4], ['paper']).panels[0][0].at_max
+    assert len(sub.facets) >= 6 and sub.volume > 0
+
+
+def test_closure_curve_at_home_equals_closure_intervals_at_home(tmp_path):
+    robot = load_robot('paper_3rpr_1prpr')
+    curves = [closure_curve(robot, 'slider1', samples=5, formulation=f) for f in ('statics', 'paper')]
+    for c in curves:
+        assert c.home == 0.5 and c.home in c.coordinates
+        expected = closure_intervals(robot, [0.0, 0.0], robot.home_sliders(), c.formulation)
+        np.testing.assert_allclose(c.at(c.home), expected, atol=1e-12)
+        # Elsewhere the slider coordinate is actually applied.
+        s = robot.home_sliders().copy()
+        s[0] = c.coordinates[1]
+        np.testing.assert_allclose(c.intervals[1], closure_intervals(robot, [0.0, 0.0], s, c.formulation), atol=1e-12)
+    assert curves[0].widths()[-1] == pytest.approx(2 * 0.396, abs=2e-3)
+    paths = render_closure_figure(curves, tmp_path, 'closure', formats=('png',))
+    assert paths[0].read_bytes()[:8] == PNG_MAGIC
+    with open(paths[1]) as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == sum(len(c.coordinates) for c in curves)
+
+
+def test_figure_closure_cli_json(tmp_path, capsys):
+    code = main(['figure', 'closure', 'paper_4rpr', '--slider', 'slider2', '--samples', '3', '--formulation',
+                 'statics', '--out', str(tmp_path), '--json'])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    robot = load_robot('paper_4rpr')
+    curve = out['curves'][0]
+    k = curve['coordinates'].index(curve['home'])
+    np.testing.assert_allclose(curve['intervals'][k], closure_intervals(robot, [0, 0], None, 'statics'), atol=1e-12)
+    assert (tmp_path / 'closure_paper_4rpr_slider2.png').is_file()
+    assert main(['figure', 'closure', 'paper_4rpr', '--slider', 'slider9', '--out', str(tmp_path)]) == 2
+
+
+def test_workspace_heatmap_is_written(tmp_path):
+    robot = load_robot('paper_4rpr')
+    g = workspace_grid(robot, 5, 5, [0.0, 0.2])
+    maps = [sweep_workspace(robot, g, required=EXTENSION_REQUIRED['paper_4rpr'])]
+    maps.append(sweep_workspace(robot, g, required=EXTENSION_REQUIRED['paper_4rpr'], sliders='optimal', budget=100))
+    (png,) = render_workspace_maps(maps, tmp_path, 'ws')
+    assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 10000
+
+
+@pytest.fixture(scope='module')
+def report():
+    return build_report(workspace_grid_size=(5, 5), workspace_orientations=(0.0, 0.3), workspace_budget=100)
+
+
+def test_report_rows_match_the_core(report):
+    r4, r5, r8 = load_robot('paper_4rpr'), load_robot('paper_3rpr_1prpr'), load_robot('paper_4prpr')
+    for form in ('paper', 'statics'):
+        p4 = available_wrench_set(r4, [0, 0, 0], None, form)
+        v = report.claim('4.1-vertex-count').values[form]
+        assert (v['images'], v['hull_vertices']) == (p4.n_images, p4.n_hull_vertices) == (16, 14)
+        p5 = available_wrench_set(r5, [0, 0, 0], None, form)
+        assert report.claim('4.2-16-vertices').values[form]['images'] == p5.n_images
+        p8 = available_wrench_set(r8, [0, 0, 0], None, form)
+        assert report.claim('4.1-256-vertices').values[form]['images'] == p8.n_images
+        assert report.claim('4.2-single-base-gain').values[form]['ratio'] == pytest.approx(p5.volume / p4.volume)
+        assert report.claim('4.1-extreme-orientation').values[form]['closure'] == closure_intervals(r4, [0, 0], None, form)
+        low = available_wrench_set(r5, [0, 0, -0.4], None, form)
+        assert report.claim('4.2-lowest-vertex').values[form]['min_mz'] == pytest.approx(low.vertices[:, 2].min())
+    assert report.claim('4.2-16-vertices').values['paper']['images'] == 32  # 2^5, not the text's 16
+    assert report.claim('4.2-16-vertices').verdict == 'inconsistent text'
+    assert report.claim('3.2-case1-rank').values['rank_theta2_zero'] == 3
+    assert report.claim('3.2-case1-rank').values['rank_both_zero'] == 2
+    assert report.claim('3.2-case1-rank').verdict == 'fails'
+    assert report.claim('4.1-symmetry').verdict == 'holds'
+    assert report.claim('4.2-lower-limit').verdict == 'holds (statics only)'
+
+
+def test_report_extension_matches_a_direct_sweep(report):
+    row = next(r for r in report.extension if r['robot'] == 'paper_4rpr')
+    robot = load_robot('paper_4rpr')
+    g = workspace_grid(robot, 5, 5, (0.0, 0.3))
+    req = EXTENSION_REQUIRED['paper_4rpr']
+    cmp = compare_workspaces(sweep_workspace(robot, g, 'statics', req),
+                             sweep_workspace(robot, g, 'statics', req, 'optimal', budget=100))
+    assert row['comparison'] == cmp
+    assert cmp['union_area_m2']['optimal'] >= cmp['union_area_m2']['fixed']
+
+
+def test_markdown_prints_the_computed_numbers(report):
+    text = render_markdown(report)
+    assert text.count('\n| ') >= len(report.claims) + 1
+    c = report.claim('4.1-extreme-orientation')
+    lo, hi = c.values['statics']['closure'][0]
+    assert f'[{lo:+.3f}, {hi:+.3f}]' in text
+    assert report.claim('4.2-16-vertices').paper in text
+    assert 'paper_4prpr' in text and 'figures/fig3_paper_4rpr.png' in text
