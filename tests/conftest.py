@@ -1,25 +1,21 @@
-"""Shared fixtures. ROS tests (marker ``ros``) get a loopback-only DDS set-up: see ``ros_harness.py``."""
+"""Shared fixtures. DDS in this test session is loopback-only: see ``ros_harness.py``."""
 import pytest
 
 import ros_harness
 
 
-def pytest_collection_modifyitems(session, config, items):
-    # Before any test runs (and so before any DDS participant exists in this process): isolate the
-    # network of the whole session if it will run a ROS test.
-    if any(item.get_closest_marker('ros') for item in items):
-        ros_harness.prepare_session()
-
-
-def pytest_report_header(config):
-    return 'ros tests: network isolation decided at collection (netns when root, else loopback profile)'
+def pytest_configure(config):
+    # Before collection, and so before any DDS participant can exist in this process: move the session
+    # into a private network namespace (when root) and export the loopback-only DDS environment. Done
+    # for every session, so a test that creates a participant without the fixtures is contained too.
+    ros_harness.prepare_session()
 
 
 def pytest_terminal_summary(terminalreporter):
-    mode = ros_harness.ISOLATION['mode']
-    if mode is not None:
-        why = f" ({ros_harness.ISOLATION['reason']})" if ros_harness.ISOLATION['reason'] else ''
-        terminalreporter.write_line(f'ros tests ran with network isolation: {mode}{why}')
+    iso = ros_harness.ISOLATION
+    if iso['mode'] is not None:
+        why = f" ({iso['reason']})" if iso['reason'] else ''
+        terminalreporter.write_line(f"DDS network isolation of this session: {iso['mode']}{why}")
 
 
 @pytest.fixture
@@ -38,7 +34,6 @@ def ros_context():
     import rclpy
     from rclpy.context import Context
     from rclpy.signals import SignalHandlerOptions
-    ros_harness.prepare_session()
     ctx = Context()
     rclpy.init(args=[], context=ctx, domain_id=ros_harness.next_domain_id(),
                signal_handler_options=SignalHandlerOptions.NO)

@@ -2,8 +2,8 @@ r"""Test harness for real-DDS tests: loopback-only network, unique domains, node
 
 Network design
 --------------
-* **One private network namespace per pytest session.** When the session collects a test marked
-  ``ros`` and runs as root, :func:`prepare_session` calls ``unshare(CLONE_NEWNET)`` on the pytest main
+* **One private network namespace per pytest session.** At start-up (``pytest_configure`` in
+  ``conftest.py``, before collection), when running as root, :func:`prepare_session` calls ``unshare(CLONE_NEWNET)`` on the pytest main
   thread and brings its loopback interface up (an ``ioctl``, no ``ip`` binary needed). Everything
   started from that thread afterwards -- node processes (children inherit the namespace), the
   in-process probe's DDS participant and its threads -- lives in that namespace, which only has

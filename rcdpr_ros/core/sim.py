@@ -45,7 +45,7 @@ import numpy as np
 
 from .errors import ConfigError, GeometryError, InputError
 from .kinematics import as_array, cable_geometry
-from .robot import ACTIVE, LOCKED, MIN_LENGTH, PASSIVE, Robot
+from .robot import ACTIVE, LOCKED, MIN_LENGTH, Robot
 
 __all__ = ['SimParameters', 'SimState', 'SimCommand', 'SimMeasurement', 'Saturation', 'step', 'measure',
            'saturation', 'mechanical_energy', 'RigSimulator', 'DEFAULT_RATE_HZ']
@@ -580,7 +580,3 @@ class RigSimulator:
 
     def saturation(self) -> Saturation:
         return saturation(self.robot, self.state, self.applied_command)
-
-
-# Keep the status names importable from here for callers that configure sliders.
-STATUS_NAMES = (ACTIVE, PASSIVE, LOCKED)

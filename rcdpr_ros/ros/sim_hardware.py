@@ -98,6 +98,12 @@ def parameter_specs(robot: Robot) -> list:
     ]
 
 
+def _rates_consistent(p) -> str | None:
+    if p.publish_rate_hz > p.rate_hz:
+        return f'publish_rate_hz {p.publish_rate_hz:g} must not exceed rate_hz {p.rate_hz:g}'
+    return None
+
+
 def _actuator_spec(node: 'SimHardware') -> ParameterSpec:
     return ParameterSpec('actuator_names', list(node.expected_actuator_names),
                          'Command order of actuator_commands (cables, then active sliders); read-only, '
@@ -116,7 +122,8 @@ class SimHardware(Node):
         self.robot_params = declare_parameters(self, [_robot_spec()])
         self.base_robot = load_robot(self.robot_params.snapshot.robot)
         self.pending_status = tuple(self.base_robot.slider_status)
-        self.params = declare_parameters(self, ParameterTable(parameter_specs(self.base_robot)))
+        self.params = declare_parameters(self, ParameterTable(parameter_specs(self.base_robot),
+                                                                    cross_check=_rates_consistent))
         p = self.params.snapshot
         self.pending_status = tuple(p.slider_status)
         robot = self.base_robot.with_slider_status(list(p.slider_status))
