@@ -205,15 +205,27 @@ def test_infeasible_wrench_gives_the_bounded_least_squares_minimum(shape, solver
         problem = problem.replace(wrench=problem.wrench + rng.normal(scale=20.0, size=d))
         res = TensionAllocator(solver).solve(problem)
         A, b = problem.constraint_matrix(), problem.constraint_rhs()
-        ref = lsq_linear(A, b, bounds=(problem.lower, problem.upper), method='bvls', tol=1e-14)
         assert res.status == STATUS_INFEASIBLE
         assert np.all(res.x >= problem.lower) and np.all(res.x <= problem.upper)
-        total = np.hypot(res.residual.wrench, res.residual.equality)
-        assert total == pytest.approx(np.linalg.norm(ref.fun), rel=1e-8, abs=1e-10)
+        if r == 0:
+            ref = lsq_linear(A, b, bounds=(problem.lower, problem.upper), method='bvls', tol=1e-14)
+            assert res.residual.wrench == pytest.approx(np.linalg.norm(ref.fun), rel=1e-8, abs=1e-10)
+        else:
+            # Lexicographic: slider-equilibrium rows (after the d wrench rows) exact, then the least
+            # wrench error; reference by quadprog with the rows as equality constraints.
+            import quadprog
+            J, w = A[:d], b[:d]
+            H = J.T @ J + 1e-10 * np.eye(m)
+            C = np.hstack([A[d:].T, np.eye(m), -np.eye(m)])
+            rhs = np.concatenate([b[d:], problem.lower, -problem.upper])
+            xref = quadprog.solve_qp(H, J.T @ w, C, rhs, r)[0]
+            assert res.residual.equality <= 1e-8
+            assert res.residual.wrench == pytest.approx(np.linalg.norm(J @ xref - w), rel=1e-6, abs=1e-9)
         assert np.all(np.isfinite(res.x))
-        # stage 2: among the least-squares minimisers, the objective is minimal
-        w, t = objective_terms(problem, AllocationSettings())
-        assert res.objective <= np.sum(w * (ref.x - t) ** 2) + 1e-8
+        # stage 2: among the least-violation minimisers, the objective is minimal
+        wt, t = objective_terms(problem, AllocationSettings())
+        other = ref.x if r == 0 else xref
+        assert res.objective <= np.sum(wt * (other - t) ** 2) + 1e-8
 
 
 def test_bounded_least_squares_matches_scipy_and_handles_fixed_entries():

@@ -37,7 +37,9 @@ Failure semantics (the contract)
   bounds: a final clip plus a finiteness check guard every path.
 * An infeasible ``w_des`` gives the least-violation answer (``status='infeasible_least_violation'``),
   lexicographically: stage 1 is the bounded least-squares problem
-  ``min ||A x - b||^2 s.t. bounds`` (``A = [J; E]``), stage 2 is the original objective with ``b``
+  ``min ||J x - w||^2 s.t. E x = e, bounds`` (slider equilibrium kept exact: an unbalanced carriage
+  would move; only if those rows cannot be met within the bounds, ``min ||D (A x - b)||^2`` with
+  ``A = [J; E]`` and the rows weighted ``EQUALITY_ROW_PRIORITY`` times), stage 2 is the original objective with ``b``
   replaced by ``A x*``; if stage 2 fails, the stage-1 ``x*`` is returned.
 * Fallback order: the chosen solver -> the other exact active-set solvers (DAQP, quadprog, cold) ->
   two-stage least violation (stage 1 by DAQP with proximal regularisation, then
@@ -71,6 +73,8 @@ from .errors import ConfigError, InputError, RcdprError
 
 STATUS_OPTIMAL = 'optimal'
 STATUS_INFEASIBLE = 'infeasible_least_violation'
+#: Weight of the slider-equilibrium rows relative to the wrench rows in the least-violation stage.
+EQUALITY_ROW_PRIORITY = 1e3
 STATUS_INVALID = 'invalid_input'
 STATUSES = (STATUS_OPTIMAL, STATUS_INFEASIBLE, STATUS_INVALID)
 
@@ -642,6 +646,29 @@ def _bounded_lsq_daqp(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarr
     return np.asarray(x, dtype=float)
 
 
+def _least_squares_with_equalities(J: np.ndarray, w: np.ndarray, E: np.ndarray, e: np.ndarray,
+                                   lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """``argmin ||J x - w||^2`` s.t. ``E x = e``, ``lo <= x <= hi`` (DAQP, proximal); ``None`` if infeasible."""
+    import daqp
+    m = J.shape[1]
+    H = 2.0 * (J.T @ J)
+    f = -2.0 * (J.T @ w)
+    eps = 1e-3 * max(float(np.max(np.diag(H))), 1e-12)
+    sense = np.concatenate([np.zeros(m, dtype=np.int32), np.full(E.shape[0], _EQUALITY_SENSE, dtype=np.int32)])
+    try:
+        x, _, flag, _ = daqp.solve(H, f, np.ascontiguousarray(E), np.concatenate([hi, e]),
+                                   np.concatenate([lo, e]), sense, eps_prox=eps, primal_tol=DAQP_PRIMAL_TOL,
+                                   iter_limit=5000)
+    except Exception:  # noqa: BLE001 - fall back to the weighted problem
+        return None
+    if flag not in _DAQP_OK or not np.all(np.isfinite(x)):
+        return None
+    x = np.minimum(np.maximum(np.asarray(x, dtype=float), lo), hi)
+    if np.linalg.norm(E @ x - e) > 1e-9 * (1.0 + np.linalg.norm(e) + np.abs(E).max() * np.abs(x).max()):
+        return None
+    return x
+
+
 def _bounded_lsq_scipy(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple:
     from scipy.optimize import lsq_linear
     for method in ('bvls', 'trf'):
@@ -1122,10 +1149,20 @@ class TensionAllocator:
 
     def _least_violation(self, ws: _Workspace, b: np.ndarray) -> tuple:
         """Two-stage lexicographic answer; returns (x, status, solver, iterations, note)."""
-        try:
-            x1, method = bounded_least_squares(ws.A, b, ws.lo, ws.hi)
-        except Exception:  # noqa: BLE001
-            x1, method = None, 'failed'
+        # Slider equilibrium is physics, not a wish: keep its rows exact and give up platform wrench
+        # first (an unbalanced carriage would move). Only when the rows alone cannot be met within the
+        # bounds (e.g. a slider acceleration beyond its force limit) are they weighted instead.
+        x1, method = None, 'failed'
+        if ws.r:
+            x1 = _least_squares_with_equalities(ws.A[:ws.d], b[:ws.d], ws.A[ws.d:], b[ws.d:], ws.lo, ws.hi)
+            method = 'daqp_eq'
+        if x1 is None:
+            weights = np.ones(ws.A.shape[0])
+            weights[ws.d:] = EQUALITY_ROW_PRIORITY
+            try:
+                x1, method = bounded_least_squares(ws.A * weights[:, None], b * weights, ws.lo, ws.hi)
+            except Exception:  # noqa: BLE001
+                x1, method = None, 'failed'
         if x1 is None:
             return self._hold(ws), STATUS_INFEASIBLE, 'hold', None, 'least squares failed: previous command held'
         b2 = ws.A @ x1
