@@ -38,8 +38,11 @@ For reproduction, the assembly of Raman, Schmid & Krovi (section 3.2), with thei
   ``statics``;
 * active slider chain (Case 3), slider column ``w_l1 = (-sin g, -cos g, l3 - x cos g + y sin g)`` and
   cable column ``w_l3 = (-sin(g+t2), -cos(g+t2), l3 cos t2 - x cos(g+t2) + y sin(g+t2))``;
-* Case 4 (some sliders active, others locked): the paper assembles the active chain from its slider
-  column ``w_l1`` and a Case-2 form cable column ("a form similar to Case 2").
+* Case 4 (some sliders active, others locked) is assembled chain by chain: the locked (RPR) chains
+  keep the Case-2 column (their selectively non-reciprocal wrench is the first column ``(1, 0, 0)``
+  of ``W_l3`` in ``{F}``, "a form similar to Case 2") and "the SNRWs for the remaining chain are
+  described in Case 3": the active chain contributes ``w_l1`` and the Case-3 ``w_l3``. So the column
+  of a chain depends only on its own slider status, whatever the other chains do.
 
 The paper breaks each chain after its first three joints and so ignores reciprocity to the contact
 revolute: ``w_l1`` and ``w_l3`` both pass through the pivot, ``w_l3`` is perpendicular to the rail and
@@ -175,10 +178,9 @@ def paper_wrench_matrix(robot: Robot, pose: Any, sliders: Any = None,
     sign = np.where(case3_cable[..., 0, :] * dbx + case3_cable[..., 1, :] * dby < 0, -1.0, 1.0)
     case3_cable = case3_cable * sign[..., None, :]
     slider_col = np.stack([-sg, -cg, l3 - bx * cg + by * sg], -2)
-    case = paper_case(robot)
     cables = case2.copy()
-    for j, (i, status) in enumerate(zip(robot.slider_chains, robot.slider_status)):
-        if status == PASSIVE or (status == ACTIVE and case == 'case3'):
+    for i, status in zip(robot.slider_chains, robot.slider_status):
+        if status in (PASSIVE, ACTIVE):
             cables[..., :, i] = case3_cable[..., :, i]
     cols = [cables] + [slider_col[..., :, [robot.slider_chains[j]]] for j in robot.active_sliders]
     return np.concatenate(cols, axis=-1)
