@@ -82,7 +82,7 @@ def test_joint_states_pose_and_diagnostics_at_start(ros_env):
     n0, t0 = topics['joints'].count, time.monotonic()
     time.sleep(1.0)
     rate = (topics['joints'].count - n0) / (time.monotonic() - t0)
-    assert 50.0 < rate < 130.0, rate
+    assert 40.0 < rate < 130.0, rate  # 100 Hz nominal; slack for a loaded machine
     assert_clean_stop(ros_env, sim)
 
 

@@ -77,7 +77,11 @@ def run(args: argparse.Namespace) -> int:
             params_files = [str(launcher.share_path(DEFAULT_PARAMS))]
         except FileNotFoundError:
             params_files = []
-    env = launcher.localhost_env(args.domain_id) if args.localhost else None
+    try:
+        env = launcher.localhost_env(args.domain_id) if args.localhost else None
+    except FileNotFoundError as exc:
+        raise ConfigError(f'--localhost: the loopback DDS profile is missing ({exc}); reinstall the package '
+                          f'or pass --no-localhost') from exc
     if env is None and args.domain_id is not None:
         import os
         env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_id))
