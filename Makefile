@@ -45,9 +45,9 @@ test-ubuntu2404: $(CSTAMP) $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/rcdpr demo
 
+# Speed goals: each script prints p50/p99/max (or rates) and the ratio to a baseline of the same run.
 bench: $(STAMP)
-	$(VPY) benchmarks/bench_aws.py
-	$(VPY) benchmarks/bench_allocation.py
+	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(VPY) $$b || exit 1; done
 
 clean:
 	rm -rf $(VENV) $(CVENV) build *.egg-info .pytest_cache

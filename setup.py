@@ -24,6 +24,7 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         share('config', '*.yaml'),
         share('config/robots', '*.yaml'),
+        share('config/dds', '*.xml'),
         share('launch', '*.launch.py'),
         share('msg_docs', '*.md'),
     ],
