@@ -51,13 +51,16 @@ def _figure(width: float, height: float) -> Any:
 
 
 def _save(fig: Any, out_dir: Path, stem: str, formats: Sequence[str], dpi: int) -> list:
+    import matplotlib
     paths = []
     for fmt in formats:
         if fmt not in IMAGE_FORMATS:
             raise InputError(f'formats: {fmt!r} is not one of {IMAGE_FORMATS}')
         path = out_dir / f'{stem}.{fmt}'
         meta = {'Software': None} if fmt == 'png' else {'Date': None}  # reproducible files
-        fig.savefig(path, dpi=dpi, format=fmt, metadata=meta)
+        # SVG: text as text (smaller, searchable) and fixed element ids (reproducible diffs).
+        with matplotlib.rc_context({'svg.fonttype': 'none', 'svg.hashsalt': 'rcdpr_ros'}):
+            fig.savefig(path, dpi=dpi, format=fmt, metadata=meta)
         paths.append(path)
     return paths
 

@@ -52,11 +52,12 @@ DEFAULT_BUDGET = 3000
 #: A cheaper budget for control loops (a coarser grid and a shorter refinement).
 FAST_BUDGET = 1000
 #: Stop refining once every step is below this (m).
-DEFAULT_TOLERANCE = 1e-4
+DEFAULT_TOLERANCE = 1e-3
 OBJECTIVES = ('max_margin', 'min_travel')
 
 _STENCIL_FULL_MAX_DIM = 4  # full 3^k stencil up to 4 movable sliders (80 neighbours)
 _STARTS_SMALL, _STARTS_LARGE = 2, 3  # local searches kept for the first iterations
+_SHRINK = 0.5  # step factor of the pattern search after an iteration without improvement
 _MULTI_START_ITERATIONS = 3  # iterations that keep several starts before keeping the best one
 _CONFIGS_PER_CALL = 60000  # configurations per batched margin call (memory bound)
 
@@ -647,7 +648,7 @@ def _refine_block(robot: Robot, poses: np.ndarray, base: np.ndarray, cands: np.n
         centre[ap[upd], ak[upd]] = nb[upd, j[upd]]
         cmarg[ap[upd], ak[upd]] = cand_best[upd]
         shrink = np.flatnonzero(~improve)
-        step[ap[shrink], ak[shrink]] *= 0.5
+        step[ap[shrink], ak[shrink]] *= _SHRINK
         iteration += 1
     top = np.argmax(np.where(np.isfinite(cmarg), cmarg, -1e300), axis=1)
     final_m = cmarg[np.arange(n_p), top]
