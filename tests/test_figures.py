@@ -159,3 +159,11 @@ def test_markdown_prints_the_computed_numbers(report):
     assert f'[{lo:+.3f}, {hi:+.3f}]' in text
     assert report.claim('4.2-16-vertices').paper in text
     assert 'paper_4prpr' in text and 'figures/fig3_paper_4rpr.png' in text
+
+
+def test_report_cli_writes_the_markdown(tmp_path, capsys):
+    out = tmp_path / 'docs' / 'reproduction.md'
+    assert main(['report', '--no-extension', '--out', str(out)]) == 0
+    text = out.read_text()
+    assert text.startswith('# Reproduction') and '| 4.2 |' in text and 'Beyond the paper' not in text
+    assert 'claims (' in capsys.readouterr().out

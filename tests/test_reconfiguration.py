@@ -1,9 +1,11 @@
 """Reconfiguration planner: rails, ordering, cable lengths, determinism, objectives (seeded, coarse budgets)."""
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 
+from rcdpr_ros.cli import main
 from rcdpr_ros.core.aws import robot_capacity_margin
 from rcdpr_ros.core.errors import InputError
 from rcdpr_ros.core.kinematics import cable_lengths
@@ -148,3 +150,20 @@ def test_invalid_planner_input_names_the_field():
         plan_sliders(robot, [0, 0, 0], min_gap=-1.0)
     with pytest.raises(InputError, match='pose'):
         plan_sliders(robot, [0, 0, np.nan])
+
+
+def test_plan_cli_json_matches_the_core(capsys):
+    code = main(['plan', 'lab_4prpr', '--pose', '0.3', '0.2', '0.1', '--budget', str(BUDGET), '--min-gap', '0.05',
+                 '--json'])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    robot = load_robot('lab_4prpr')
+    s = np.array([out['sliders'][n] for n in robot.slider_names])
+    assert out['margin'] == pytest.approx(float(robot_capacity_margin(robot, [0.3, 0.2, 0.1], s)), abs=1e-12)
+    assert s[0] - s[1] >= 0.05 - 1e-12 and s[3] - s[2] >= 0.05 - 1e-12
+    single = plan_sliders(robot, [0.3, 0.2, 0.1], budget=BUDGET, min_gap=0.05)
+    np.testing.assert_allclose(s, single.sliders, atol=1e-12)
+    # An unreachable target: exit code 1; bad input: 2.
+    assert main(['plan', 'lab_4prpr', '--pose', '0', '0', '0', '--objective', 'min_travel', '--target-margin', '1e6',
+                 '--budget', str(BUDGET)]) == 1
+    assert main(['plan', 'lab_4prpr', '--pose', '0', '0', '0', '--current', '0.1']) == 2

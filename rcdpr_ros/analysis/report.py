@@ -9,7 +9,7 @@ as ``docs/reproduction.md``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 
