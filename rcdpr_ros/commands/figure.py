@@ -12,7 +12,8 @@ import json
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser('figure', help="figures: the paper's AWS polytopes, closure vs slider position",
-                                   description=__doc__.splitlines()[0])
+                                   description="The paper's AWS figures (rcdpr figure paper) and the closure-vs-slider "
+                                               'plot (rcdpr figure closure ROBOT --slider NAME).')
     sub = parser.add_subparsers(dest='figure', metavar='FIGURE')
     sub.required = True
 
