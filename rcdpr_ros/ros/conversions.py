@@ -13,6 +13,11 @@ Conventions (SI units; see ``msg_docs/`` for the topic contract)
 * ``geometry_msgs/PoseStamped`` <-> ``(x, y, phi)``: the plane is z = 0 of ``frame_id``; ``phi`` is the
   rotation about z, ``q = (0, 0, sin(phi/2), cos(phi/2))``.
 * ``geometry_msgs/WrenchStamped`` <-> ``(f_x, f_y, m_z)`` (N, N, N m) and the frame it is expressed in.
+* ``geometry_msgs/TwistStamped`` <-> ``(v_x, v_y, omega)`` (m/s, m/s, rad/s): ``linear.x``, ``linear.y``,
+  ``angular.z``; the other components are 0.
+* Labelled vectors (``std_msgs/Float64MultiArray``, e.g. ``aws_summary``): one ``layout.dim`` labelled
+  ``fields:<name>,<name>,...`` with ``size`` = ``stride`` = the number of values; booleans are 1.0 / 0.0;
+  ``+-inf`` is allowed (e.g. the capacity margin of an empty available wrench set), NaN is not.
 * ``std_msgs/Float64MultiArray`` matrices: row-major, two ``layout.dim`` entries labelled
   ``rows:<name>,<name>,...`` and ``cols:<name>,...``. Example: a wrench matrix has
   ``dim[0] = {label: 'rows:fx,fy,mz', size: 3, stride: 3*m}`` and
@@ -32,7 +37,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PoseStamped, WrenchStamped
+from geometry_msgs.msg import Point, PoseStamped, TwistStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import Marker
@@ -46,6 +51,8 @@ __all__ = [
     'matrix_from_msg', 'matrix_to_msg', 'actuator_command_from_msg', 'actuator_command_to_msg',
     'diagnostic_status', 'diagnostic_array', 'triangle_list_marker', 'stamp_from_seconds',
     'stamp_to_seconds', 'DIAGNOSTIC_LEVELS', 'WRENCH_ROWS',
+    'twist_to_msg', 'twist_from_msg', 'labelled_vector_to_msg', 'labelled_vector_from_msg',
+    'AWS_SUMMARY_FIELDS', 'aws_summary_to_msg', 'aws_summary_from_msg',
 ]
 
 #: Row labels of a planar wrench ``(f_x, f_y, m_z)``.
@@ -640,3 +647,128 @@ def triangle_list_marker(vertices: Any, triangles: Any, *, frame_id: str, scale:
     pts = v[t.ravel()] * s + o
     m.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in pts]
     return m
+
+
+# ---------------------------------------------------------------------------------------------------
+# geometry_msgs/TwistStamped
+# ---------------------------------------------------------------------------------------------------
+
+def twist_to_msg(twist: Any, frame_id: str = 'world', *, stamp: Any = None) -> TwistStamped:
+    """``TwistStamped`` of a planar twist ``(v_x, v_y, omega)`` (m/s, m/s, rad/s) in ``frame_id``."""
+    vx, vy, wz = _finite_vector(twist, 'twist', 3)
+    msg = TwistStamped()
+    msg.header.stamp = _stamp(stamp)
+    msg.header.frame_id = frame_id
+    msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z = float(vx), float(vy), float(wz)
+    return msg
+
+
+def twist_from_msg(msg: TwistStamped, *, expected_frame: str | None = None,
+                   out_of_plane_tolerance: float = 1e-9) -> tuple:
+    """Planar twist of a ``TwistStamped``.
+
+    Returns
+    -------
+    twist : ndarray, (3,)
+        ``(v_x, v_y, omega)`` (m/s, m/s, rad/s).
+    frame_id : str
+
+    Raises
+    ------
+    ConversionError
+        Non-finite values, an out-of-plane component above ``out_of_plane_tolerance``, wrong frame.
+    """
+    if expected_frame is not None and msg.header.frame_id != expected_frame:
+        raise ConversionError('TwistStamped.header.frame_id',
+                              f'expected {expected_frame!r}, got {msg.header.frame_id!r}')
+    lin, ang = msg.twist.linear, msg.twist.angular
+    for name, value in (('linear.z', lin.z), ('angular.x', ang.x), ('angular.y', ang.y)):
+        v = _finite_scalar(value, f'TwistStamped.twist.{name}')
+        if abs(v) > out_of_plane_tolerance:
+            raise ConversionError(f'TwistStamped.twist.{name}', f'out-of-plane component {v}')
+    t = np.array([_finite_scalar(lin.x, 'TwistStamped.twist.linear.x'),
+                  _finite_scalar(lin.y, 'TwistStamped.twist.linear.y'),
+                  _finite_scalar(ang.z, 'TwistStamped.twist.angular.z')])
+    return t, msg.header.frame_id
+
+
+# ---------------------------------------------------------------------------------------------------
+# labelled vectors (std_msgs/Float64MultiArray with one 'fields:' dimension)
+# ---------------------------------------------------------------------------------------------------
+
+def labelled_vector_to_msg(values: Mapping[str, Any], kind: str = 'fields') -> Float64MultiArray:
+    """``Float64MultiArray`` with one dimension labelled ``<kind>:<name>,...`` (booleans -> 1.0 / 0.0).
+
+    Raises
+    ------
+    ConversionError
+        A value that is not a number or is NaN; a name with ``,`` or ``:``.
+    """
+    names = list(values)
+    data = []
+    for name in names:
+        v = values[name]
+        try:
+            x = float(v)
+        except (TypeError, ValueError) as exc:
+            raise ConversionError(f'{kind}.{name}', f'not numeric ({v!r})') from exc
+        if math.isnan(x):
+            raise ConversionError(f'{kind}.{name}', 'NaN')
+        data.append(x)
+    msg = Float64MultiArray()
+    msg.layout.data_offset = 0
+    msg.layout.dim = [MultiArrayDimension(label=_label(kind, names, f'{kind} names'), size=len(names),
+                                          stride=len(names))]
+    msg.data = data
+    return msg
+
+
+def labelled_vector_from_msg(msg: Float64MultiArray, kind: str = 'fields',
+                             expected: Sequence[str] | None = None) -> dict:
+    """``name -> value`` of a labelled vector written by :func:`labelled_vector_to_msg`.
+
+    Raises
+    ------
+    ConversionError
+        Not exactly one dimension, a label without the ``<kind>:`` prefix, a size or data length that
+        differs from the names, NaN values, or missing ``expected`` names.
+    """
+    dims = msg.layout.dim
+    if len(dims) != 1:
+        raise ConversionError('Float64MultiArray.layout.dim', f'expected 1 dimension, got {len(dims)}')
+    names = _parse_label(dims[0].label, kind, 'Float64MultiArray.layout.dim[0].label')
+    if int(dims[0].size) != len(names) or len(msg.data) != len(names) + int(msg.layout.data_offset):
+        raise ConversionError('Float64MultiArray.data', f'{len(msg.data)} values and size {dims[0].size} for '
+                              f'{len(names)} names')
+    data = np.asarray(msg.data, dtype=float)[int(msg.layout.data_offset):]
+    bad = np.flatnonzero(np.isnan(data))
+    if bad.size:
+        raise ConversionError(f'Float64MultiArray.data[{bad[0]}] ({names[bad[0]]})', 'NaN')
+    out = {n: float(v) for n, v in zip(names, data)}
+    if expected is not None:
+        missing = [n for n in expected if n not in out]
+        if missing:
+            raise ConversionError('Float64MultiArray.layout.dim[0].label', f'missing field(s) {missing}')
+    return out
+
+
+#: Fields of ``aws_summary``, in message order.
+AWS_SUMMARY_FIELDS = ('capacity_margin', 'feasible', 'wrench_closure', 'volume', 'images', 'hull_vertices',
+                      'internal_vertices', 'facets')
+
+
+def aws_summary_to_msg(summary: Any) -> Float64MultiArray:
+    """``aws_summary`` message of an :class:`~rcdpr_ros.core.aws.AwsSummary` (or a mapping with its
+    :data:`AWS_SUMMARY_FIELDS`)."""
+    get = summary.get if isinstance(summary, Mapping) else (lambda k: getattr(summary, k))
+    return labelled_vector_to_msg({k: get(k) for k in AWS_SUMMARY_FIELDS})
+
+
+def aws_summary_from_msg(msg: Float64MultiArray) -> dict:
+    """Fields of an ``aws_summary`` message; booleans back to ``bool``, counts to ``int``."""
+    d = labelled_vector_from_msg(msg, expected=AWS_SUMMARY_FIELDS)
+    for k in ('feasible', 'wrench_closure'):
+        d[k] = d[k] != 0.0
+    for k in ('images', 'hull_vertices', 'internal_vertices', 'facets'):
+        d[k] = int(round(d[k]))
+    return d

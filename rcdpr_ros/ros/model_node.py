@@ -1,0 +1,253 @@
+r"""``model_node``: pose and twist estimates, wrench Jacobian and available wrench set from ``joint_states``.
+
+Per ``joint_states`` sample (``sensor_msgs/JointState``, sensor-data QoS, matched by name):
+
+* forward kinematics from the cable lengths and slider coordinates, warm-started from the last
+  estimate -> ``platform_pose_estimate`` (``geometry_msgs/PoseStamped``, frame ``frame_id``, sensor
+  data QoS, stamp of the joint state);
+* least-squares twist from the joint velocities (``l_dot = J_l twist + J_s s_dot``) ->
+  ``platform_twist_estimate`` (``geometry_msgs/TwistStamped``, world frame, sensor data QoS);
+* ``wrench_jacobian`` (``std_msgs/Float64MultiArray``, reliable keep-last-1): rows ``fx, fy, mz`` (the
+  platform wrench per unit actuator force, frame ``aws_frame``) then one ``equilibrium_<slider>`` row
+  per active or passive slider (statics: ``F_j - c_i T_i = m_j a_j`` for active, ``c_i T_i = 0`` for
+  passive sliders); columns = the robot's ``actuator_names`` (cables, then active sliders).
+
+On a timer at ``aws_rate_hz`` (the heavier part, on the latest configuration only):
+
+* ``aws_summary`` (labelled ``Float64MultiArray``, transient local): ``capacity_margin, feasible,
+  wrench_closure, volume, images, hull_vertices, internal_vertices, facets``;
+* ``aws_polytope`` (``visualization_msgs/Marker`` TRIANGLE_LIST, transient local): the available
+  wrench set drawn in ``marker_frame`` around the platform position, axes ``(f_x, f_y, m_z)`` scaled
+  by ``marker_scale`` (m per N, m per N, m per N m);
+* the same numbers on ``/diagnostics`` (``model_node: aws``), with ``model_node: estimate``.
+
+``slider_status`` may change at run time; the next sample uses the new model.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.node import Node
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import Marker
+
+from rcdpr_ros.core.aws import aws_summary, available_wrench_set
+from rcdpr_ros.core.control import ConfigurationEstimate, ConfigurationEstimator
+from rcdpr_ros.core.errors import RcdprError
+from rcdpr_ros.core.robot import load_robot
+from rcdpr_ros.core.wrench import wrench_jacobian
+from rcdpr_ros.ros import conversions, qos
+from rcdpr_ros.ros.node_main import run_node
+from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
+from rcdpr_ros.ros.robot_parameters import (PendingRobot, formulation_spec, required_wrench_box_spec,
+                                            required_wrench_set, robot_spec, slider_status_spec)
+
+NODE_NAME = 'model_node'
+
+
+def parameter_specs(robot) -> list:
+    """Parameters of ``model_node`` besides ``robot``."""
+    return [
+        formulation_spec(),
+        slider_status_spec(robot),
+        required_wrench_box_spec(),
+        ParameterSpec('aws_rate_hz', 10.0, 'Rate (Hz) of the available-wrench-set computation (aws_summary, '
+                      'aws_polytope, diagnostics) on the latest configuration.', range=(0.1, 100.0), read_only=True),
+        ParameterSpec('fk_tolerance', 1e-9, 'Forward kinematics stops when the pose step is below this (m, rad).',
+                      range=(1e-14, 1e-3)),
+        ParameterSpec('frame_id', 'world', 'Frame of platform_pose_estimate and platform_twist_estimate.',
+                      read_only=True),
+        ParameterSpec('aws_frame', 'platform', 'Frame of the wrench_jacobian rows and of the available wrench '
+                      'set (platform or world).', validator=one_of('platform', 'world')),
+        ParameterSpec('marker_frame', 'world', 'frame_id of the aws_polytope marker; it is drawn around the '
+                      'platform position (world) or at the origin of this frame (any other frame).'),
+        ParameterSpec('marker_scale', [0.005, 0.005, 0.1], 'Marker axes per wrench unit: m per N (f_x, f_y) '
+                      'and m per N m (m_z).', range=(1e-9, 1e3),
+                      validator=lambda v: None if len(v) == 3 else f'expected 3 values, got {len(v)}'),
+        ParameterSpec('state_timeout_s', 0.5, 'joint_states older than this (s) mark the estimate stale in '
+                      '/diagnostics.', range=(0.01, 60.0)),
+        ParameterSpec('diagnostics_period_s', 1.0, 'Period (s) of /diagnostics.', range=(0.05, 60.0)),
+    ]
+
+
+class ModelNode(Node):
+    """The model node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any):
+        super().__init__(NODE_NAME, **kwargs)
+        self.robot_params = declare_parameters(self, [robot_spec()])
+        base = load_robot(self.robot_params.snapshot.robot)
+        self.params = declare_parameters(self, ParameterTable(parameter_specs(base)))
+        p = self.params.snapshot
+        self.model = PendingRobot(base, p.slider_status)
+        self.params.add_listener(self._on_parameters)
+        self.estimator = ConfigurationEstimator(self.model.robot, p.fk_tolerance)
+        self._fk_tolerance_dirty = False
+
+        self.received = self.published = self.rejected = self.fk_failures = 0
+        self.last_error = ''
+        self.last_state_time = -math.inf
+        self._aws_dirty = False
+        self._aws_values: dict = {}
+        self._aws_error = ''
+        self._aws_time_s = 0.0
+        self._last_diag = -math.inf
+
+        overrides = QoSOverridingOptions.with_default_policies()
+        self.pose_pub = self.create_publisher(PoseStamped, 'platform_pose_estimate', qos.sensor_data(),
+                                              qos_overriding_options=overrides)
+        self.twist_pub = self.create_publisher(TwistStamped, 'platform_twist_estimate', qos.sensor_data(),
+                                               qos_overriding_options=overrides)
+        self.jacobian_pub = self.create_publisher(Float64MultiArray, 'wrench_jacobian', qos.commands(),
+                                                  qos_overriding_options=overrides)
+        self.aws_pub = self.create_publisher(Float64MultiArray, 'aws_summary', qos.latched(),
+                                             qos_overriding_options=overrides)
+        self.marker_pub = self.create_publisher(Marker, 'aws_polytope', qos.latched(),
+                                                qos_overriding_options=overrides)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
+        self.joint_sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+                                                  qos.sensor_data(), qos_overriding_options=overrides)
+        self.aws_timer = self.create_timer(1.0 / p.aws_rate_hz, self._on_aws_timer)
+        self.diag_timer = self.create_timer(0.05, self._on_diag_timer)
+        self.get_logger().info(f'modelling {base.name} ({p.formulation}), sliders {list(p.slider_status)}; '
+                               f'AWS at {p.aws_rate_hz:g} Hz')
+
+    # ----- parameters ------------------------------------------------------------------------------
+    def _on_parameters(self, snapshot, changes) -> None:
+        if 'slider_status' in changes:
+            self.model.request(changes['slider_status'])
+        if 'fk_tolerance' in changes:
+            self._fk_tolerance_dirty = True
+        self._aws_dirty = True
+        self._last_diag = -math.inf
+
+    def _apply_pending(self) -> None:
+        robot = self.model.take()
+        if robot is not None:
+            self.estimator.set_robot(robot)
+            self.get_logger().info(f'slider_status {list(robot.slider_status)}: model switched')
+        if self._fk_tolerance_dirty:
+            self._fk_tolerance_dirty = False
+            self.estimator.tolerance = self.params.snapshot.fk_tolerance
+
+    # ----- joint states ----------------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        self.received += 1
+        self._apply_pending()
+        robot = self.model.robot
+        try:
+            js = conversions.joint_state_to_arrays(msg, robot.joint_names, allow_extra=True)
+            sl, cb = js.select(robot.slider_names), js.select(robot.cable_names)
+            est = self.estimator.update(sl.positions, cb.positions, sl.velocities,
+                                        cb.velocities, stamp=js.stamp)
+            jac = wrench_jacobian(robot, est.pose, est.sliders, self.params.snapshot.formulation,
+                                  self.params.snapshot.aws_frame)
+        except RcdprError as exc:
+            self.rejected += 1
+            if isinstance(exc, conversions.ConversionError):
+                self.last_error = f'joint_states rejected: {exc}'
+            else:
+                self.fk_failures += 1
+                self.last_error = f'estimate failed: {exc}'
+            self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+            return
+        self.last_state_time = time.monotonic()
+        frame = self.params.snapshot.frame_id
+        self.pose_pub.publish(conversions.pose_to_msg(est.pose, frame, stamp=msg.header.stamp))
+        self.twist_pub.publish(conversions.twist_to_msg(est.twist, frame, stamp=msg.header.stamp))
+        rows = conversions.WRENCH_ROWS + tuple(f'equilibrium_{n.split(":", 1)[1]}' for n in jac.equality_names)
+        self.jacobian_pub.publish(conversions.matrix_to_msg(np.vstack([jac.matrix, jac.equality_matrix]), rows,
+                                                            jac.columns))
+        self.published += 1
+        self._aws_dirty = True
+
+    # ----- available wrench set --------------------------------------------------------------------
+    def _on_aws_timer(self) -> None:
+        self._apply_pending()
+        est = self.estimator.last
+        if est is None or not self._aws_dirty:
+            return
+        self._aws_dirty = False
+        p, robot = self.params.snapshot, self.model.robot
+        t0 = time.perf_counter()
+        try:
+            poly = available_wrench_set(robot, est.pose, est.sliders, p.formulation, p.aws_frame)
+            summary = aws_summary(robot, est.pose, est.sliders, p.formulation,
+                                  required_wrench_set(p.required_wrench_box), frame=p.aws_frame,
+                                  polytope_result=poly)
+        except RcdprError as exc:
+            self._aws_error = f'available wrench set failed: {exc}'
+            self.get_logger().warning(self._aws_error, throttle_duration_sec=2.0)
+            return
+        self._aws_error = ''
+        self._aws_time_s = time.perf_counter() - t0
+        self._aws_values = {k: getattr(summary, k) for k in conversions.AWS_SUMMARY_FIELDS}
+        stamp = self.get_clock().now().to_msg()
+        self.aws_pub.publish(conversions.aws_summary_to_msg(summary))
+        self.marker_pub.publish(self._marker(poly, est, stamp))
+
+    def _marker(self, poly, est: ConfigurationEstimate, stamp) -> Marker:
+        p = self.params.snapshot
+        offset = (est.pose[0], est.pose[1], 0.0) if p.marker_frame == p.frame_id else (0.0, 0.0, 0.0)
+        color = (0.2, 0.6, 1.0, 0.5) if self._aws_values.get('feasible') else (1.0, 0.3, 0.2, 0.5)
+        return conversions.triangle_list_marker(poly.vertices if poly.triangles.size else np.zeros((0, 3)),
+                                                poly.triangles, frame_id=p.marker_frame, scale=p.marker_scale,
+                                                offset=offset, ns='aws', color=color, stamp=stamp)
+
+    # ----- diagnostics -----------------------------------------------------------------------------
+    def diagnostic_statuses(self) -> list:
+        robot, hw = self.model.robot, self.model.robot.name
+        est = self.estimator.last
+        age = time.monotonic() - self.last_state_time
+        stale = age > self.params.snapshot.state_timeout_s
+        if est is None:
+            level, message = 'WARN', 'waiting for joint_states' + (f' ({self.last_error})' if self.last_error else '')
+        elif stale:
+            level, message = 'WARN', f'stale: no usable joint_states for {age:.2f} s'
+        elif self.last_error and self.rejected:
+            level, message = 'OK', f'estimating; {self.rejected} sample(s) rejected, last: {self.last_error}'
+        else:
+            level, message = 'OK', 'estimating'
+        values = {'received': self.received, 'published': self.published, 'rejected': self.rejected,
+                  'fk_failures': self.fk_failures, 'last_error': self.last_error,
+                  'slider_status': list(robot.slider_status), 'formulation': self.params.snapshot.formulation}
+        if est is not None:
+            values.update({'pose': est.pose, 'twist': est.twist, 'sliders': est.sliders,
+                           'fk_residual_m': est.residual, 'fk_iterations': est.iterations, 'state_age_s': age})
+        statuses = [conversions.diagnostic_status(f'{NODE_NAME}: estimate', level, message, values, hardware_id=hw)]
+        if self._aws_error:
+            statuses.append(conversions.diagnostic_status(f'{NODE_NAME}: aws', 'ERROR', self._aws_error,
+                                                          hardware_id=hw))
+        elif self._aws_values:
+            v = self._aws_values
+            ok = v['feasible']
+            statuses.append(conversions.diagnostic_status(
+                f'{NODE_NAME}: aws', 'OK' if ok else 'WARN',
+                f'capacity margin {v["capacity_margin"]:.3g}' + ('' if ok else ': required wrench set not available'),
+                {**v, 'frame': self.params.snapshot.aws_frame, 'compute_time_s': self._aws_time_s}, hardware_id=hw))
+        return statuses
+
+    def _on_diag_timer(self) -> None:
+        now = time.monotonic()
+        if now - self._last_diag < self.params.snapshot.diagnostics_period_s:
+            return
+        self._last_diag = now
+        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses(),
+                                                           stamp=self.get_clock().now().to_msg()))
+
+
+def main(args: list | None = None) -> int:
+    """Entry point of ``model_node`` (console script and ``python -m rcdpr_ros.ros.model_node``)."""
+    return run_node(ModelNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

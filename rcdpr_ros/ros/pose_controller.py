@@ -1,0 +1,344 @@
+r"""``pose_controller``: PD pose control with feed-forward and slider reconfiguration.
+
+Subscribes
+
+* ``goal_pose`` (``geometry_msgs/PoseStamped``, frame ``world`` or ``''``, reliable keep-last-1): a
+  new goal. It is rejected, with the reason logged and on ``/diagnostics`` (``pose_controller: goal``),
+  when it is in another frame, when the platform does not fit inside the frame at that pose, or when
+  no placement of the active sliders makes it wrench-feasible;
+* ``platform_pose_estimate`` / ``platform_twist_estimate`` (sensor data, from ``model_node``);
+* ``joint_states`` (sensor data): the slider coordinates for the capacity margin and the planner;
+* ``aws_summary`` (transient local, from ``model_node``): reported in the diagnostics only (the
+  decisions use the core at the goal pose).
+
+Every ``1 / rate_hz`` s it publishes ``wrench_command`` (``geometry_msgs/WrenchStamped``, frame
+``world``): ``M a_r + C v_r - m g + Kp (q_r - q) + Kd (v_r - v) (+ integral)`` along a minimum-jerk
+reference to the goal, with the feedback part scaled down so the total stays inside the available
+wrench set at the current configuration (``aws_usage``). When the capacity margin at the goal with
+the current sliders is below ``margin_threshold`` the reconfiguration planner (least travel to
+``margin_target``, active sliders only) chooses new slider coordinates; their reference, in step
+with the pose reference, goes out on ``slider_targets`` (``sensor_msgs/JointState``, names = active
+sliders, reliable keep-last-1) for ``tension_allocator``.
+
+Before the first goal the controller holds the first estimated pose. Without a fresh estimate for
+``estimate_timeout_s`` it stops publishing (the allocator then stops too and the driver holds).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from rclpy.node import Node
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from rcdpr_ros.core.control import PoseControlLoop, PoseControlSettings, PoseGains
+from rcdpr_ros.core.errors import ConfigError, RcdprError
+from rcdpr_ros.core.robot import load_robot
+from rcdpr_ros.ros import conversions, qos
+from rcdpr_ros.ros.node_main import run_node
+from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters
+from rcdpr_ros.ros.robot_parameters import (PendingRobot, formulation_spec, required_wrench_box_spec,
+                                            required_wrench_set, robot_spec, slider_status_spec)
+
+NODE_NAME = 'pose_controller'
+
+
+def _three(v: tuple) -> str | None:
+    return None if len(v) == 3 else f'expected 3 values (x, y, phi), got {len(v)}'
+
+
+def parameter_specs(robot) -> list:
+    """Parameters of ``pose_controller`` besides ``robot``."""
+    return [
+        formulation_spec(),
+        slider_status_spec(robot),
+        required_wrench_box_spec(),
+        ParameterSpec('rate_hz', 100.0, 'Rate (Hz) of wrench_command.', range=(1.0, 2000.0), read_only=True),
+        ParameterSpec('kp', [150.0, 150.0, 4.0], 'Stiffness (N/m, N/m, N m/rad) of the PD law.', range=(0.0, 1e6),
+                      validator=_three),
+        ParameterSpec('kd', [30.0, 30.0, 0.6], 'Damping (N s/m, N s/m, N m s/rad) of the PD law.',
+                      range=(0.0, 1e5), validator=_three),
+        ParameterSpec('ki', [0.0, 0.0, 0.0], 'Integral gains (N/(m s), N/(m s), N m/(rad s)); 0 disables.',
+                      range=(0.0, 1e6), validator=_three),
+        ParameterSpec('integral_limit', [5.0, 5.0, 0.2], 'Largest integral term (N, N, N m).', range=(0.0, 1e6),
+                      validator=_three),
+        ParameterSpec('max_speed', [0.25, 0.25, 0.5], 'Peak speed of the reference (m/s, m/s, rad/s).',
+                      range=(1e-4, 100.0), validator=_three),
+        ParameterSpec('min_duration', 0.5, 'Shortest reference move (s).', range=(0.0, 600.0)),
+        ParameterSpec('slider_speed', 0.15, 'Peak speed of a slider reference move (m/s).', range=(1e-4, 10.0)),
+        ParameterSpec('aws_usage', 0.8, 'Fraction of the available wrench set (scaled about its centre) the '
+                      'command may use; the feedback is scaled down to stay inside.', range=(0.01, 1.0)),
+        ParameterSpec('margin_threshold', 2.0, 'Capacity margin at the goal (current sliders) below which the '
+                      'sliders are re-planned (units of the wrench space, platform frame).', range=(-1e6, 1e6)),
+        ParameterSpec('margin_target', 4.0, 'Margin the reconfiguration planner aims for (least slider travel), '
+                      '>= margin_threshold.', range=(-1e6, 1e6)),
+        ParameterSpec('planner_budget', 1000, 'Capacity-margin evaluations of one slider plan.', range=(10, 100000)),
+        ParameterSpec('min_gap', 0.1, 'Least gap (m) between sliders sharing a rail in a plan.', range=(0.0, 10.0)),
+        ParameterSpec('estimate_timeout_s', 0.2, 'Stop publishing when the pose estimate is older than this (s).',
+                      range=(0.005, 60.0)),
+        ParameterSpec('diagnostics_period_s', 0.5, 'Period (s) of /diagnostics.', range=(0.05, 60.0)),
+    ]
+
+
+def _cross_check(snap) -> str | None:
+    if snap.margin_target < snap.margin_threshold:
+        return f'margin_target {snap.margin_target:g} < margin_threshold {snap.margin_threshold:g}'
+    return None
+
+
+class PoseController(Node):
+    """The pose controller node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any):
+        super().__init__(NODE_NAME, **kwargs)
+        self.robot_params = declare_parameters(self, [robot_spec()])
+        base = load_robot(self.robot_params.snapshot.robot)
+        self.params = declare_parameters(self, ParameterTable(parameter_specs(base), cross_check=_cross_check))
+        p = self.params.snapshot
+        self.model = PendingRobot(base, p.slider_status)
+        self.loop = PoseControlLoop(self.model.robot, self._settings(p))
+        self.params.add_listener(self._on_parameters)
+        self._settings_dirty = False
+
+        self.pose: np.ndarray | None = None
+        self.twist = np.zeros(3)
+        self.sliders: np.ndarray | None = None
+        self.estimate_time = -math.inf
+        self.aws: dict = {}
+        self.integral = np.zeros(3)
+        self.last_output = None
+        self.goals_received = self.goals_rejected = 0
+        self.last_goal_message = ''
+        self.last_goal_level = 'OK'
+        self.pending_goal: np.ndarray | None = None
+        self.cycles = self.skipped = 0
+        self.min_scale_window = 1.0
+        self._published_targets: np.ndarray | None = None
+        self._targets_time = -math.inf
+        self._last_diag = -math.inf
+        self._last_time: float | None = None
+
+        overrides = QoSOverridingOptions.with_default_policies()
+        self.wrench_pub = self.create_publisher(WrenchStamped, 'wrench_command', qos.commands(),
+                                                qos_overriding_options=overrides)
+        self.targets_pub = self.create_publisher(JointState, 'slider_targets', qos.commands(),
+                                                 qos_overriding_options=overrides)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
+        self.goal_sub = self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, qos.commands(),
+                                                 qos_overriding_options=overrides)
+        self.pose_sub = self.create_subscription(PoseStamped, 'platform_pose_estimate', self._on_pose,
+                                                 qos.sensor_data(), qos_overriding_options=overrides)
+        self.twist_sub = self.create_subscription(TwistStamped, 'platform_twist_estimate', self._on_twist,
+                                                  qos.sensor_data(), qos_overriding_options=overrides)
+        self.joint_sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+                                                  qos.sensor_data(), qos_overriding_options=overrides)
+        self.aws_sub = self.create_subscription(Float64MultiArray, 'aws_summary', self._on_aws, qos.latched(),
+                                                qos_overriding_options=overrides)
+        self.timer = self.create_timer(1.0 / p.rate_hz, self._on_cycle)
+        self.get_logger().info(f'controlling {base.name} at {p.rate_hz:g} Hz (kp {list(p.kp)}, kd {list(p.kd)})')
+
+    # ----- parameters ------------------------------------------------------------------------------
+    @staticmethod
+    def _settings(p) -> PoseControlSettings:
+        gains = PoseGains(kp=p.kp, kd=p.kd, ki=p.ki, integral_limit=p.integral_limit)
+        return PoseControlSettings(gains=gains, formulation=p.formulation, max_speed=p.max_speed,
+                                   min_duration=p.min_duration, slider_speed=p.slider_speed, aws_usage=p.aws_usage,
+                                   margin_threshold=p.margin_threshold, margin_target=p.margin_target,
+                                   required=required_wrench_set(p.required_wrench_box),
+                                   planner_budget=p.planner_budget, min_gap=p.min_gap)
+
+    def _on_parameters(self, snapshot, changes) -> None:
+        if 'slider_status' in changes:
+            self.model.request(changes['slider_status'])
+        if changes.keys() - {'slider_status', 'estimate_timeout_s', 'diagnostics_period_s'}:
+            self._settings_dirty = True
+
+    def _apply_pending(self) -> None:
+        robot = self.model.take()
+        if robot is not None:
+            self.loop.set_robot(robot)
+            self.get_logger().info(f'slider_status {list(robot.slider_status)}: model switched')
+            self._published_targets = None
+        if self._settings_dirty:
+            self._settings_dirty = False
+            try:
+                self.loop.set_settings(self._settings(self.params.snapshot))
+            except ConfigError as exc:  # pragma: no cover - validators catch it first
+                self.get_logger().error(f'parameters not applied: {exc}')
+
+    # ----- inputs ----------------------------------------------------------------------------------
+    def _on_pose(self, msg: PoseStamped) -> None:
+        try:
+            self.pose, _ = conversions.pose_from_msg(msg)
+        except RcdprError as exc:
+            self.get_logger().warning(f'platform_pose_estimate rejected: {exc}', throttle_duration_sec=1.0)
+            return
+        self.estimate_time = time.monotonic()
+
+    def _on_twist(self, msg: TwistStamped) -> None:
+        try:
+            self.twist, _ = conversions.twist_from_msg(msg)
+        except RcdprError as exc:
+            self.get_logger().warning(f'platform_twist_estimate rejected: {exc}', throttle_duration_sec=1.0)
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        robot = self.model.robot
+        try:
+            js = conversions.joint_state_to_arrays(msg, robot.joint_names, allow_extra=True)
+        except RcdprError as exc:
+            self.get_logger().warning(f'joint_states rejected: {exc}', throttle_duration_sec=1.0)
+            return
+        self.sliders = js.select(robot.slider_names).positions
+
+    def _on_aws(self, msg: Float64MultiArray) -> None:
+        try:
+            self.aws = conversions.aws_summary_from_msg(msg)
+        except RcdprError as exc:
+            self.get_logger().warning(f'aws_summary rejected: {exc}', throttle_duration_sec=5.0)
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        self.goals_received += 1
+        try:
+            if msg.header.frame_id not in ('world', ''):
+                raise conversions.ConversionError('PoseStamped.header.frame_id',
+                                                  f"goals must be in 'world', got {msg.header.frame_id!r}")
+            goal, _ = conversions.pose_from_msg(msg)
+        except RcdprError as exc:
+            self._reject(f'goal rejected: {exc}')
+            return
+        if self.pose is None or self.sliders is None:
+            self.pending_goal = goal
+            self.last_goal_message = 'goal queued: waiting for the pose estimate and joint_states'
+            self.last_goal_level = 'OK'
+            return
+        self._start_goal(goal)
+
+    def _start_goal(self, goal: np.ndarray) -> None:
+        self._apply_pending()
+        try:
+            decision = self.loop.set_goal(goal, self.pose, self.sliders, time.monotonic())
+        except RcdprError as exc:
+            self._reject(f'goal rejected: {exc}')
+            return
+        if not decision.accepted:
+            self._reject(f'goal rejected: {decision.reason}')
+            return
+        self.integral[:] = 0.0
+        self.last_goal_level = 'OK'
+        self.last_goal_message = (f'goal ({goal[0]:.3f}, {goal[1]:.3f}, {goal[2]:.3f}) accepted: {decision.reason}; '
+                                  f'{decision.duration:.2f} s move, path margin {decision.path_margin:.3g}')
+        self.get_logger().info(self.last_goal_message)
+        self._last_diag = -math.inf
+
+    def _reject(self, reason: str) -> None:
+        self.goals_rejected += 1
+        self.last_goal_level = 'WARN'
+        self.last_goal_message = reason
+        self.get_logger().warning(reason)
+        self._last_diag = -math.inf
+
+    # ----- cycle -----------------------------------------------------------------------------------
+    def _on_cycle(self) -> None:
+        now = time.monotonic()
+        dt = 0.0 if self._last_time is None else min(now - self._last_time, 0.1)
+        self._last_time = now
+        self._apply_pending()
+        p = self.params.snapshot
+        if self.pose is None or self.sliders is None or now - self.estimate_time > p.estimate_timeout_s:
+            self.skipped += 1
+            self._maybe_diagnostics(now)
+            return
+        if self.pending_goal is not None:
+            goal, self.pending_goal = self.pending_goal, None
+            self._start_goal(goal)
+        if not self.loop.active:
+            self.loop.hold(self.pose, self.sliders, now)
+        gains = self.loop.settings.gains
+        try:
+            out = self.loop.step(self.pose, self.twist, self.sliders, now, self.integral)
+        except RcdprError as exc:
+            self.skipped += 1
+            self.get_logger().warning(f'control step failed: {exc}', throttle_duration_sec=1.0)
+            self._maybe_diagnostics(now)
+            return
+        if np.any(gains.ki > 0) and out.scale >= 1.0:   # anti-windup: integrate only when not saturated
+            err = out.error
+            self.integral = np.clip(self.integral + gains.ki * err * dt, -gains.integral_limit, gains.integral_limit)
+        self.wrench_pub.publish(conversions.wrench_to_msg(out.wrench, 'world', stamp=self.get_clock().now().to_msg()))
+        self._publish_targets(out.slider_targets, now)
+        self.last_output = out
+        self.cycles += 1
+        self.min_scale_window = min(self.min_scale_window, out.scale)
+        self._maybe_diagnostics(now)
+
+    def _publish_targets(self, targets: np.ndarray, now: float) -> None:
+        robot = self.model.robot
+        act = list(robot.active_sliders)
+        if not act:
+            return
+        t = targets[act]
+        changed = self._published_targets is None or self._published_targets.shape != t.shape or \
+            bool(np.max(np.abs(self._published_targets - t)) > 1e-6)
+        if changed or now - self._targets_time > 1.0:
+            names = [robot.slider_names[j] for j in act]
+            self.targets_pub.publish(conversions.joint_state_from_arrays(names, t,
+                                                                         stamp=self.get_clock().now().to_msg()))
+            self._published_targets = t
+            self._targets_time = now
+
+    # ----- diagnostics -----------------------------------------------------------------------------
+    def diagnostic_statuses(self, now: float) -> list:
+        hw = self.model.robot.name
+        age = now - self.estimate_time
+        values = {'cycles': self.cycles, 'skipped': self.skipped, 'estimate_age_s': age,
+                  'min_feedback_scale': self.min_scale_window,
+                  'slider_status': list(self.model.robot.slider_status)}
+        out = self.last_output
+        if out is not None:
+            values.update({'wrench': out.wrench, 'error': out.error, 'reference': out.reference.pose,
+                           'reference_done': out.reference.done, 'integral': self.integral})
+        if self.aws:
+            values['aws_capacity_margin'] = self.aws['capacity_margin']
+        if self.pose is None:
+            level, message = 'WARN', 'waiting for platform_pose_estimate'
+        elif age > self.params.snapshot.estimate_timeout_s:
+            level, message = 'WARN', f'not commanding: pose estimate {age:.2f} s old'
+        elif self.min_scale_window < 1.0:
+            level, message = 'OK', f'feedback scaled to {self.min_scale_window:.2f} to stay in the available wrench set'
+        else:
+            level, message = 'OK', 'tracking'
+        d = self.loop.decision
+        goal_values = {'received': self.goals_received, 'rejected': self.goals_rejected,
+                       'message': self.last_goal_message}
+        if d is not None:
+            goal_values.update({'goal': d.goal, 'reconfigure': d.reconfigure, 'strategy': d.strategy,
+                                'margin_current': d.margin_current, 'margin_planned': d.margin_planned,
+                                'path_margin': d.path_margin, 'duration_s': d.duration,
+                                'slider_goal': d.slider_goal if d.slider_goal is not None else []})
+        return [conversions.diagnostic_status(f'{NODE_NAME}: control', level, message, values, hardware_id=hw),
+                conversions.diagnostic_status(f'{NODE_NAME}: goal', self.last_goal_level,
+                                              self.last_goal_message or 'no goal yet', goal_values, hardware_id=hw)]
+
+    def _maybe_diagnostics(self, now: float) -> None:
+        if now - self._last_diag < self.params.snapshot.diagnostics_period_s:
+            return
+        self._last_diag = now
+        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses(now),
+                                                           stamp=self.get_clock().now().to_msg()))
+        self.min_scale_window = 1.0
+
+
+def main(args: list | None = None) -> int:
+    """Entry point of ``pose_controller`` (console script and ``python -m rcdpr_ros.ros.pose_controller``)."""
+    return run_node(PoseController, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,381 @@
+r"""``tension_allocator``: cable tensions and slider forces for every wrench command (real-time QP).
+
+Subscribes
+
+* ``wrench_command`` (``geometry_msgs/WrenchStamped``, reliable keep-last-1): the platform wrench to
+  produce; ``header.frame_id`` ``'world'`` or ``''`` (world) or ``'platform'``; other frames are
+  rejected (throttled warning, counted in ``/diagnostics`` with the reason);
+* ``joint_states`` (sensor data): the node runs its own forward kinematics, warm-started, so it does not
+  depend on ``model_node``; the wrench Jacobian of each new configuration is built here, outside the
+  command path;
+* ``slider_targets`` (``sensor_msgs/JointState``, reliable): hold targets (m) of active sliders.
+
+Per wrench command it solves the allocation QP (:mod:`rcdpr_ros.core.allocation`, persistent DAQP,
+warm-started) with the slider-equilibrium rows fed by the hold law
+``a_des = clip(kp (s_ref - s) + kd (v_ref - v), +-a_max)`` (the reference moves to each new target at
+``slider_max_speed``), and publishes
+
+* ``actuator_commands`` (``std_msgs/Float64MultiArray``, reliable keep-last-1): labelled
+  ``actuators:<names>``; ``command_layout`` ``actuator_names`` (default) sends every cable tension then
+  every *active* slider force, the order of ``sim_hardware``'s ``actuator_names``; ``all_sliders`` sends
+  every cable then every slider (0 for locked / passive ones);
+* ``achieved_wrench`` (``geometry_msgs/WrenchStamped``, reliable keep-last-1): ``J x`` in the frame and
+  with the stamp of the command;
+* ``/diagnostics`` every ``diagnostics_period_s`` (default 0.5 s): counts of optimal, infeasible
+  (least-violation answer), fallback (last safe command / safe hold) and rejected cycles, solve time
+  p50 / p99 / max over the period, state age.
+
+Safety: every command is checked (finite, inside the actuator bounds) right before it is published;
+if the allocator fails, the last safe command (or the safe hold: hold tension, sliders balancing their
+cable's rail pull) goes out instead. An infeasible wrench gives the least-violation command and a
+WARN diagnostic. Without a usable ``joint_states`` sample for ``state_timeout_s`` the node **stops
+publishing commands** (the driver's watchdog then brakes the sliders and holds the cables, the safe
+state of the rig), says why on ``/diagnostics``, and resumes on the next good sample.
+"""
+from __future__ import annotations
+
+import collections
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from rcdpr_ros.core.allocation import SOLVERS, STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationSettings
+from rcdpr_ros.core.control import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAFE, AllocationLoop,
+                                    SliderHoldGains)
+from rcdpr_ros.core.errors import ConfigError, RcdprError
+from rcdpr_ros.core.robot import load_robot
+from rcdpr_ros.ros import conversions, qos
+from rcdpr_ros.ros.node_main import run_node
+from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
+from rcdpr_ros.ros.robot_parameters import PendingRobot, formulation_spec, robot_spec, slider_status_spec
+
+NODE_NAME = 'tension_allocator'
+#: Solve times kept for the percentiles of one diagnostics period.
+SOLVE_TIME_WINDOW = 20000
+LAYOUTS = ('actuator_names', 'all_sliders')
+
+
+def _solver_ok(value: str) -> str | None:
+    if value in SOLVERS or (value.startswith('qpsolvers:') and len(value) > len('qpsolvers:')):
+        return None
+    return f'{value!r} is not one of {list(SOLVERS)} or "qpsolvers:<name>"'
+
+
+def parameter_specs(robot) -> list:
+    """Parameters of ``tension_allocator`` besides ``robot``."""
+    return [
+        formulation_spec(),
+        ParameterSpec('solver', 'daqp', 'QP backend: daqp (persistent, warm-started), quadprog, osqp, nullspace, '
+                      'closed_form or qpsolvers:<name>.', read_only=True, validator=_solver_ok),
+        slider_status_spec(robot),
+        ParameterSpec('tension_reference', 15.0, 'Preferred cable tension T_ref (N) of the objective '
+                      '||T - T_ref||^2; negative: the middle of each cable\'s tension range.', range=(-1.0, 1e6)),
+        ParameterSpec('tension_weight', 1.0, 'Weight of ||T - T_ref||^2.', range=(1e-9, 1e9)),
+        ParameterSpec('slider_force_weight', 1.0, 'Weight of ||F||^2 (slider forces).', range=(1e-9, 1e9)),
+        ParameterSpec('rate_weight', 0.0, 'Weight of ||x - x_prev||^2 (smoothness between commands).',
+                      range=(0.0, 1e9)),
+        ParameterSpec('max_step', 0.0, 'Rate limit: largest change of any actuator force between two commands (N); '
+                      '0 disables it.', range=(0.0, 1e6)),
+        ParameterSpec('slider_kp', 100.0, 'Slider hold stiffness kp (1/s^2) of a_des = clip(kp (s_t - s) - kd v).',
+                      range=(0.0, 1e5)),
+        ParameterSpec('slider_kd', 20.0, 'Slider hold damping kd (1/s).', range=(0.0, 1e4)),
+        ParameterSpec('slider_max_accel', 4.0, 'a_max (m/s^2) of the slider hold law.', range=(1e-3, 100.0)),
+        ParameterSpec('slider_max_speed', 0.2, 'Speed (m/s) at which a slider\'s hold reference moves to a new '
+                      'target.', range=(1e-3, 10.0)),
+        ParameterSpec('state_timeout_s', 0.2, 'Without a usable joint_states sample for this long (s) the node '
+                      'stops publishing commands (the driver\'s watchdog takes over).', range=(0.005, 60.0)),
+        ParameterSpec('hold_tension', -1.0, 'Cable tension (N) of the safe hold command; negative: T_min + 10 % '
+                      'of the range.', range=(-1.0, 1e6)),
+        ParameterSpec('command_layout', 'actuator_names', 'actuator_commands layout: actuator_names (cables then '
+                      'active sliders, sim_hardware\'s order) or all_sliders (cables then every slider, 0 for '
+                      'locked and passive ones).', read_only=True, validator=one_of(*LAYOUTS)),
+        ParameterSpec('fk_tolerance', 1e-9, 'Forward kinematics stops when the pose step is below this (m, rad).',
+                      range=(1e-14, 1e-3)),
+        ParameterSpec('diagnostics_period_s', 0.5, 'Period (s) of the aggregated /diagnostics.', range=(0.05, 60.0)),
+    ]
+
+
+class _Stats:
+    """Counters of one diagnostics period and of the whole run."""
+
+    KEYS = ('commands', 'optimal', 'infeasible', 'last_safe', 'safe_hold', 'rejected', 'stale')
+
+    def __init__(self) -> None:
+        self.total = dict.fromkeys(self.KEYS, 0)
+        self.window = dict.fromkeys(self.KEYS, 0)
+        self.solve_times: collections.deque = collections.deque(maxlen=SOLVE_TIME_WINDOW)
+        self.cycle_times: collections.deque = collections.deque(maxlen=SOLVE_TIME_WINDOW)
+
+    def count(self, key: str) -> None:
+        self.total[key] += 1
+        self.window[key] += 1
+
+    def roll(self) -> tuple:
+        window, times, cycles = dict(self.window), list(self.solve_times), list(self.cycle_times)
+        self.window = dict.fromkeys(self.KEYS, 0)
+        self.solve_times.clear()
+        self.cycle_times.clear()
+        return window, times, cycles
+
+
+class TensionAllocatorNode(Node):
+    """The allocator node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any):
+        super().__init__(NODE_NAME, **kwargs)
+        self.robot_params = declare_parameters(self, [robot_spec()])
+        base = load_robot(self.robot_params.snapshot.robot)
+        self.params = declare_parameters(self, ParameterTable(parameter_specs(base)))
+        p = self.params.snapshot
+        self.model = PendingRobot(base, p.slider_status)
+        self.loop = AllocationLoop(self.model.robot, p.formulation, p.solver, self._settings(p), self._hold(p),
+                                   p.hold_tension if p.hold_tension >= 0 else None, p.fk_tolerance)
+        self.params.add_listener(self._on_parameters)
+        self._rebuild = False
+        self.stats = _Stats()
+        self.last_state_time = -math.inf
+        self.last_state_error = ''
+        self.last_rejection = ''
+        self.last_fallback = ''
+        self.last_target_problem = ''
+        self.stale = True
+        self._last_diag = self._window_start = time.monotonic()
+        self._last_output = None
+
+        overrides = QoSOverridingOptions.with_default_policies()
+        self.command_pub = self.create_publisher(Float64MultiArray, 'actuator_commands', qos.commands(),
+                                                 qos_overriding_options=overrides)
+        self.achieved_pub = self.create_publisher(WrenchStamped, 'achieved_wrench', qos.commands(),
+                                                  qos_overriding_options=overrides)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
+        self.joint_sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+                                                  qos.sensor_data(), qos_overriding_options=overrides)
+        self.wrench_sub = self.create_subscription(WrenchStamped, 'wrench_command', self._on_wrench,
+                                                   qos.commands(), qos_overriding_options=overrides)
+        self.target_sub = self.create_subscription(JointState, 'slider_targets', self._on_targets,
+                                                   qos.commands(), qos_overriding_options=overrides)
+        self.diag_timer = self.create_timer(0.05, self._on_diag_timer)
+        self.get_logger().info(f'allocating for {base.name} ({p.formulation}, {p.solver}); command order '
+                               f'{list(self._layout_names(self.model.robot))}')
+
+    # ----- parameters ------------------------------------------------------------------------------
+    @staticmethod
+    def _settings(p) -> AllocationSettings:
+        return AllocationSettings(tension_reference=p.tension_reference if p.tension_reference >= 0 else None,
+                                  tension_weight=p.tension_weight, slider_force_weight=p.slider_force_weight,
+                                  rate_weight=p.rate_weight, max_step=p.max_step if p.max_step > 0 else None)
+
+    @staticmethod
+    def _hold(p) -> SliderHoldGains:
+        return SliderHoldGains(kp=p.slider_kp, kd=p.slider_kd, max_accel=p.slider_max_accel,
+                               max_speed=p.slider_max_speed)
+
+    def _on_parameters(self, snapshot, changes) -> None:
+        # Runs in the parameter service callback: record, apply on the next cycle.
+        if 'slider_status' in changes:
+            self.model.request(changes['slider_status'])
+        if changes.keys() - {'slider_status', 'state_timeout_s', 'diagnostics_period_s'}:
+            self._rebuild = True
+
+    def _apply_pending(self) -> None:
+        robot = self.model.take()
+        if robot is not None:
+            self.loop.set_robot(robot)
+            self.get_logger().info(f'slider_status {list(robot.slider_status)}: command order '
+                                   f'{list(self._layout_names(robot))}')
+            self._last_diag = -math.inf
+        if self._rebuild:
+            self._rebuild = False
+            p = self.params.snapshot
+            loop = self.loop
+            try:
+                new = AllocationLoop(loop.robot, p.formulation, p.solver, self._settings(p), self._hold(p),
+                                     p.hold_tension if p.hold_tension >= 0 else None, p.fk_tolerance)
+            except ConfigError as exc:  # pragma: no cover - the parameter validators catch this first
+                self.get_logger().error(f'parameters not applied: {exc}')
+                return
+            new.estimator.last, new.targets, new.reference = loop.estimator.last, loop.targets, loop.reference
+            if loop.estimate is not None:
+                new._build_jacobian(loop.estimate)
+            self.loop = new
+
+    def _layout_names(self, robot) -> tuple:
+        if self.params.snapshot.command_layout == 'all_sliders':
+            return robot.cable_names + robot.slider_names
+        return robot.actuator_names
+
+    # ----- inputs ----------------------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        self._apply_pending()
+        robot = self.loop.robot
+        try:
+            js = conversions.joint_state_to_arrays(msg, robot.joint_names, allow_extra=True)
+            sl, cb = js.select(robot.slider_names), js.select(robot.cable_names)
+            self.loop.update_state(sl.positions, cb.positions, sl.velocities, stamp=js.stamp)
+        except RcdprError as exc:
+            self.last_state_error = str(exc)
+            self.get_logger().warning(f'joint_states not usable: {exc}', throttle_duration_sec=1.0)
+            return
+        self.last_state_time = time.monotonic()
+        if self.stale and self.loop.estimate is not None:
+            self.stale = False
+            self.get_logger().info('joint_states fresh: commanding')
+            self._last_diag = -math.inf
+
+    def _on_targets(self, msg: JointState) -> None:
+        self._apply_pending()
+        if len(msg.position) != len(msg.name):
+            problems = [f'{len(msg.name)} names but {len(msg.position)} positions']
+        else:
+            problems = self.loop.set_slider_targets(list(msg.name), list(msg.position))
+        if problems:
+            self.last_target_problem = '; '.join(problems)
+            self.get_logger().warning(f'slider_targets: {self.last_target_problem}', throttle_duration_sec=1.0)
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        t_start = time.perf_counter()
+        self._apply_pending()
+        now = time.monotonic()
+        timeout = self.params.snapshot.state_timeout_s
+        if self.loop.estimate is None or now - self.last_state_time > timeout:
+            self.stats.count('stale')
+            if not self.stale:
+                self.stale = True
+                self.get_logger().warning(f'no usable joint_states for {timeout:g} s: not commanding '
+                                          f'(the driver holds safely)')
+                self._last_diag = -math.inf
+            return
+        frame = msg.header.frame_id
+        try:
+            if frame not in COMMAND_FRAMES:
+                raise conversions.ConversionError(
+                    'WrenchStamped.header.frame_id', f"{frame!r} is not 'world', 'platform' or '' (world)")
+            wrench, _ = conversions.wrench_from_msg(msg)
+        except RcdprError as exc:
+            self.stats.count('rejected')
+            self.last_rejection = str(exc)
+            self.get_logger().warning(f'wrench_command rejected: {exc}', throttle_duration_sec=1.0)
+            return
+        try:
+            out = self.loop.command(wrench, frame, now)
+            values, names = out.command, out.names
+            status = out.status
+        except Exception as exc:  # noqa: BLE001 - a command must go out even if the loop breaks
+            self.last_fallback = f'allocation loop failed: {exc}'
+            self.get_logger().error(self.last_fallback, throttle_duration_sec=1.0)
+            out, values, names, status = None, self.loop.last_safe, self.loop.names, STATUS_LAST_SAFE
+            if values is None or len(values) != len(names):
+                values, status = self.loop.safe_hold(), STATUS_HOLD
+        values, status = self._checked(values, names, status)
+        self.command_pub.publish(conversions.actuator_command_to_msg(self._layout(values, names), self._layout_names(
+            self.loop.robot)))
+        self.stats.cycle_times.append(time.perf_counter() - t_start)
+        self.stats.count('commands')
+        key = {STATUS_OPTIMAL: 'optimal', STATUS_INFEASIBLE: 'infeasible', STATUS_LAST_SAFE: 'last_safe',
+               STATUS_HOLD: 'safe_hold'}.get(status, 'infeasible')
+        self.stats.count(key)
+        if out is not None:
+            self.stats.solve_times.append(out.solve_time)
+            if out.message and status != STATUS_OPTIMAL:
+                self.last_fallback = out.message
+            self.achieved_pub.publish(conversions.wrench_to_msg(out.achieved, out.frame if frame else '',
+                                                                stamp=msg.header.stamp))
+            self._last_output = out
+        if status != STATUS_OPTIMAL:
+            self.get_logger().warning(f'allocation {status}: {self.last_fallback or "least-violation command"}',
+                                      throttle_duration_sec=1.0)
+
+    def _checked(self, values: np.ndarray, names: tuple, status: str) -> tuple:
+        """Final guard before publishing: finite and inside the actuator bounds, else the safe hold."""
+        jac = self.loop.jacobian
+        lo, hi = jac.lower, jac.upper
+        ok = values is not None and len(values) == len(names) == len(lo) and bool(np.all(np.isfinite(values))) \
+            and bool(np.all(values >= lo)) and bool(np.all(values <= hi))
+        if ok:
+            return values, status
+        self.last_fallback = 'command failed the final bounds check: safe hold sent'
+        return np.clip(self.loop.safe_hold(), lo, hi), STATUS_HOLD
+
+    def _layout(self, values: np.ndarray, names: tuple) -> np.ndarray:
+        robot = self.loop.robot
+        if self.params.snapshot.command_layout != 'all_sliders':
+            return values
+        n = robot.n_cables
+        full = np.zeros(n + robot.n_sliders)
+        full[:n] = values[:n]
+        full[n + np.array(robot.active_sliders, dtype=int)] = values[n:]
+        return full
+
+    # ----- diagnostics -----------------------------------------------------------------------------
+    def diagnostic_statuses(self, window: dict, times: list, cycles: list, period: float) -> list:
+        robot, hw = self.loop.robot, self.loop.robot.name
+        tot = self.stats.total
+        t = np.array(times) * 1e3 if times else np.zeros(0)
+        c = np.array(cycles) * 1e3 if cycles else np.zeros(0)
+
+        def pct(a, q):
+            return float(np.percentile(a, q)) if a.size else 0.0
+
+        values = {
+            'commands': window['commands'], 'optimal': window['optimal'], 'infeasible': window['infeasible'],
+            'last_safe': window['last_safe'], 'safe_hold': window['safe_hold'], 'rejected': window['rejected'],
+            'stale': window['stale'], 'rate_hz': window['commands'] / period if period > 0 else 0.0,
+            'solve_ms_p50': pct(t, 50), 'solve_ms_p99': pct(t, 99), 'solve_ms_max': float(t.max()) if t.size else 0.0,
+            'cycle_ms_p99': pct(c, 99), 'total_commands': tot['commands'], 'total_optimal': tot['optimal'],
+            'total_infeasible': tot['infeasible'], 'total_fallback': tot['last_safe'] + tot['safe_hold'],
+            'total_rejected': tot['rejected'], 'last_rejection': self.last_rejection,
+            'last_fallback': self.last_fallback, 'state_age_s': time.monotonic() - self.last_state_time,
+            'command_names': list(self._layout_names(robot)), 'slider_status': list(robot.slider_status),
+            'slider_targets': [float(x) if math.isfinite(x) else 0.0 for x in self.loop.targets],
+        }
+        if self._last_output is not None:
+            values['last_command'] = self._last_output.command
+            values['last_status'] = self._last_output.status
+        stale = self.stale or values['state_age_s'] > self.params.snapshot.state_timeout_s
+        if stale:
+            why = 'waiting for joint_states' if self.loop.estimate is None else \
+                f'not commanding: no usable joint_states for {values["state_age_s"]:.2f} s'
+            if self.last_state_error:
+                why += f' (last error: {self.last_state_error})'
+            level, message = 'WARN', why
+        elif window['last_safe'] or window['safe_hold']:
+            level, message = 'ERROR', f'fallback commands sent: {self.last_fallback}'
+        elif window['infeasible']:
+            level, message = 'WARN', f'{window["infeasible"]} infeasible cycle(s): least-violation commands'
+        elif window['rejected']:
+            level, message = 'WARN', f'{window["rejected"]} wrench command(s) rejected: {self.last_rejection}'
+        elif window['commands'] == 0:
+            level, message = 'OK', 'idle: no wrench_command'
+        else:
+            level, message = 'OK', f'{window["optimal"]} optimal cycle(s)'
+        status = conversions.diagnostic_status(f'{NODE_NAME}: allocation', level, message, values, hardware_id=hw)
+        return [status]
+
+    def _on_diag_timer(self) -> None:
+        now = time.monotonic()
+        period = now - self._last_diag
+        if period < self.params.snapshot.diagnostics_period_s:
+            return
+        self._last_diag = now
+        period, self._window_start = now - self._window_start, now
+        window, times, cycles = self.stats.roll()
+        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses(window, times, cycles, period),
+                                                           stamp=self.get_clock().now().to_msg()))
+
+
+def main(args: list | None = None) -> int:
+    """Entry point of ``tension_allocator`` (console script and ``python -m rcdpr_ros.ros.tension_allocator``)."""
+    return run_node(TensionAllocatorNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
