@@ -358,23 +358,25 @@ def _margin_chunk(ws: _MarginWorkspace, w_src: np.ndarray, lo_src: np.ndarray, h
         np.divide(num, norm, out=num)
     margin = num.min(axis=0)
     # Parallel or zero-range generators give (near) zero normals: skip those pairs.
-    scale = np.einsum('xkb,xkb->b', g, g)
-    scale *= _PARALLEL_TOL / m
-    norm_min = norm.min(axis=0)
-    norm_max = norm.max(axis=0)
-    bad = np.flatnonzero(norm_min <= scale)
+    gscale = np.einsum('xkb,xkb->b', g, g)
+    gscale *= 1.0 / m                     # mean squared scaled generator norm
+    scale = _PARALLEL_TOL * gscale
+    bad = np.flatnonzero(norm.min(axis=0) <= scale)
     if bad.size:
         sub = num[:, bad]
         sub[norm[:, bad] <= scale[bad]] = np.inf
-        margin[bad] = sub.min(axis=0)
-    # Rank <= 1 (no facet at all): no usable AWS.
-    margin[norm_max <= scale] = -np.inf
+        sub = sub.min(axis=0)
+        sub[sub == np.inf] = -np.inf      # rank <= 1 (no facet at all): no usable AWS
+        margin[bad] = sub
     # Flat (rank-2) zonotopes: the facet directions above are all the plane normal, so they only
-    # test the distance to the plane; add the in-plane edge normals.
-    cand = np.flatnonzero((margin <= _FLAT_TOL * np.sqrt(norm_max)) & (norm_max > scale))
+    # test the distance to the plane; add the in-plane edge normals. Flat ones have margin <= ~0.
+    cand = np.flatnonzero((margin <= _FLAT_TOL * np.sqrt(gscale)) & (margin > -np.inf))
     if cand.size:
-        thick = support[:, cand].max(axis=0)
-        flat = cand[thick <= _FLAT_TOL * norm_max[cand] ** 1.5]
+        if 8 * cand.size > batch:  # many candidates (e.g. the zero wrench on a vertex): full reductions
+            norm_max, thick = norm.max(axis=0)[cand], support.max(axis=0)[cand]
+        else:
+            norm_max, thick = norm[:, cand].max(axis=0), support[:, cand].max(axis=0)
+        flat = cand[thick <= _FLAT_TOL * norm_max ** 1.5]
         if flat.size:
             margin[flat] = np.minimum(margin[flat], _in_plane_margin(g[:, :, flat], c[:, :, flat],
                                                                      norm[:, flat], q[:, flat], half))

@@ -1,0 +1,253 @@
+#!/usr/bin/env python3
+"""Benchmark of the capacity margin: batched hyperplane shifting versus one qhull hull per pose.
+
+Cases (generators per configuration ``m``):
+
+* ``random-m4``, ``random-m5``, ``random-m8``: random 3 x m generator sets, bounds [0, 1];
+* ``paper_4prpr-statics`` (m = 4, per-pose effective tension bounds from slider equilibrium) and
+  ``paper_4prpr-paper`` (m = 8, cables and sliders): generators of the real robot at random poses
+  and slider positions.
+
+For each case, in the same run:
+
+* ``batched``  ``aws.capacity_margin`` on the whole batch (generators precomputed);
+* ``single``   one ``aws.capacity_margin`` call per pose (the per-call latency of a control loop);
+* ``hull``     ``aws.polytope(...).capacity_margin()`` per pose: qhull on the 2^m images, then the facet
+  distances (the baseline, on a subset of the poses);
+* ``robot``    (robot cases) ``aws.robot_capacity_margin`` end to end, geometry included.
+
+It reports poses/s, p50 / p99 / max time per pose (us; for ``batched`` and ``robot`` over repeated
+batches), the ratio of poses/s to ``hull``, and the largest |margin - hull margin| (exactness). Goal:
+>= 1,000,000 poses/s batched for every case (m <= 8) on one core. BLAS is pinned to one thread and the
+garbage collector is off inside timed loops. ``--json`` prints one JSON object, ``--check`` exits 1
+when the goal is missed, ``--quick`` runs fewer repetitions. The whole run stays well under a minute.
+
+Rows are produced by small functions (``*_row``) from a ``Case``; more row kinds (e.g. workspace
+sweeps) can be added to ``ROW_KINDS`` / ``main`` without touching the others.
+"""
+from __future__ import annotations
+
+import os
+
+for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ[_var] = '1'
+
+import argparse  # noqa: E402
+import gc  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+from typing import Callable  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+try:  # optional: also pins BLAS libraries loaded before the environment took effect
+    from threadpoolctl import threadpool_limits
+except ImportError:  # pragma: no cover - not a dependency
+    threadpool_limits = None
+
+from rcdpr_ros.core import aws  # noqa: E402
+from rcdpr_ros.core.robot import load_robot  # noqa: E402
+
+BATCHED_GOAL = 1_000_000.0  # poses/s
+
+
+@dataclass
+class Case:
+    """One benchmark case: generators and bounds of ``n`` configurations (and how they were made)."""
+
+    name: str
+    generators: np.ndarray          # (n, 3, m)
+    lower: np.ndarray               # (m,) shared or (n, m)
+    upper: np.ndarray
+    robot: object = None            # Robot for the end-to-end row
+    poses: np.ndarray | None = None  # (n, 3)
+    sliders: np.ndarray | None = None  # (n, k)
+    formulation: str = 'statics'
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def m(self) -> int:
+        return int(self.generators.shape[-1])
+
+    @property
+    def n(self) -> int:
+        return int(self.generators.shape[0])
+
+    def bounds(self, k: int | slice) -> tuple:
+        lo = self.lower if self.lower.ndim == 1 else self.lower[k]
+        hi = self.upper if self.upper.ndim == 1 else self.upper[k]
+        return lo, hi
+
+
+def random_case(m: int, n: int, rng: np.random.Generator) -> Case:
+    """Random generator sets with cable-like bounds [0, 1]."""
+    return Case(f'random-m{m}', rng.normal(size=(n, 3, m)), np.zeros(m), np.ones(m))
+
+
+def random_configurations(robot, n: int, rng: np.random.Generator) -> tuple:
+    """Poses well inside the frame and slider coordinates anywhere on their rails."""
+    half = robot.frame_half - np.array([robot.platform.width, robot.platform.height])
+    poses = np.column_stack([rng.uniform(-0.6, 0.6, (n, 2)) * half, rng.uniform(-0.35, 0.35, n)])
+    sliders = rng.uniform(robot.slider_travel_min, robot.slider_travel_max, (n, robot.n_sliders))
+    return poses, sliders
+
+
+def robot_case(name: str, formulation: str, n: int, rng: np.random.Generator) -> Case:
+    """Generators of a bundled robot at random configurations (computed once, outside the timing)."""
+    robot = load_robot(name)
+    poses, sliders = random_configurations(robot, n, rng)
+    gens, lo, hi, _ = aws.aws_generators(robot, poses, sliders, formulation)
+    if formulation == 'paper':  # bounds are the same for every pose
+        lo, hi = np.asarray(lo[0]), np.asarray(hi[0])
+    return Case(f'{name}-{formulation}', np.ascontiguousarray(gens), np.array(lo), np.array(hi), robot, poses,
+                sliders, formulation)
+
+
+def percentiles_us(per_pose_seconds: list) -> dict:
+    t = np.asarray(per_pose_seconds) * 1e6
+    return {'p50_us': float(np.percentile(t, 50)), 'p99_us': float(np.percentile(t, 99)), 'max_us': float(t.max())}
+
+
+def timed(fn: Callable[[], object]) -> float:
+    gc.disable()
+    try:
+        start = time.perf_counter()
+        fn()
+        return time.perf_counter() - start
+    finally:
+        gc.enable()
+
+
+def batched_row(case: Case, repeats: int) -> dict:
+    """Whole-batch throughput; the p50/p99/max are of the time per pose over ``repeats`` batches."""
+    fn = lambda: aws.capacity_margin(case.generators, case.lower, case.upper)  # noqa: E731
+    fn()  # warm-up (workspace allocation)
+    per_pose = [timed(fn) / case.n for _ in range(repeats)]
+    return {'case': case.name, 'method': 'batched', 'm': case.m, 'poses': case.n * repeats,
+            'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
+
+
+def single_row(case: Case, calls: int) -> dict:
+    """One ``capacity_margin`` call per pose (3 x m matrix, bounds of that pose)."""
+    per_pose = []
+    for k in range(calls):
+        w = case.generators[k % case.n]
+        lo, hi = case.bounds(k % case.n)
+        per_pose.append(timed(lambda: aws.capacity_margin(w, lo, hi)))
+    return {'case': case.name, 'method': 'single', 'm': case.m, 'poses': calls,
+            'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
+
+
+def hull_row(case: Case, poses: int) -> tuple:
+    """The baseline: qhull on the 2^m images of each pose, then the facet distances."""
+    per_pose, margins = [], []
+    for k in range(poses):
+        lo, hi = case.bounds(k)
+        out = []
+        per_pose.append(timed(lambda: out.append(aws.polytope(case.generators[k], lo, hi).capacity_margin())))
+        margins.append(out[0])
+    row = {'case': case.name, 'method': 'hull', 'm': case.m, 'poses': poses,
+           'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
+    return row, np.array(margins)
+
+
+def robot_row(case: Case, repeats: int) -> dict:
+    """End to end: geometry, generators, effective bounds and margins for the whole batch."""
+    fn = lambda: aws.robot_capacity_margin(case.robot, case.poses, case.sliders, case.formulation)  # noqa: E731
+    fn()
+    per_pose = [timed(fn) / case.n for _ in range(repeats)]
+    return {'case': case.name, 'method': 'robot', 'm': case.m, 'poses': case.n * repeats,
+            'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
+
+
+def exactness(case: Case, hull_margins: np.ndarray) -> float:
+    """Largest |batched - hull| over the hull poses (both -inf for empty sets counts as 0)."""
+    k = len(hull_margins)
+    lo, hi = case.bounds(slice(0, k))
+    batched = aws.capacity_margin(case.generators[:k], lo, hi)
+    both_inf = np.isinf(batched) & np.isinf(hull_margins) & (np.sign(batched) == np.sign(hull_margins))
+    diff = np.where(both_inf, 0.0, np.abs(batched - hull_margins))
+    return float(np.max(diff)) if diff.size else 0.0
+
+
+def case_rows(case: Case, repeats: int, single_calls: int, hull_poses: int) -> list:
+    hull, hull_margins = hull_row(case, min(hull_poses, case.n))
+    rows = [batched_row(case, repeats), single_row(case, single_calls), hull]
+    if case.robot is not None:
+        rows.append(robot_row(case, max(2, repeats // 2)))
+    error = exactness(case, hull_margins)
+    for row in rows:
+        row['ratio_to_hull'] = row['poses_per_s'] / hull['poses_per_s']
+        row['max_abs_error_vs_hull'] = error
+    return rows
+
+
+ROW_KINDS = ('batched', 'single', 'hull', 'robot')
+
+
+def build_cases(n: int, seed: int) -> list:
+    rng = np.random.default_rng(seed)
+    cases = [random_case(m, n, rng) for m in (4, 5, 8)]
+    cases.append(robot_case('paper_4prpr', 'statics', n, rng))
+    cases.append(robot_case('paper_4prpr', 'paper', n, rng))
+    return cases
+
+
+def print_table(rows: list) -> None:
+    head = (f'{"case":<22}{"method":<9}{"m":>3}{"poses":>9}{"poses/s":>13}{"p50 us":>10}{"p99 us":>10}'
+            f'{"max us":>10}{"x hull":>10}{"|err|":>10}')
+    print(head)
+    print('-' * len(head))
+    for r in rows:
+        print(f'{r["case"]:<22}{r["method"]:<9}{r["m"]:>3}{r["poses"]:>9}{r["poses_per_s"]:>13,.0f}'
+              f'{r["p50_us"]:>10.3f}{r["p99_us"]:>10.3f}{r["max_us"]:>10.2f}{r["ratio_to_hull"]:>10.1f}'
+              f'{r["max_abs_error_vs_hull"]:>10.1e}')
+
+
+def goal_summary(rows: list) -> dict:
+    batched = {r['case']: r['poses_per_s'] for r in rows if r['method'] == 'batched'}
+    return {'batched_goal_poses_per_s': BATCHED_GOAL, 'batched_min_poses_per_s': min(batched.values()),
+            'batched_goal_met': all(v >= BATCHED_GOAL for v in batched.values()),
+            'max_abs_error_vs_hull': max(r['max_abs_error_vs_hull'] for r in rows)}
+
+
+def main(argv: list | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--poses', type=int, default=200_000, help='configurations per case (default 200000)')
+    parser.add_argument('--repeats', type=int, default=7, help='timed batches per case (default 7)')
+    parser.add_argument('--single-calls', type=int, default=2000, help='single-pose calls per case (default 2000)')
+    parser.add_argument('--hull-poses', type=int, default=150, help='qhull poses per case (default 150)')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--quick', action='store_true', help='fewer poses and repetitions')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--check', action='store_true', help='exit 1 when the batched goal is missed')
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.poses, args.repeats, args.single_calls, args.hull_poses = 50_000, 3, 300, 40
+    limits = threadpool_limits(1) if threadpool_limits is not None else None
+    started = time.perf_counter()
+    rows = []
+    for case in build_cases(args.poses, args.seed):
+        rows += case_rows(case, args.repeats, args.single_calls, args.hull_poses)
+    summary = goal_summary(rows)
+    summary['wall_s'] = time.perf_counter() - started
+    if limits is not None:
+        limits.unregister()
+    if args.json:
+        print(json.dumps({'benchmark': 'aws.capacity_margin', 'python': sys.version.split()[0],
+                          'numpy': np.__version__, 'machine': platform.machine(), 'rows': rows,
+                          'summary': summary}))
+    else:
+        print_table(rows)
+        print(f'\nbatched goal >= {BATCHED_GOAL:,.0f} poses/s: '
+              f'{"met" if summary["batched_goal_met"] else "MISSED"} (slowest case '
+              f'{summary["batched_min_poses_per_s"]:,.0f} poses/s); largest |margin - hull| '
+              f'{summary["max_abs_error_vs_hull"]:.1e}; wall {summary["wall_s"]:.1f} s')
+    return 1 if args.check and not summary['batched_goal_met'] else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
