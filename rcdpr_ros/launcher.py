@@ -25,13 +25,22 @@ log_level=None) -> list``
     all its processes together (:meth:`ProcessGroup.stop_all`).
 ``stop_processes(processes, sigint_timeout=5.0, sigterm_timeout=3.0) -> dict``
     The SIGINT -> SIGTERM -> SIGKILL escalation on several processes at once; returns exit codes.
+``enter_private_network_namespace() -> (bool, str)``
+    Move the calling (main) thread into a new network namespace with only ``lo`` up (root only), so
+    the processes started afterwards cannot reach any real network; used by ``rcdpr demo``.
+``default_params_files() -> list``
+    The package parameter files of the suite (``config/sim.yaml``, ``config/control.yaml``) that exist.
 """
 from __future__ import annotations
 
 import collections
+import ctypes
+import fcntl
 import importlib.util
 import os
 import signal
+import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -42,7 +51,8 @@ from typing import Callable, Iterable, Mapping, Sequence
 import yaml
 
 __all__ = ['NODES', 'DDS_PROFILE', 'dds_profile_path', 'share_path', 'localhost_env', 'domain_id_for',
-           'node_command', 'node_available', 'ManagedProcess', 'ProcessGroup', 'stop_processes']
+           'node_command', 'node_available', 'ManagedProcess', 'ProcessGroup', 'stop_processes',
+           'enter_private_network_namespace', 'default_params_files', 'PARAMS_FILES']
 
 PACKAGE = 'rcdpr_ros'
 #: The node suite, in start order (the simulated hardware first, the controller last).
@@ -51,6 +61,8 @@ NODES = ('sim_hardware', 'model_node', 'tension_allocator', 'pose_controller')
 DDS_PROFILE = 'config/dds/fastdds_localhost.xml'
 #: Largest ROS domain id whose Fast DDS ports stay below 32768 (Linux ephemeral ports).
 MAX_DOMAIN_ID = 101
+#: Parameter files of the suite, relative to the package share directory, in the order they apply.
+PARAMS_FILES = ('config/sim.yaml', 'config/control.yaml')
 
 
 def share_path(relative: str) -> Path:
@@ -351,3 +363,62 @@ class ProcessGroup:
 
     def __exit__(self, *exc) -> None:
         self.stop_all()
+
+
+def default_params_files() -> list:
+    """Paths of :data:`PARAMS_FILES` that exist (installed share directory or source tree)."""
+    out = []
+    for rel in PARAMS_FILES:
+        try:
+            out.append(str(share_path(rel)))
+        except FileNotFoundError:
+            pass
+    return out
+
+
+_CLONE_NEWNET = 0x40000000
+_SIOCGIFFLAGS, _SIOCSIFFLAGS, _IFF_UP = 0x8913, 0x8914, 0x1
+
+
+def _bring_loopback_up() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        ifr = struct.pack('16sh22x', b'lo', 0)
+        flags = struct.unpack('16sh22x', fcntl.ioctl(s, _SIOCGIFFLAGS, ifr))[1]
+        fcntl.ioctl(s, _SIOCSIFFLAGS, struct.pack('16sh22x', b'lo', flags | _IFF_UP))
+
+
+def _loopback_works() -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx, \
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        rx.bind(('127.0.0.1', 0))
+        rx.settimeout(1.0)
+        tx.sendto(b'ping', rx.getsockname())
+        return rx.recv(16) == b'ping'
+
+
+def enter_private_network_namespace() -> tuple:
+    """Move the calling thread into a new network namespace whose only interface is ``lo`` (up).
+
+    Call it from the main thread before any DDS participant or thread exists; processes started from
+    that thread afterwards inherit the namespace, so DDS traffic between them physically stays on
+    127.0.0.1 and nothing outside can see it. Needs root (``CAP_SYS_ADMIN``).
+
+    Returns
+    -------
+    (bool, str)
+        Whether it worked, and why not (``'not root'``, ``'unshare(CLONE_NEWNET) failed: ...'``, ...).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return False, 'not called from the main thread'
+    if not hasattr(os, 'geteuid') or os.geteuid() != 0:
+        return False, 'not root'
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.unshare(_CLONE_NEWNET) != 0:
+        return False, f'unshare(CLONE_NEWNET) failed: {os.strerror(ctypes.get_errno())}'
+    try:
+        _bring_loopback_up()
+        if not _loopback_works():
+            return False, 'loopback does not answer in the new namespace'
+    except OSError as exc:
+        return False, f'cannot bring lo up in the new namespace: {exc}'
+    return True, ''

@@ -548,6 +548,11 @@ class AllocationLoop:
     ``F_j - c_i T_i = m_j a_j`` of the ``statics`` formulation (the ``paper`` formulation has no such
     rows; sliders are then held only by the wrench they produce).
 
+    Attributes
+    ----------
+    TARGET_EXTRAPOLATION_S : float
+        Longest time (s) a moving target is extrapolated by its velocity.
+
     Parameters
     ----------
     robot : Robot
@@ -560,6 +565,8 @@ class AllocationLoop:
         Tension (N) of the safe hold command (default ``T_min + 10 %``).
     fk_tolerance : float
     """
+
+    TARGET_EXTRAPOLATION_S = 0.05
 
     def __init__(self, robot: Robot, formulation: str = 'statics', solver: str = 'daqp',
                  settings: AllocationSettings | None = None, hold: SliderHoldGains | None = None,
@@ -574,6 +581,8 @@ class AllocationLoop:
         self.hold_tension = hold_tension
         self.estimator = ConfigurationEstimator(robot, fk_tolerance)
         self.targets = np.full(robot.n_sliders, np.nan)       # s_t per slider (NaN: none yet)
+        self.target_velocities = np.zeros(robot.n_sliders)    # v_t of moving targets (m/s)
+        self.target_times = np.zeros(robot.n_sliders)         # when each target was set (s)
         self.reference = np.full(robot.n_sliders, np.nan)     # moving hold reference s_ref
         self.reference_velocity = np.zeros(robot.n_sliders)
         self._last_time: float | None = None
@@ -605,16 +614,21 @@ class AllocationLoop:
             if now == ACTIVE and was != ACTIVE:
                 self.targets[j] = est.sliders[j] if est is not None else np.nan
                 self.reference[j] = self.targets[j]
-                self.reference_velocity[j] = 0.0
+                self.reference_velocity[j] = self.target_velocities[j] = 0.0
             elif now != ACTIVE:
                 self.targets[j] = self.reference[j] = np.nan
-                self.reference_velocity[j] = 0.0
+                self.reference_velocity[j] = self.target_velocities[j] = 0.0
         self.last_safe = None
         if est is not None:
             self._build_jacobian(est)
 
-    def set_slider_targets(self, names: Sequence[str], positions: Any) -> list:
-        """Set hold targets of active sliders (m).
+    def set_slider_targets(self, names: Sequence[str], positions: Any, velocities: Any = None,
+                           now: float = 0.0) -> list:
+        """Set hold targets of active sliders (m), optionally moving at ``velocities`` (m/s).
+
+        A moving target (the reference of a reconfiguration move) is extrapolated from ``now`` by its
+        velocity for up to :attr:`TARGET_EXTRAPOLATION_S`, and its velocity is the feed-forward
+        ``v_t`` of the hold law, so a slider follows a smooth reference between two target messages.
 
         Returns
         -------
@@ -626,21 +640,27 @@ class AllocationLoop:
         pos = np.asarray(positions, dtype=float).reshape(-1)
         if len(names) != pos.shape[0]:
             return [f'{len(names)} names but {pos.shape[0]} positions']
+        vel = np.zeros(pos.shape[0]) if velocities is None or len(velocities) == 0 else \
+            np.asarray(velocities, dtype=float).reshape(-1)
+        if vel.shape != pos.shape:
+            return [f'{len(names)} names but {vel.shape[0]} velocities']
         problems = []
         index = {n: j for j, n in enumerate(r.slider_names)}
-        for name, value in zip(names, pos):
+        for name, value, speed in zip(names, pos, vel):
             j = index.get(name)
             if j is None:
                 problems.append(f'{name}: not a slider of {r.name} ({", ".join(r.slider_names)})')
             elif r.slider_status[j] != ACTIVE:
                 problems.append(f'{name}: is {r.slider_status[j]}, only active sliders take targets')
-            elif not math.isfinite(value):
-                problems.append(f'{name}: non-finite target {value}')
+            elif not (math.isfinite(value) and math.isfinite(speed)):
+                problems.append(f'{name}: non-finite target {value} m, {speed} m/s')
             elif not r.slider_travel_min[j] <= value <= r.slider_travel_max[j]:
                 problems.append(f'{name}: target {value:.4g} m outside its travel '
                                 f'[{r.slider_travel_min[j]:g}, {r.slider_travel_max[j]:g}] m')
             else:
                 self.targets[j] = float(value)
+                self.target_velocities[j] = float(speed)
+                self.target_times[j] = float(now)
                 if not math.isfinite(self.reference[j]):
                     self.reference[j] = float(value)
         return problems
@@ -684,15 +704,18 @@ class AllocationLoop:
         if est is None:
             return acc
         for j in r.active_sliders:
-            t, ref = self.targets[j], self.reference[j]
+            t, ref, vt = self.targets[j], self.reference[j], self.target_velocities[j]
             if not math.isfinite(t):
                 continue
+            if vt != 0.0:
+                age = min(max(now - self.target_times[j], 0.0), self.TARGET_EXTRAPOLATION_S)
+                t = min(max(t + vt * age, r.slider_travel_min[j]), r.slider_travel_max[j])
             if not math.isfinite(ref):
                 ref = t
-            step = h.max_speed * dt
+            step = max(h.max_speed, abs(vt)) * dt
             d = t - ref
-            if abs(d) <= step:
-                ref, vref = t, 0.0
+            if abs(d) <= step + 1e-12:
+                ref, vref = t, max(-h.max_speed, min(h.max_speed, vt))
             else:
                 ref, vref = ref + math.copysign(step, d), math.copysign(h.max_speed, d)
             self.reference[j] = ref
@@ -888,6 +911,8 @@ class ControlOutput:
     reference : ReferenceSample
     slider_targets : ndarray, (k,)
         Reference slider coordinates of this instant (m) (only meaningful for active sliders).
+    slider_velocities : ndarray, (k,)
+        Their reference velocities (m/s).
     error : ndarray, (3,)
         ``goal - pose`` (angle wrapped).
     """
@@ -898,6 +923,7 @@ class ControlOutput:
     scale: float
     reference: ReferenceSample
     slider_targets: np.ndarray
+    slider_velocities: np.ndarray
     error: np.ndarray
 
 
@@ -1027,7 +1053,7 @@ class PoseControlLoop:
         return bool(self._segments)
 
     def reference(self, now: float) -> tuple:
-        """Reference ``(pose sample, slider positions (k,), done)`` at ``now``."""
+        """Reference ``(pose sample, slider positions (k,), slider velocities (k,))`` at ``now``."""
         t = float(now) - self._start_time
         for seg in self._segments:
             if t < seg.duration:
@@ -1038,7 +1064,7 @@ class PoseControlLoop:
             q, dq, ddq = self._segments[-1].sample(math.inf)
         done = float(now) - self._start_time >= sum(s.duration for s in self._segments)
         ref = ReferenceSample(pose=q[:3].copy(), twist=dq[:3].copy(), accel=ddq[:3].copy(), done=done)
-        return ref, q[3:].copy()
+        return ref, q[3:].copy(), dq[3:].copy()
 
     # ----- cycle ---------------------------------------------------------------------------------
     def step(self, pose: Any, twist: Any, sliders: Any, now: float, integral: Any = None) -> ControlOutput:
@@ -1055,7 +1081,7 @@ class PoseControlLoop:
         st, r = self.settings, self.robot
         p = _vector(pose, 'pose', 3)
         s = _vector(sliders, 'sliders', r.n_sliders)
-        ref, s_ref = self.reference(now)
+        ref, s_ref, v_ref = self.reference(now)
         pd = pd_wrench(r, p, twist, ref, st.gains, integral)
         gens, lo, hi, _ = aws_generators(r, p, s, st.formulation, 'world')
         A, b = zonotope_halfspaces(gens, lo, hi)
@@ -1066,4 +1092,4 @@ class PoseControlLoop:
         wrench = pd.feedforward + scale * pd.feedback
         err = pose_error(self.goal, p) if self.goal is not None else np.zeros(3)
         return ControlOutput(wrench=wrench, feedforward=pd.feedforward, feedback=pd.feedback, scale=scale,
-                             reference=ref, slider_targets=s_ref, error=err)
+                             reference=ref, slider_targets=s_ref, slider_velocities=v_ref, error=err)

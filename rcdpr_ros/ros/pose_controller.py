@@ -18,7 +18,8 @@ wrench set at the current configuration (``aws_usage``). When the capacity margi
 the current sliders is below ``margin_threshold`` the reconfiguration planner (least travel to
 ``margin_target``, active sliders only) chooses new slider coordinates; their reference, in step
 with the pose reference, goes out on ``slider_targets`` (``sensor_msgs/JointState``, names = active
-sliders, reliable keep-last-1) for ``tension_allocator``.
+sliders, position = reference (m), velocity = its rate (m/s), reliable keep-last-1) for
+``tension_allocator``.
 
 Before the first goal the controller holds the first estimated pose. Without a fresh estimate for
 ``estimate_timeout_s`` it stops publishing (the allocator then stops too and the driver holds).
@@ -272,13 +273,13 @@ class PoseController(Node):
             err = out.error
             self.integral = np.clip(self.integral + gains.ki * err * dt, -gains.integral_limit, gains.integral_limit)
         self.wrench_pub.publish(conversions.wrench_to_msg(out.wrench, 'world', stamp=self.get_clock().now().to_msg()))
-        self._publish_targets(out.slider_targets, now)
+        self._publish_targets(out.slider_targets, out.slider_velocities, now)
         self.last_output = out
         self.cycles += 1
         self.min_scale_window = min(self.min_scale_window, out.scale)
         self._maybe_diagnostics(now)
 
-    def _publish_targets(self, targets: np.ndarray, now: float) -> None:
+    def _publish_targets(self, targets: np.ndarray, velocities: np.ndarray, now: float) -> None:
         robot = self.model.robot
         act = list(robot.active_sliders)
         if not act:
@@ -288,8 +289,8 @@ class PoseController(Node):
             bool(np.max(np.abs(self._published_targets - t)) > 1e-6)
         if changed or now - self._targets_time > 1.0:
             names = [robot.slider_names[j] for j in act]
-            self.targets_pub.publish(conversions.joint_state_from_arrays(names, t,
-                                                                         stamp=self.get_clock().now().to_msg()))
+            self.targets_pub.publish(conversions.joint_state_from_arrays(
+                names, t, velocities[act], stamp=self.get_clock().now().to_msg()))
             self._published_targets = t
             self._targets_time = now
 

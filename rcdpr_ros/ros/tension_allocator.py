@@ -8,12 +8,14 @@ Subscribes
 * ``joint_states`` (sensor data): the node runs its own forward kinematics, warm-started, so it does not
   depend on ``model_node``; the wrench Jacobian of each new configuration is built here, outside the
   command path;
-* ``slider_targets`` (``sensor_msgs/JointState``, reliable): hold targets (m) of active sliders.
+* ``slider_targets`` (``sensor_msgs/JointState``, reliable): hold targets (m) of active sliders; an
+  optional ``velocity`` (m/s) marks a moving target (extrapolated up to 50 ms, and the feed-forward
+  ``v_t`` of the hold law).
 
 Per wrench command it solves the allocation QP (:mod:`rcdpr_ros.core.allocation`, persistent DAQP,
 warm-started) with the slider-equilibrium rows fed by the hold law
 ``a_des = clip(kp (s_ref - s) + kd (v_ref - v), +-a_max)`` (the reference moves to each new target at
-``slider_max_speed``), and publishes
+``slider_max_speed``; at rest ``v_ref = 0``, the contract's ``clip(kp (s_t - s) - kd v)``), and publishes
 
 * ``actuator_commands`` (``std_msgs/Float64MultiArray``, reliable keep-last-1): labelled
   ``actuators:<names>``; ``command_layout`` ``actuator_names`` (default) sends every cable tension then
@@ -236,7 +238,8 @@ class TensionAllocatorNode(Node):
         if len(msg.position) != len(msg.name):
             problems = [f'{len(msg.name)} names but {len(msg.position)} positions']
         else:
-            problems = self.loop.set_slider_targets(list(msg.name), list(msg.position))
+            problems = self.loop.set_slider_targets(list(msg.name), list(msg.position), list(msg.velocity),
+                                                    now=time.monotonic())
         if problems:
             self.last_target_problem = '; '.join(problems)
             self.get_logger().warning(f'slider_targets: {self.last_target_problem}', throttle_duration_sec=1.0)

@@ -1,0 +1,61 @@
+# Parameters of the control nodes of the closed loop: model_node, tension_allocator, pose_controller.
+# Loaded after config/sim.yaml by `rcdpr demo`, `rcdpr sim` and `ros2 launch rcdpr_ros sim.launch.py`.
+#
+# `/**:` applies to every node (values a node does not declare are ignored); `/**/<node>:` to one node
+# in any namespace. The values below are the nodes' built-in defaults, tuned on lab_4prpr
+# (2 kg platform, 0.5-100 N cables, +-40 N sliders). Doubles are written with a decimal point.
+# `ros2 param describe /<node> <name>` shows each parameter's description and range.
+/**:
+  ros__parameters:
+    # robot comes from config/sim.yaml (or `robot:=`); it is not repeated here so a custom file wins.
+    formulation: statics            # statics | paper (the same on every node of a rig)
+    # slider_status defaults to the robot file; change it at run time on every node of the rig
+    # (sim_hardware first), e.g. `ros2 param set /tension_allocator slider_status "[locked, active, locked, active]"`
+    # required_wrench_box (default []: the zero wrench) | [fx, fy, mz] | [fx_min, fy_min, mz_min, fx_max, fy_max, mz_max]
+
+/**/model_node:
+  ros__parameters:
+    aws_rate_hz: 10.0               # available wrench set: aws_summary, aws_polytope, diagnostics (Hz)
+    fk_tolerance: 1.0e-9            # forward kinematics step tolerance (m, rad)
+    frame_id: world                 # frame of the pose and twist estimates
+    aws_frame: platform             # frame of wrench_jacobian rows and of the AWS: platform | world
+    marker_frame: world             # aws_polytope frame_id; drawn around the platform position in `world`
+    marker_scale: [0.005, 0.005, 0.1]  # m per N (fx, fy), m per N m (mz)
+    state_timeout_s: 0.5
+    diagnostics_period_s: 1.0
+
+/**/tension_allocator:
+  ros__parameters:
+    solver: daqp                    # daqp | quadprog | osqp | nullspace | closed_form | qpsolvers:<name>
+    tension_reference: 15.0         # preferred tension (N); negative: middle of the range
+    tension_weight: 1.0
+    slider_force_weight: 1.0
+    rate_weight: 0.0                # weight of |x - x_prev|^2
+    max_step: 0.0                   # largest force change per command (N); 0: no rate limit
+    slider_kp: 100.0                # slider hold: a = clip(kp (s_t - s) - kd v, +-a_max)  (1/s^2)
+    slider_kd: 20.0                 # (1/s)
+    slider_max_accel: 4.0           # a_max (m/s^2)
+    slider_max_speed: 0.2           # hold reference speed towards a new target (m/s)
+    state_timeout_s: 0.2            # no usable joint_states for this long: stop commanding
+    hold_tension: -1.0              # safe hold tension (N); negative: T_min + 10 %
+    command_layout: actuator_names  # actuator_names (cables + active sliders) | all_sliders
+    fk_tolerance: 1.0e-9
+    diagnostics_period_s: 0.5       # 2 Hz aggregated status, solve-time percentiles
+
+/**/pose_controller:
+  ros__parameters:
+    rate_hz: 100.0                  # wrench_command rate (Hz)
+    kp: [150.0, 150.0, 4.0]         # N/m, N/m, N m/rad
+    kd: [30.0, 30.0, 0.6]           # N s/m, N s/m, N m s/rad
+    ki: [0.0, 0.0, 0.0]             # integral gains; 0 disables
+    integral_limit: [5.0, 5.0, 0.2] # N, N, N m
+    max_speed: [0.25, 0.25, 0.5]    # peak reference speed (m/s, m/s, rad/s)
+    min_duration: 0.5               # shortest move (s)
+    slider_speed: 0.15              # peak slider reference speed (m/s)
+    aws_usage: 0.8                  # fraction of the available wrench set the command may use
+    margin_threshold: 2.0           # re-plan the sliders when the margin at the goal is below this
+    margin_target: 4.0              # margin the planner aims for (least slider travel)
+    planner_budget: 1000            # margin evaluations per plan
+    min_gap: 0.1                    # least gap between sliders on one rail (m)
+    estimate_timeout_s: 0.2
+    diagnostics_period_s: 0.5

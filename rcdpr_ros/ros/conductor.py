@@ -1,0 +1,255 @@
+r"""The in-process conductor of ``rcdpr demo``: sends goals, changes parameters, records the run.
+
+:class:`Conductor` is an rclpy node in its own context, spun by a background executor thread. It
+
+* publishes ``goal_pose`` (reliable keep-last-1, frame ``world``);
+* records ``platform_pose`` (ground truth of ``sim_hardware``), ``joint_states`` (tensions and slider
+  positions), ``actuator_commands`` (every command, checked against the robot's bounds
+  independently of the allocator, see :func:`command_violations`), ``aws_summary`` and the
+  ``/diagnostics`` of ``tension_allocator`` and ``pose_controller``;
+* sets parameters of the other nodes through their ``set_parameters`` services.
+
+Records are plain lists of ``(monotonic time, value)`` guarded by a lock; :meth:`Conductor.snapshot`
+copies them for the plot and the summary.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from rcdpr_ros.core.errors import RcdprError
+from rcdpr_ros.core.robot import Robot
+from rcdpr_ros.ros import conversions, qos
+
+__all__ = ['Conductor', 'Recording', 'command_violations']
+
+
+def command_violations(robot: Robot, names: Sequence[str], values: Sequence[float], tol: float = 1e-9) -> list:
+    """Entries of an actuator command outside the robot's limits (or not finite), as readable strings.
+
+    Cables must be within ``[T_min, T_max]``, sliders within ``[F_min, F_max]`` (N); unknown names are
+    violations too.
+    """
+    bounds = {}
+    for i, n in enumerate(robot.cable_names):
+        bounds[n] = (robot.tension_min[i], robot.tension_max[i])
+    for j, n in enumerate(robot.slider_names):
+        bounds[n] = (robot.slider_force_min[j], robot.slider_force_max[j])
+    out = []
+    if len(names) != len(values):
+        return [f'{len(values)} values for {len(names)} names']
+    for n, v in zip(names, values):
+        if n not in bounds:
+            out.append(f'{n}: unknown actuator')
+        elif not math.isfinite(v):
+            out.append(f'{n}: non-finite {v}')
+        else:
+            lo, hi = bounds[n]
+            band = tol * (1.0 + max(abs(lo), abs(hi)))
+            if not lo - band <= v <= hi + band:
+                out.append(f'{n}: {v:.6g} N outside [{lo:g}, {hi:g}]')
+    return out
+
+
+@dataclass
+class Recording:
+    """Copies of the conductor's records (times are ``time.monotonic()`` seconds)."""
+
+    poses: list = field(default_factory=list)          # (t, (3,) ground truth)
+    estimates: list = field(default_factory=list)      # (t, (3,))
+    tensions: list = field(default_factory=list)       # (t, (n,)) measured
+    sliders: list = field(default_factory=list)        # (t, (k,)) measured
+    margins: list = field(default_factory=list)        # (t, capacity margin)
+    commands: list = field(default_factory=list)       # (t, names, (m,))
+    violations: list = field(default_factory=list)     # (t, reason)
+    allocator: list = field(default_factory=list)      # (t, {key: value}) diagnostics of the allocator
+    controller: list = field(default_factory=list)     # (t, {key: value}) pose_controller: goal
+
+
+class Conductor:
+    """The demo's rclpy node, spun in a background thread (see the module docstring).
+
+    Parameters
+    ----------
+    robot : Robot
+        The rig (names and limits for the checks).
+    domain_id : int
+        ROS domain of the suite.
+    namespace : str
+        Namespace of the suite's nodes ('' for none).
+    """
+
+    def __init__(self, robot: Robot, domain_id: int | None = None, namespace: str = ''):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.signals import SignalHandlerOptions
+        self.robot = robot
+        self.context = Context()
+        kwargs = {} if domain_id is None else {'domain_id': int(domain_id)}
+        rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO, **kwargs)
+        self.node = Node('demo_conductor', namespace=namespace or '', context=self.context)
+        self.ns = ('/' + namespace.strip('/')) if namespace else ''
+        self._lock = threading.Lock()
+        self.rec = Recording()
+        self.counts = {'poses': 0, 'commands': 0, 'joint_states': 0}
+        node = self.node
+        node.create_subscription(PoseStamped, 'platform_pose', self._on_pose, qos.sensor_data())
+        node.create_subscription(PoseStamped, 'platform_pose_estimate', self._on_estimate, qos.sensor_data())
+        node.create_subscription(JointState, 'joint_states', self._on_joints, qos.sensor_data())
+        node.create_subscription(Float64MultiArray, 'actuator_commands', self._on_command, qos.commands())
+        node.create_subscription(Float64MultiArray, 'aws_summary', self._on_aws, qos.latched())
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, qos.diagnostics())
+        self.goal_pub = node.create_publisher(PoseStamped, 'goal_pose', qos.commands())
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(node)
+        self._thread = threading.Thread(target=self._spin, name='demo-conductor', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except (ExternalShutdownException, KeyboardInterrupt):
+            pass
+        except Exception:  # noqa: BLE001 - the context was shut down under us
+            if self.context.ok():
+                raise
+
+    # ----- callbacks -----------------------------------------------------------------------------
+    def _on_pose(self, msg: PoseStamped) -> None:
+        try:
+            pose, _ = conversions.pose_from_msg(msg)
+        except RcdprError:
+            return
+        with self._lock:
+            self.rec.poses.append((time.monotonic(), pose))
+            self.counts['poses'] += 1
+
+    def _on_estimate(self, msg: PoseStamped) -> None:
+        try:
+            pose, _ = conversions.pose_from_msg(msg)
+        except RcdprError:
+            return
+        with self._lock:
+            self.rec.estimates.append((time.monotonic(), pose))
+
+    def _on_joints(self, msg: JointState) -> None:
+        r = self.robot
+        try:
+            js = conversions.joint_state_to_arrays(msg, r.joint_names, allow_extra=True, require_effort=True)
+        except RcdprError:
+            return
+        t = time.monotonic()
+        with self._lock:
+            self.rec.tensions.append((t, js.select(r.cable_names).efforts))
+            self.rec.sliders.append((t, js.select(r.slider_names).positions))
+            self.counts['joint_states'] += 1
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        t = time.monotonic()
+        label = msg.layout.dim[0].label if len(msg.layout.dim) == 1 else ''
+        names = tuple(label.split(':', 1)[1].split(',')) if label.startswith('actuators:') else ()
+        values = np.asarray(msg.data, dtype=float)
+        problems = command_violations(self.robot, names, values) if names else \
+            ['actuator command without an actuators: label']
+        with self._lock:
+            self.rec.commands.append((t, names, values))
+            self.counts['commands'] += 1
+            for p in problems:
+                self.rec.violations.append((t, p))
+
+    def _on_aws(self, msg: Float64MultiArray) -> None:
+        try:
+            d = conversions.aws_summary_from_msg(msg)
+        except RcdprError:
+            return
+        with self._lock:
+            self.rec.margins.append((time.monotonic(), d['capacity_margin']))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        t = time.monotonic()
+        for st in msg.status:
+            if st.name == 'tension_allocator: allocation':
+                with self._lock:
+                    self.rec.allocator.append((t, {kv.key: kv.value for kv in st.values} | {'message': st.message}))
+            elif st.name == 'pose_controller: goal':
+                with self._lock:
+                    self.rec.controller.append((t, {kv.key: kv.value for kv in st.values} | {'message': st.message,
+                                                                                                 'level': st.level}))
+
+    # ----- queries -------------------------------------------------------------------------------
+    def latest(self, what: str) -> Any:
+        """Latest recorded value of ``poses``, ``tensions``, ``sliders``, ``margins``, ... (or None)."""
+        with self._lock:
+            items = getattr(self.rec, what)
+            return items[-1] if items else None
+
+    def snapshot(self) -> Recording:
+        with self._lock:
+            return Recording(**{k: list(v) for k, v in self.rec.__dict__.items()})
+
+    def since(self, what: str, t0: float) -> list:
+        with self._lock:
+            return [item for item in getattr(self.rec, what) if item[0] >= t0]
+
+    # ----- actions -------------------------------------------------------------------------------
+    def send_goal(self, pose: Sequence[float]) -> None:
+        self.goal_pub.publish(conversions.pose_to_msg(pose, 'world', stamp=self.node.get_clock().now().to_msg()))
+
+    def wait_for(self, predicate, timeout: float, interval: float = 0.02) -> bool:
+        deadline = time.monotonic() + timeout
+        while True:
+            if predicate():
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(interval)
+
+    def set_parameters(self, node_name: str, values: Mapping[str, Any], timeout: float = 5.0) -> list:
+        """Set parameters of ``node_name`` (e.g. ``'sim_hardware'``); returns ``[(ok, reason), ...]``.
+
+        Raises
+        ------
+        TimeoutError
+            The node's parameter service did not answer in ``timeout`` s.
+        """
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+        service = f'{self.ns}/{node_name}/set_parameters'
+        client = self.node.create_client(SetParameters, service)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise TimeoutError(f'service {service} not available within {timeout} s')
+            req = SetParameters.Request()
+            req.parameters = [Parameter(k, value=list(v) if isinstance(v, tuple) else v).to_parameter_msg()
+                              for k, v in values.items()]
+            future = client.call_async(req)
+            if not self.wait_for(future.done, timeout):
+                raise TimeoutError(f'service {service} did not answer within {timeout} s')
+            return [(r.successful, r.reason) for r in future.result().results]
+        finally:
+            self.node.destroy_client(client)
+
+    def close(self) -> None:
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+        except Exception:  # noqa: BLE001
+            pass
+        self.context.try_shutdown()
+        self._thread.join(timeout=2.0)
+        try:
+            self.node.destroy_node()
+        except Exception:  # noqa: BLE001 - the context is already gone
+            pass
