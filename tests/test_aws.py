@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import brentq, linprog
 
 from rcdpr_ros.core import aws
-from rcdpr_ros.core.errors import InputError
+from rcdpr_ros.core.errors import GeometryError, InputError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import effective_tension_bounds, wrench_jacobian, wrench_matrix
 
@@ -223,6 +223,19 @@ def test_empty_and_degenerate_sets():
     assert aws.robot_capacity_margin(lab, HOME) == -np.inf
     assert aws.available_wrench_set(lab, HOME).empty
     assert aws.aws_summary(lab, HOME).feasible is False
+    # A cable perpendicular to its active slider's rail while the slider must accelerate beyond its
+    # force limit: no tension helps, the effective interval is [inf, -inf].
+    lab = load_robot('lab_4prpr')
+    pose, accel = [0.95 - 0.2, 0.0, 0.0], [100.0, 0.0, 0.0, 0.0]
+    lo, hi = effective_tension_bounds(lab, wrench_jacobian(lab, pose).geometry, accel)
+    assert (lo[0], hi[0]) == (np.inf, -np.inf)
+    poly = aws.available_wrench_set(lab, pose, slider_accel=accel)
+    assert poly.empty and poly.n_images == 0 and poly.capacity_margin() == -np.inf
+    assert not poly.contains([0.0, 0.0, 0.0])
+    with pytest.raises(GeometryError, match='empty'):
+        poly.centroid()
+    summary = aws.aws_summary(lab, pose, slider_accel=accel)
+    assert summary.capacity_margin == -np.inf and not summary.feasible and not summary.wrench_closure
 
 
 def test_zero_range_generators_span_no_facet():

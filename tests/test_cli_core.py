@@ -84,6 +84,13 @@ def test_aws_required_sets(capsys):
     out = run_json(capsys, 'aws', 'lab_4prpr', '--pose', 0, 0, 0, '--sliders', 0.9, -0.9, -0.9, 0.9,
                    '--formulation', 'statics', '--slider-accel', 100, 0, 0, 0)
     assert out['capacity_margin'] is None and out['empty'] is True and out['feasible'] is False
+    # Effective bounds [inf, -inf] come out as nulls (JSON has no infinities).
+    code = main(['aws', 'lab_4prpr', '--pose', '0.75', '0', '0', '--slider-accel', '100', '0', '0', '0', '--json'])
+    text = capsys.readouterr().out
+    assert code == 0 and 'Infinity' not in text and 'NaN' not in text
+    out = json.loads(text)
+    assert out['lower'][0] is None and out['upper'][0] is None and out['centroid'] is None
+    assert out['images'] == 0 and out['capacity_margin'] is None
 
 
 @pytest.mark.parametrize('name', PAPER_ROBOTS)

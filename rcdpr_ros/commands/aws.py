@@ -55,6 +55,11 @@ def finite_or_none(value: float):
     return float(value) if math.isfinite(value) else None
 
 
+def json_numbers(values) -> list:
+    """A list of numbers for JSON, non-finite ones (e.g. the bounds of an empty interval) as ``null``."""
+    return [finite_or_none(v) for v in np.asarray(values, dtype=float).ravel()]
+
+
 def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot)
     required = required_set(args)
@@ -66,8 +71,9 @@ def run(args: argparse.Namespace) -> int:
     out.update({'capacity_margin': finite_or_none(summary.capacity_margin), 'robot': robot.name,
                 'pose': list(args.pose), 'sliders': [float(s) for s in sliders], 'frame': args.frame,
                 'required': {'center': required.center.tolist(), 'half_widths': required.half_widths.tolist()},
-                'actuators': list(poly.names), 'lower': poly.lower.tolist(), 'upper': poly.upper.tolist(),
-                'centroid': poly.centroid().tolist(), 'degenerate': poly.degenerate, 'empty': poly.empty,
+                'actuators': list(poly.names), 'lower': json_numbers(poly.lower), 'upper': json_numbers(poly.upper),
+                'centroid': None if poly.empty else poly.centroid().tolist(), 'degenerate': poly.degenerate,
+                'empty': poly.empty,
                 'internal_distinct_points': int(poly.internal_points.shape[0])})
     if args.vertices:
         out.update({'vertices': poly.vertices.tolist(), 'facet_normals': poly.A.tolist(),

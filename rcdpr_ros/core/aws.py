@@ -42,7 +42,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import InputError
+from .errors import GeometryError, InputError
 from .kinematics import as_array, cable_geometry
 from .robot import Robot
 from .wrench import effective_tension_bounds, paper_wrench_matrix, wrench_matrix
@@ -609,9 +609,10 @@ class Polytope:
     lower, upper : ndarray (m,)
         Actuator bounds used (effective bounds for ``statics``).
     combinations : ndarray of bool (2^m, m)
-        Extreme actuator combinations (True = actuator at its upper bound), in binary order.
+        Extreme actuator combinations (True = actuator at its upper bound), in binary order; none
+        (shape (0, m)) when the set is empty.
     images : ndarray (2^m, 3)
-        Wrench image of each combination.
+        Wrench image of each combination (none when the set is empty).
     vertices : ndarray (V, 3)
         Hull vertices (unique points).
     vertex_combinations : list of list of int
@@ -665,7 +666,15 @@ class Polytope:
         return int(self.internal_multiplicity.sum())
 
     def centroid(self) -> np.ndarray:
-        """Centre of the zonotope ``W (lo + hi) / 2`` (its centre of symmetry), shape (3,)."""
+        """Centre of the zonotope ``W (lo + hi) / 2`` (its centre of symmetry), shape (3,).
+
+        Raises
+        ------
+        GeometryError
+            The set is empty (it has no centre).
+        """
+        if self.empty:
+            raise GeometryError('AWS: the set is empty (an actuator interval has lower > upper); no centroid')
         return self.generators @ (0.5 * (self.lower + self.upper))
 
     def contains(self, wrench: Any, tol: float = 1e-9) -> np.ndarray:
@@ -738,11 +747,18 @@ def polytope(generators: Any, lower: Any, upper: Any, names: Sequence[str] | Non
     m = w.shape[1]
     if m > MAX_ENUMERATED_ACTUATORS:
         raise InputError(f'generators: {m} actuators; enumeration is limited to {MAX_ENUMERATED_ACTUATORS}')
+    names = tuple(names) if names is not None else tuple(f'u{k}' for k in range(m))
+    nothing = np.zeros((0, 3))
+    lo = np.asarray(lower, dtype=float)
+    hi = np.asarray(upper, dtype=float)
+    if lo.shape == (m,) and hi.shape == (m,) and np.any(lo > hi):
+        # Empty: some actuator has no admissible value (effective bounds may then be [inf, -inf]);
+        # there are no images at all.
+        return Polytope(names, w, lo, hi, np.zeros((0, m), dtype=bool), nothing, nothing, [], nothing,
+                        np.zeros(0, int), [], nothing, np.zeros(0), np.zeros((0, 3), int), 0.0, True, True)
     lo = as_array(lower, 'lower', (m,))
     hi = as_array(upper, 'upper', (m,))
-    names = tuple(names) if names is not None else tuple(f'u{k}' for k in range(m))
     combos = ((np.arange(2 ** m)[:, None] >> np.arange(m)[None, :]) & 1).astype(bool)
-    empty = bool(np.any(lo > hi))
     values = np.where(combos, hi, lo)
     images = values @ w.T
     scale = max(float(np.abs(images).max()), 1e-12)
@@ -751,10 +767,6 @@ def polytope(generators: Any, lower: Any, upper: Any, names: Sequence[str] | Non
     members = [[] for _ in range(len(pts))]
     for idx, gi in enumerate(group):
         members[gi].append(idx)
-    nothing = np.zeros((0, 3))
-    if empty:
-        return Polytope(names, w, lo, hi, combos, images, nothing, [], nothing, np.zeros(0, int), [],
-                        nothing, np.zeros(0), np.zeros((0, 3), int), 0.0, True, True)
     centred = pts - pts.mean(axis=0)
     rank = int(np.linalg.matrix_rank(centred, tol=tol)) if len(pts) > 1 else 0
     if rank < 3:
