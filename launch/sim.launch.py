@@ -3,8 +3,10 @@
     ros2 launch rcdpr_ros sim.launch.py robot:=paper_4prpr namespace:=rig1
 
 Launch arguments: ``robot`` (bundled name or YAML path), ``namespace`` (of every node) and
-``params_file`` (default: the package's ``config/sim.yaml``). Where ``launch_ros`` is not installed
-(pip/venv installs) use ``rcdpr sim``, which starts the same processes.
+``params_file`` (default: the package's ``config/sim.yaml``). Every node also loads the package's
+``config/control.yaml`` (the control nodes' parameters) first, so ``params_file`` overrides it.
+Where ``launch_ros`` is not installed (pip/venv installs) use ``rcdpr sim``, which starts the same
+processes.
 """
 try:  # launch_ros exists in a ROS 2 install; keep this file importable (and testable) without it.
     from launch import LaunchDescription
@@ -19,6 +21,8 @@ except ImportError:  # pragma: no cover - depends on the installation
 PACKAGE = 'rcdpr_ros'
 #: The closed loop, in start order: the hardware (simulated) first, the controller last.
 NODES = ('sim_hardware', 'model_node', 'tension_allocator', 'pose_controller')
+#: Parameter file of model_node, tension_allocator and pose_controller (loaded before params_file).
+CONTROL_PARAMS = 'control.yaml'
 #: (name, default, description) of each launch argument; '' default of params_file = package file.
 ARGUMENTS = (
     ('robot', 'lab_4prpr', 'Robot description: bundled name (lab_4prpr, paper_4prpr, paper_3rpr_1prpr, '
@@ -37,9 +41,10 @@ def generate_launch_description():
         value = default_params if name == 'params_file' else default
         declared.append(DeclareLaunchArgument(name, default_value=value, description=description))
     robot = LaunchConfiguration('robot')
+    control_params = PathJoinSubstitution([FindPackageShare(PACKAGE), 'config', CONTROL_PARAMS])
     nodes = [
         Node(package=PACKAGE, executable=name, name=name, namespace=LaunchConfiguration('namespace'),
-             parameters=[LaunchConfiguration('params_file'), {'robot': robot}],
+             parameters=[control_params, LaunchConfiguration('params_file'), {'robot': robot}],
              output='screen', emulate_tty=True)
         for name in NODES
     ]

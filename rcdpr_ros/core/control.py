@@ -153,7 +153,12 @@ class ConfigurationEstimator:
         :func:`~rcdpr_ros.core.kinematics.forward_kinematics`.
     initial_pose : array_like (3,), optional
         Starting guess of the first solve (the frame centre by default).
+
+    Slider coordinates more than :attr:`TRAVEL_TOLERANCE` (m) outside their travel are rejected (an
+    encoder fault, not a configuration).
     """
+
+    TRAVEL_TOLERANCE = 0.01
 
     def __init__(self, robot: Robot, tolerance: float = 1e-9, residual_limit: float | None = None,
                  initial_pose: Any = None):
@@ -179,10 +184,15 @@ class ConfigurationEstimator:
         KinematicsError
             Forward kinematics did not converge (the previous estimate stays the warm start).
         InputError
-            Wrong sizes or non-finite values.
+            Wrong sizes, non-finite values, a slider off its rail.
         """
         r = self.robot
         s = _vector(sliders, 'sliders', r.n_sliders)
+        off = (s < r.slider_travel_min - self.TRAVEL_TOLERANCE) | (s > r.slider_travel_max + self.TRAVEL_TOLERANCE)
+        if np.any(off):
+            j = int(np.argmax(off))
+            raise InputError(f'sliders[{j}] ({r.slider_names[j]}): {s[j]:.6g} m is outside its travel '
+                             f'[{r.slider_travel_min[j]:g}, {r.slider_travel_max[j]:g}] m')
         start = self.last.pose if self.last is not None else self._initial
         try:
             fk = forward_kinematics(r, lengths, s, initial_pose=start, tolerance=self.tolerance,
@@ -907,7 +917,9 @@ class ControlOutput:
     feedforward, feedback : ndarray, (3,)
         Its parts before scaling; ``wrench = feedforward + scale * feedback``.
     scale : float
-        Fraction of the feedback kept to stay in the available wrench set.
+        Fraction of the feedback kept to stay in the available wrench set (scaled by ``aws_usage``
+        about its centre; the whole set when the feed-forward alone is outside the scaled one; 1 when it
+        is outside the whole set, where scaling cannot help).
     reference : ReferenceSample
     slider_targets : ndarray, (k,)
         Reference slider coordinates of this instant (m) (only meaningful for active sliders).
@@ -1085,10 +1097,16 @@ class PoseControlLoop:
         pd = pd_wrench(r, p, twist, ref, st.gains, integral)
         gens, lo, hi, _ = aws_generators(r, p, s, st.formulation, 'world')
         A, b = zonotope_halfspaces(gens, lo, hi)
+        scale = 1.0
         if A.shape[0]:
             centre = A @ (gens @ (0.5 * (lo + hi)))
-            b = centre + st.aws_usage * (b - centre)
-        scale = scale_into_halfspaces(pd.feedforward, pd.feedback, A, b) if A.shape[0] else 1.0
+            shrunk = centre + st.aws_usage * (b - centre)
+            # Keep inside the shrunk set; if the feed-forward alone is outside it, inside the whole set;
+            # if it is outside that too, scaling cannot help: the allocator gives the least violation.
+            for bound in (shrunk, b):
+                if np.all(A @ pd.feedforward <= bound):
+                    scale = scale_into_halfspaces(pd.feedforward, pd.feedback, A, bound)
+                    break
         wrench = pd.feedforward + scale * pd.feedback
         err = pose_error(self.goal, p) if self.goal is not None else np.zeros(3)
         return ControlOutput(wrench=wrench, feedforward=pd.feedforward, feedback=pd.feedback, scale=scale,
