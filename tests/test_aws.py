@@ -385,6 +385,12 @@ def test_input_errors():
         aws.RequiredWrenchSet.box([1, 0, 0], [0, 1, 1])
     with pytest.raises(InputError, match='half_widths: must be >= 0'):
         aws.RequiredWrenchSet([0, 0, 0], [-1, 0, 0])
+    with pytest.raises(InputError, match='required: not numeric'):
+        aws.capacity_margin(w, np.zeros(4), np.ones(4), required='abc')
+    with pytest.raises(InputError, match='slider_accel'):
+        aws.robot_capacity_margin(load_robot('lab_4prpr'), HOME, slider_accel=[0.0] * 3)
+    with pytest.raises(InputError, match='slider_accel'):
+        aws.aws_generators(load_robot('lab_4prpr'), HOME, slider_accel=[np.nan] * 4)
     with pytest.raises(InputError, match="formulation: 'x' is not one of"):
         aws.aws_generators(load_robot('paper_4rpr'), HOME, formulation='x')
     with pytest.raises(InputError, match='one pose'):

@@ -3,8 +3,9 @@ import numpy as np
 import pytest
 
 from rcdpr_ros.core.errors import GeometryError, InputError, KinematicsError
-from rcdpr_ros.core.kinematics import (cable_geometry, cable_lengths, forward_kinematics, inverse_kinematics,
-                                       length_jacobian, rotation, slider_length_jacobian, wrap_angle)
+from rcdpr_ros.core.kinematics import (cable_geometry, cable_lengths, cold_start_poses, forward_kinematics,
+                                       inverse_kinematics, length_jacobian, rotation, slider_length_jacobian,
+                                       wrap_angle)
 from rcdpr_ros.core.robot import load_robot
 
 ROBOTS = ('paper_4prpr', 'lab_4prpr')
@@ -78,6 +79,34 @@ def test_fk_default_start_and_angle_wrapping():
     # A start one turn away converges to the same pose, reported in (-pi, pi].
     fk = forward_kinematics(robot, cable_lengths(robot, pose), initial_pose=pose + [0.0, 0.0, 2 * np.pi])
     assert np.allclose(fk.pose, pose, atol=1e-9)
+
+
+def test_fk_cold_start_does_not_stop_in_a_local_minimum():
+    """From the frame centre this case used to converge 26 mm / 16 mrad off with residual 7.8e-5 m."""
+    robot = load_robot('paper_4prpr')
+    pose = np.array([-0.075, 0.0, -0.3])
+    sliders = robot.slider_travel_min + np.array([0.9375, 0.40625, 0.0625, 0.375]) * \
+        (robot.slider_travel_max - robot.slider_travel_min)
+    lengths = cable_lengths(robot, pose, sliders)
+    fk = forward_kinematics(robot, lengths, sliders)
+    assert np.allclose(fk.pose, pose, atol=1e-9) and fk.residual < 1e-12
+    starts = cold_start_poses(robot, lengths, sliders)
+    assert 1 <= len(starts) <= 3 and np.abs(starts[0] - pose).max() < 0.05
+    # Random cold starts over the workspace all land on the true pose.
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        pose, sliders = random_configuration(robot, rng)
+        fk = forward_kinematics(robot, cable_lengths(robot, pose, sliders), sliders)
+        assert np.allclose(fk.pose, pose, atol=1e-8)
+
+
+def test_fk_validates_its_settings():
+    robot = load_robot('lab_4prpr')
+    lengths = cable_lengths(robot, [0.1, 0.0, 0.0])
+    for kwargs in ({'max_iterations': 'x'}, {'max_iterations': 0}, {'max_iterations': True},
+                   {'tolerance': np.nan}, {'tolerance': -1.0}, {'residual_limit': np.nan}, {'residual_limit': 'x'}):
+        with pytest.raises(InputError, match=list(kwargs)[0]):
+            forward_kinematics(robot, lengths, **kwargs)
 
 
 def test_fk_reports_inconsistent_lengths():

@@ -264,6 +264,31 @@ def test_with_slider_status_validation():
         robot.with_slider_status('locked')
 
 
+def test_overflowing_numbers_and_unpublishable_names():
+    data = raw()
+    data['frame']['width'] = 10 ** 400  # YAML reads 400 digits as an int
+    expect_error(data, 'robot.frame.width', message='must be finite')
+    data = raw()
+    data['chains'][0]['joints'][2]['tension'] = [0, 10 ** 400]
+    expect_error(data, 'robot.chains[0].joints[2].tension[1]', message='must be finite')
+    data = raw()
+    data['platform']['width'] = 1e200  # the default inertia overflows to inf
+    data['chains'][0]['joints'][3]['attachment'] = [0.195, 0.08]
+    expect_error(data, 'robot.platform.inertia', message='must be finite')
+    for name in ('cable,1', 'cable:1'):
+        data = raw()
+        data['chains'][0]['joints'][2]['name'] = name
+        expect_error(data, 'robot.chains[0].joints[2].name', message="contains ',' or ':'")
+
+
+def test_non_path_and_non_sequence_arguments_are_config_errors():
+    for value in (None, 3):
+        with pytest.raises(ConfigError, match='robot: expected a robot name or a YAML path'):
+            load_robot(value)
+        with pytest.raises(ConfigError, match='slider_status: expected a mapping'):
+            load_robot('paper_4prpr').with_slider_status(value)
+
+
 def test_robot_from_dict_does_not_mutate_its_input():
     data = raw()
     before = copy.deepcopy(data)

@@ -289,6 +289,21 @@ def test_bad_choices_and_batches_are_rejected():
         wrench_jacobian(robot, [0, 0, 0], frame='body')
     with pytest.raises(InputError, match='one pose'):
         wrench_jacobian(robot, np.zeros((2, 3)))
+    with pytest.raises(InputError, match='pose: not numeric'):
+        paper_wrench_matrix(robot, 'abc')
+    with pytest.raises(InputError, match='pose: contains non-finite'):
+        wrench_matrix(robot, [0.0, 0.0, np.nan])
+    lab = load_robot('lab_4prpr')
+    geometry = wrench_jacobian(lab, [0, 0, 0]).geometry
+    for accel, what in (([np.nan] * 4, 'non-finite'), ([0.0] * 3, 'expected shape'), ('fast', 'not numeric')):
+        with pytest.raises(InputError, match=f'slider_accel: .*{what}'):
+            effective_tension_bounds(lab, geometry, accel)
+    with pytest.raises(InputError, match='slider_accel: shape'):
+        effective_tension_bounds(lab, wrench_jacobian(lab, [0, 0, 0]).geometry, np.zeros((2, 4)))
+    jac = wrench_jacobian(lab, [0, 0, 0])
+    with pytest.raises(InputError, match='slider_accel: expected one finite acceleration per slider'):
+        jac.equality_rhs([1.0, 2.0])
+    assert np.allclose(jac.equality_rhs([1.0, 2.0, 3.0, 4.0]), lab.slider_mass * [1.0, 2.0, 3.0, 4.0])
     batch = wrench_matrix(robot, np.zeros((5, 3)))
     assert batch.shape == (5, 3, 4)
     assert paper_wrench_matrix(load_robot('paper_4prpr'), np.zeros((2, 3))).shape == (2, 3, 8)

@@ -112,7 +112,10 @@ def as_required(required: Any) -> RequiredWrenchSet:
         return _ORIGIN
     if isinstance(required, RequiredWrenchSet):
         return required
-    arr = np.asarray(required, dtype=float)
+    try:
+        arr = np.asarray(required, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f'required: not numeric ({required!r})') from exc
     if arr.shape == (3,):
         return RequiredWrenchSet.point(arr)
     if arr.shape == (2, 3):

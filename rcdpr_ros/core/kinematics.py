@@ -259,53 +259,17 @@ class FKResult:
     converged: bool
 
 
-def forward_kinematics(robot: Robot, lengths: Any, sliders: Any = None, initial_pose: Any = None, *,
-                       tolerance: float = 1e-10, max_iterations: int = 50,
-                       residual_limit: float | None = None) -> FKResult:
-    r"""Platform pose from cable lengths and slider coordinates (damped Gauss-Newton / LM).
-
-    Solves ``min_pose ||l(pose) - lengths||^2`` starting from ``initial_pose`` (the last estimate in a
-    control loop; the frame centre when omitted), with the analytic Jacobian of
-    :func:`length_jacobian`. With more cables than 3 the problem is over-determined, so measurement
-    noise leaves a non-zero residual; the solution is the least-squares pose.
-
-    Parameters
-    ----------
-    lengths : array_like, (n,)
-        Measured cable lengths (m).
-    sliders : array_like, (k,), optional
-        Slider coordinates (m); home when omitted.
-    initial_pose : array_like, (3,), optional
-    tolerance : float
-        Stop when the pose step is below this (m / rad).
-    max_iterations : int
-    residual_limit : float, optional
-        Largest acceptable length residual (m) at convergence; default ``1e-6 + 1e-3 * max(lengths)``.
-
-    Raises
-    ------
-    KinematicsError
-        No convergence within ``max_iterations`` or residual above ``residual_limit`` (inconsistent
-        lengths); carries ``residual`` and ``iterations``.
-    """
-    lengths = as_array(lengths, 'lengths', (robot.n_cables,))
-    if lengths.ndim != 1:
-        raise InputError(f'lengths: forward_kinematics takes one set of lengths, got shape {lengths.shape}')
-    if np.any(lengths <= 0):
-        raise InputError(f'lengths: must be > 0, got {lengths.tolist()}')
-    s = sliders_or_home(robot, sliders)
-    x = np.zeros(3) if initial_pose is None else as_array(initial_pose, 'initial_pose', (3,)).copy()
-    if residual_limit is None:
-        residual_limit = 1e-6 + 1e-3 * float(np.max(lengths))
+def _levenberg_marquardt(robot: Robot, lengths: np.ndarray, s: np.ndarray, x0: np.ndarray, tolerance: float,
+                         max_iterations: int) -> tuple:
+    """Damped Gauss-Newton from ``x0``: ``(pose, max |length residual|, iterations, converged)``."""
+    x = x0.copy()
     lam = 1e-6
 
     def residual_and_jacobian(p: np.ndarray):
         g = cable_geometry(robot, p, s, check=False)
-        r = g.lengths - lengths
-        jac = -np.stack([g.directions[0], g.directions[1], g.moments], -1)
-        return r, jac, g
+        return g.lengths - lengths, -np.stack([g.directions[0], g.directions[1], g.moments], -1)
 
-    r, jac, g = residual_and_jacobian(x)
+    r, jac = residual_and_jacobian(x)
     cost = float(r @ r)
     it = 0
     converged = False
@@ -318,10 +282,10 @@ def forward_kinematics(robot: Robot, lengths: Any, sliders: Any = None, initial_
             lam *= 10.0
             continue
         x_new = x + step
-        r_new, jac_new, g_new = residual_and_jacobian(x_new)
+        r_new, jac_new = residual_and_jacobian(x_new)
         cost_new = float(r_new @ r_new)
         if np.isfinite(cost_new) and cost_new <= cost:
-            x, r, jac, g, cost = x_new, r_new, jac_new, g_new, cost_new
+            x, r, jac, cost = x_new, r_new, jac_new, cost_new
             lam = max(lam * 0.1, 1e-12)
             if np.max(np.abs(step)) < tolerance:
                 converged = True
@@ -330,11 +294,113 @@ def forward_kinematics(robot: Robot, lengths: Any, sliders: Any = None, initial_
             lam *= 10.0
             if lam > 1e8:
                 break
-    res = float(np.max(np.abs(r)))
+    res = float(np.max(np.abs(r))) if np.all(np.isfinite(r)) else float('inf')
     x[2] = float(wrap_angle(x[2]))
     if not converged and res < 1e-12:
         converged = True
-    if not converged or res > residual_limit or not np.all(np.isfinite(x)):
+    return x, res, it, converged and bool(np.all(np.isfinite(x)))
+
+
+def cold_start_poses(robot: Robot, lengths: np.ndarray, sliders: Any = None, samples: int = 144,
+                     keep: int = 3) -> np.ndarray:
+    r"""Initial pose guesses for forward kinematics without a previous estimate, shape ``(K, 3)``.
+
+    For a fixed orientation ``phi`` the cable equations ``|e_i - p|^2 = l_i^2`` with
+    ``e_i = a_i - R(phi) b_i`` become linear in the position ``p`` once the first one is subtracted:
+    ``2 (e_i - e_0) . p = |e_i|^2 - |e_0|^2 - l_i^2 + l_0^2``. The least-squares position is found on a
+    grid of ``samples`` orientations; the (at most ``keep``) orientations where the length residual has a
+    local minimum, best first, are returned with their positions. Empty when fewer than 3 cables.
+    """
+    n = robot.n_cables
+    if n < 3:
+        return np.zeros((0, 3))
+    a = exit_points(robot, sliders_or_home(robot, sliders))                  # (2, n)
+    phis = np.linspace(-np.pi, np.pi, samples, endpoint=False)
+    arms = rotation(phis) @ robot.attachments                                  # (P, 2, n)
+    e = a[None] - arms                                                         # (P, 2, n)
+    ee = np.sum(e * e, axis=1)                                                 # (P, n)
+    mat = 2.0 * np.swapaxes(e[:, :, 1:] - e[:, :, :1], 1, 2)                   # (P, n-1, 2)
+    rhs = ee[:, 1:] - ee[:, :1] - lengths[1:] ** 2 + lengths[0] ** 2           # (P, n-1)
+    normal = np.swapaxes(mat, 1, 2) @ mat                                      # (P, 2, 2)
+    det = normal[:, 0, 0] * normal[:, 1, 1] - normal[:, 0, 1] * normal[:, 1, 0]
+    ok = np.abs(det) > 1e-12 * np.maximum(np.einsum('pii->p', normal) ** 2, 1e-300)
+    if not np.any(ok):
+        return np.zeros((0, 3))
+    atb = np.einsum('pki,pk->pi', mat[ok], rhs[ok])
+    pos = np.linalg.solve(normal[ok], atb[..., None])[..., 0]                 # (P', 2)
+    resid = np.max(np.abs(np.linalg.norm(e[ok] - pos[:, :, None], axis=1) - lengths), axis=1)
+    phis = phis[ok]
+    # Local minima of the residual along the (periodic) orientation grid.
+    is_min = (resid <= np.roll(resid, 1)) & (resid <= np.roll(resid, -1))
+    order = [k for k in np.argsort(resid) if is_min[k]][:keep]
+    return np.column_stack([pos[order], phis[order]])
+
+
+def forward_kinematics(robot: Robot, lengths: Any, sliders: Any = None, initial_pose: Any = None, *,
+                       tolerance: float = 1e-10, max_iterations: int = 50,
+                       residual_limit: float | None = None) -> FKResult:
+    r"""Platform pose from cable lengths and slider coordinates (damped Gauss-Newton / LM).
+
+    Solves ``min_pose ||l(pose) - lengths||^2`` starting from ``initial_pose`` (the last estimate in a
+    control loop), with the analytic Jacobian of :func:`length_jacobian`. Without ``initial_pose`` it
+    starts from the best guesses of :func:`cold_start_poses` (an orientation scan; the frame centre
+    when that has none) and keeps the lowest residual, so a cold start does not stop in a local
+    minimum near the frame centre. With more cables than 3 the problem is over-determined, so
+    measurement noise leaves a non-zero residual; the solution is the least-squares pose.
+
+    Parameters
+    ----------
+    lengths : array_like, (n,)
+        Measured cable lengths (m).
+    sliders : array_like, (k,), optional
+        Slider coordinates (m); home when omitted.
+    initial_pose : array_like, (3,), optional
+    tolerance : float
+        Stop when the pose step is below this (m / rad), ``>= 0``.
+    max_iterations : int
+        Iterations per start, ``>= 1``.
+    residual_limit : float, optional
+        Largest acceptable length residual (m) at convergence, ``>= 0``; default
+        ``1e-6 + 1e-3 * max(lengths)``.
+
+    Raises
+    ------
+    InputError
+        Malformed lengths, sliders, initial pose or settings.
+    KinematicsError
+        No convergence within ``max_iterations`` or residual above ``residual_limit`` (inconsistent
+        lengths); carries ``residual`` and ``iterations``.
+    """
+    lengths = as_array(lengths, 'lengths', (robot.n_cables,))
+    if lengths.ndim != 1:
+        raise InputError(f'lengths: forward_kinematics takes one set of lengths, got shape {lengths.shape}')
+    if np.any(lengths <= 0):
+        raise InputError(f'lengths: must be > 0, got {lengths.tolist()}')
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
+        raise InputError(f'max_iterations: expected an integer >= 1, got {max_iterations!r}')
+    for name, value in (('tolerance', tolerance), ('residual_limit', residual_limit)):
+        if value is None and name == 'residual_limit':
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+                or not np.isfinite(value) or value < 0:
+            raise InputError(f'{name}: expected a finite number >= 0, got {value!r}')
+    s = sliders_or_home(robot, sliders)
+    if residual_limit is None:
+        residual_limit = 1e-6 + 1e-3 * float(np.max(lengths))
+    if initial_pose is not None:
+        starts = [as_array(initial_pose, 'initial_pose', (3,)).reshape(3)]
+    else:
+        starts = list(cold_start_poses(robot, lengths, s)) or [np.zeros(3)]
+    best = None
+    for x0 in starts:
+        x, res, it, converged = _levenberg_marquardt(robot, lengths, s, np.asarray(x0, dtype=float), tolerance,
+                                                     max_iterations)
+        if best is None or (converged, -res) > (best[3], -best[1]):
+            best = (x, res, it, converged)
+        if converged and res < 1e-12:
+            break
+    x, res, it, converged = best
+    if not converged or res > residual_limit:
         raise KinematicsError(f'forward kinematics did not converge: residual {res:.3g} m after {it} '
                               f'iterations (limit {residual_limit:.3g} m)', residual=res, iterations=it)
     return FKResult(pose=x, residual=res, iterations=it, converged=True)

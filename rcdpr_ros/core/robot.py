@@ -244,7 +244,11 @@ class Robot:
                                   f'sliders are {list(self.slider_names)}')
             new = [status.get(n, s) for n, s in zip(self.slider_names, self.slider_status)]
         else:
-            new = list(status)
+            try:
+                new = list(status)
+            except TypeError:
+                raise ConfigError(f'slider_status: expected a mapping name -> status or a sequence of '
+                                  f'{self.n_sliders} statuses, got {type(status).__name__} {status!r}') from None
             if len(new) != self.n_sliders:
                 raise ConfigError(f'slider_status: expected {self.n_sliders} entries, got {len(new)}')
         for name, s in zip(self.slider_names, new):
@@ -278,7 +282,10 @@ def _field(d: Mapping, key: str, where: str, default: Any = ..., ) -> Any:
 def _number(value: Any, where: str, *, positive: bool = False, nonneg: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f'{where}: expected a number, got {type(value).__name__} {value!r}')
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # a YAML integer with hundreds of digits
+        raise ConfigError(f'{where}: must be finite, got an integer of {len(str(abs(value)))} digits') from None
     if not math.isfinite(v):
         raise ConfigError(f'{where}: must be finite, got {value!r}')
     if positive and v <= 0:
@@ -306,6 +313,9 @@ def _interval(value: Any, where: str, *, nonneg: bool = False) -> tuple:
 def _name(value: Any, where: str) -> str:
     if not isinstance(value, str) or not value.strip():
         raise ConfigError(f'{where}: expected a non-empty string, got {type(value).__name__} {value!r}')
+    if ',' in value or ':' in value:
+        raise ConfigError(f"{where}: {value!r} contains ',' or ':', the separators of the labelled ROS "
+                          f"messages (e.g. 'cols:cable1,cable2')")
     return value
 
 
@@ -400,8 +410,9 @@ def robot_from_dict(raw: Mapping, source: str = 'robot') -> Robot:
     width = _number(_field(p, 'width', pw), f'{pw}.width', positive=True)
     height = _number(_field(p, 'height', pw), f'{pw}.height', positive=True)
     mass = _number(_field(p, 'mass', pw, 1.0), f'{pw}.mass', positive=True)
-    inertia = _number(_field(p, 'inertia', pw, mass * (width ** 2 + height ** 2) / 12.0), f'{pw}.inertia',
-                      positive=True)
+    # (products, not **: a float power overflows with an exception, a product gives inf, rejected below)
+    inertia = _number(_field(p, 'inertia', pw, mass * (width * width + height * height) / 12.0),
+                      f'{pw}.inertia', positive=True)
     platform = Platform(width=width, height=height, mass=mass, inertia=inertia,
                         linear_damping=_number(_field(p, 'linear_damping', pw, 0.0), f'{pw}.linear_damping',
                                                nonneg=True),
@@ -458,6 +469,8 @@ def robot_search_path() -> list:
 
 def resolve_robot_path(robot: str | os.PathLike) -> Path:
     """Path of a robot file given a path or a bare name such as ``paper_4rpr``."""
+    if not isinstance(robot, (str, os.PathLike)):
+        raise ConfigError(f'robot: expected a robot name or a YAML path, got {type(robot).__name__} {robot!r}')
     p = Path(robot)
     if p.suffix in ('.yaml', '.yml') and p.is_file():
         return p

@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .kinematics import CableGeometry, cable_geometry
+from .kinematics import CableGeometry, as_array, cable_geometry
 from .robot import ACTIVE, LOCKED, PASSIVE, Robot
 
 FORMULATIONS = ('statics', 'paper')
@@ -87,7 +87,7 @@ def wrench_matrix(robot: Robot, pose: Any, sliders: Any = None, frame: str = 'pl
     g = cable_geometry(robot, pose, sliders) if geometry is None else geometry
     ux, uy = g.directions[..., 0, :], g.directions[..., 1, :]
     if frame == 'platform':
-        phi = np.asarray(pose, dtype=float)[..., 2, None]
+        phi = as_array(pose, 'pose', (3,))[..., 2, None]
         c, s = np.cos(phi), np.sin(phi)
         ux, uy = c * ux + s * uy, -s * ux + c * uy
     return np.stack([ux, uy, g.moments], -2)
@@ -119,7 +119,7 @@ def effective_tension_bounds(robot: Robot, geometry: CableGeometry, slider_accel
     lo = np.broadcast_to(robot.tension_min, shape).copy()
     hi = np.broadcast_to(robot.tension_max, shape).copy()
     acc = np.zeros(shape[:-1] + (robot.n_sliders,)) if slider_accel is None else \
-        np.broadcast_to(np.asarray(slider_accel, dtype=float), shape[:-1] + (robot.n_sliders,))
+        slider_accelerations(robot, slider_accel, shape[:-1])
     for j, (i, status) in enumerate(zip(robot.slider_chains, robot.slider_status)):
         ci = c[..., i]
         if status == ACTIVE:
@@ -142,6 +142,22 @@ def effective_tension_bounds(robot: Robot, geometry: CableGeometry, slider_accel
     return lo, hi
 
 
+def slider_accelerations(robot: Robot, slider_accel: Any, batch_shape: tuple = ()) -> np.ndarray:
+    """Validated slider accelerations (m/s^2) broadcast to ``batch_shape + (k,)``.
+
+    Raises
+    ------
+    InputError
+        Not numeric, non-finite, or not one value per slider (naming ``slider_accel``).
+    """
+    k = robot.n_sliders
+    acc = as_array(slider_accel, 'slider_accel', (k,))
+    try:
+        return np.broadcast_to(acc, tuple(batch_shape) + (k,))
+    except ValueError as exc:
+        raise InputError(f'slider_accel: shape {acc.shape} does not match the batch {tuple(batch_shape)}') from exc
+
+
 def paper_case(robot: Robot) -> str:
     """Which of the paper's assemblies applies: ``'case2'`` (no active slider), ``'case3'`` (all active)
     or ``'case4'`` (mixed)."""
@@ -157,7 +173,7 @@ def paper_wrench_matrix(robot: Robot, pose: Any, sliders: Any = None,
 
     Columns: every cable, then every active slider (see the module docstring for each column).
     """
-    pose = np.asarray(pose, dtype=float)
+    pose = as_array(pose, 'pose', (3,))
     g = cable_geometry(robot, pose, sliders) if geometry is None else geometry
     phi = pose[..., 2, None]
     cph, sph = np.cos(phi), np.sin(phi)
@@ -234,7 +250,10 @@ class WrenchJacobian:
         """Right-hand side ``equality_mass * a`` for desired slider accelerations ``a`` (k,) (m/s^2)."""
         if slider_accel is None:
             return np.zeros(len(self.equality_names))
-        a = np.asarray(slider_accel, dtype=float)
+        a = np.asarray(slider_accel, dtype=float) if not isinstance(slider_accel, str) else None
+        needed = int(self.equality_sliders.max()) + 1 if self.equality_sliders.size else 0
+        if a is None or a.ndim != 1 or a.shape[0] < needed or not np.all(np.isfinite(a)):
+            raise InputError(f'slider_accel: expected one finite acceleration per slider, got {slider_accel!r}')
         return self.equality_mass * a[self.equality_sliders]
 
     def as_dict(self) -> dict:
