@@ -216,7 +216,7 @@ def _workspace(m: int, batch: int) -> _MarginWorkspace:
 
 
 def _chunk_size(m: int, chunk: int) -> int:
-    per_config = 11 * m + 8 * comb(m, 2) + comb(m, 3) + 3
+    per_config = 8 * m + 9 * comb(m, 2) + comb(m, 3) + 3  # doubles of one _MarginWorkspace column
     return int(max(16, min(chunk, _WORKSPACE_BUDGET // per_config)))
 
 
