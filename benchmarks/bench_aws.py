@@ -16,8 +16,10 @@ For each case, in the same run:
   distances (the baseline, on a subset of the poses);
 * ``robot``    (robot cases) ``aws.robot_capacity_margin`` end to end, geometry included.
 
-It reports poses/s, p50 / p99 / max time per pose (us; for ``batched`` and ``robot`` over repeated
-batches), the ratio of poses/s to ``hull``, and the largest |margin - hull margin| (exactness). Goal:
+It reports poses/s (from the median time), the best rate (fastest sample: on a shared machine the
+closest to the uncontended speed), p50 / p99 / max time per pose (us; for ``batched`` and ``robot``
+over repeated batches), the ratio of poses/s to ``hull``, and the largest |margin - hull margin|
+(exactness). Goal (on the median):
 >= 1,000,000 poses/s batched for every case (m <= 8) on one core. BLAS is pinned to one thread and the
 garbage collector is off inside timed loops. ``--json`` prints one JSON object, ``--check`` exits 1
 when the goal is missed, ``--quick`` runs fewer repetitions. The whole run stays well under a minute.
@@ -107,8 +109,11 @@ def robot_case(name: str, formulation: str, n: int, rng: np.random.Generator) ->
 
 
 def percentiles_us(per_pose_seconds: list) -> dict:
+    """p50 / p99 / max (us) and the best rate (poses/s of the fastest sample: on a shared machine
+    the closest to the uncontended speed)."""
     t = np.asarray(per_pose_seconds) * 1e6
-    return {'p50_us': float(np.percentile(t, 50)), 'p99_us': float(np.percentile(t, 99)), 'max_us': float(t.max())}
+    return {'p50_us': float(np.percentile(t, 50)), 'p99_us': float(np.percentile(t, 99)), 'max_us': float(t.max()),
+            'best_poses_per_s': float(1e6 / t.min())}
 
 
 def timed(fn: Callable[[], object]) -> float:
@@ -197,13 +202,13 @@ def build_cases(n: int, seed: int) -> list:
 
 
 def print_table(rows: list) -> None:
-    head = (f'{"case":<22}{"method":<9}{"m":>3}{"poses":>9}{"poses/s":>13}{"p50 us":>10}{"p99 us":>10}'
-            f'{"max us":>10}{"x hull":>10}{"|err|":>10}')
+    head = (f'{"case":<22}{"method":<9}{"m":>3}{"poses":>9}{"poses/s":>13}{"best/s":>13}{"p50 us":>10}'
+            f'{"p99 us":>10}{"max us":>10}{"x hull":>10}{"|err|":>10}')
     print(head)
     print('-' * len(head))
     for r in rows:
         print(f'{r["case"]:<22}{r["method"]:<9}{r["m"]:>3}{r["poses"]:>9}{r["poses_per_s"]:>13,.0f}'
-              f'{r["p50_us"]:>10.3f}{r["p99_us"]:>10.3f}{r["max_us"]:>10.2f}{r["ratio_to_hull"]:>10.1f}'
+              f'{r["best_poses_per_s"]:>13,.0f}{r["p50_us"]:>10.3f}{r["p99_us"]:>10.3f}{r["max_us"]:>10.2f}{r["ratio_to_hull"]:>10.1f}'
               f'{r["max_abs_error_vs_hull"]:>10.1e}')
 
 
