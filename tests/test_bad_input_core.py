@@ -2,17 +2,18 @@
 never NaN out, never another exception type; the allocator's safe path answers in bounds whatever it gets."""
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
 import pytest
+import yaml
 
-from rcdpr_ros.core import allocation as alloc_mod
 from rcdpr_ros.core import aws, kinematics, lie, reconfiguration, sim, wrench
 from rcdpr_ros.core.allocation import (STATUS_INFEASIBLE, STATUS_INVALID, STATUS_OPTIMAL, AllocationProblem,
                                        AllocationSettings, TensionAllocator, allocation_problem)
 from rcdpr_ros.core.errors import ConfigError, GeometryError, InputError, KinematicsError, RcdprError
-from rcdpr_ros.core.robot import load_robot
+from rcdpr_ros.core.robot import load_robot, resolve_robot_path, robot_from_dict
 
 ROBOT = load_robot('lab_4prpr')
 MIXED = load_robot('paper_3rpr_1prpr')
@@ -490,3 +491,107 @@ def test_rejected_command_keeps_the_previous_one_in_force():
             rig.set_command(bad)
     np.testing.assert_array_equal(rig.command.tensions, 10.0)
     assert rig.commands_received == 1
+
+
+# ---------------------------------------------------------------------------------------------------
+# regressions: bugs these tests found, fixed since (the docstring says what used to happen)
+# ---------------------------------------------------------------------------------------------------
+
+RAW = yaml.safe_load(resolve_robot_path('lab_4prpr').read_text())
+
+
+def mutated(path, value):
+    raw = copy.deepcopy(RAW)
+    node = raw
+    for p in path[:-1]:
+        node = node[p]
+    node[path[-1]] = value
+    return raw
+
+
+@pytest.mark.parametrize('path', [('frame', 'width'), ('platform', 'mass'), ('chains', 0, 'joints', 2, 'tension')])
+def test_huge_integer_in_a_robot_file_is_a_config_error(path):
+    """Was: robot._number: float(10**400) raised OverflowError (YAML reads 400 digits as an int)."""
+    value = [0, 10 ** 400] if path[-1] == 'tension' else 10 ** 400
+    with pytest.raises(ConfigError, match=path[-1]):
+        robot_from_dict(mutated(path, value))
+
+
+def test_huge_platform_size_is_a_config_error_not_an_overflow():
+    """Was: robot_from_dict: default inertia mass * (width ** 2 + height ** 2) / 12 overflows with width 1e200
+    (float ** raises OverflowError; width * width would give inf, rejected by _number)."""
+    raw = mutated(('platform', 'width'), 1e200)
+    del raw['platform']['inertia']
+    with pytest.raises(ConfigError, match='platform'):
+        robot_from_dict(raw)
+
+
+@pytest.mark.parametrize('name', ['cable,1', 'cable:1'])
+def test_joint_names_that_cannot_be_published_are_rejected_at_load(name):
+    """Was: a cable named 'cable,1' loaded, but conversions.actuator_command_to_msg / matrix_to_msg refuse
+    names with ',' or ':' (labels): the allocator would fail on every publish. Reject at load."""
+    with pytest.raises(ConfigError, match=r'joints\[2\]\.name'):
+        robot_from_dict(mutated(('chains', 0, 'joints', 2, 'name'), name))
+
+
+@pytest.mark.parametrize('value', [None, 3])
+def test_with_slider_status_of_a_non_sequence_is_a_config_error(value):
+    """Was: Robot.with_slider_status(None) / (3): TypeError 'object is not iterable'."""
+    with pytest.raises(ConfigError, match='slider_status'):
+        ROBOT.with_slider_status(value)
+
+
+@pytest.mark.parametrize('value', [None, 3])
+def test_load_robot_of_a_non_path_is_a_config_error(value):
+    """Was: load_robot(None): TypeError from pathlib."""
+    with pytest.raises(ConfigError, match='robot'):
+        load_robot(value)
+
+
+def test_forward_kinematics_from_the_centre_does_not_report_a_wrong_pose_as_converged():
+    """Was: exact (noise-free) lengths of paper_4prpr at pose (-0.075, 0, -0.3) with these sliders: FK from the
+    frame centre stopped in a local minimum 26 mm / 16 mrad away with length residual 7.8e-5 m, below the
+    default residual_limit 1e-6 + 1e-3 * max(lengths) = 5.7e-4 m, and returned converged=True."""
+    robot = load_robot('paper_4prpr')
+    pose = np.array([-0.075, 0.0, -0.3])
+    s = robot.slider_travel_min + np.array([0.9375, 0.40625, 0.0625, 0.375]) * \
+        (robot.slider_travel_max - robot.slider_travel_min)
+    lengths = kinematics.cable_lengths(robot, pose, s)
+    try:
+        result = kinematics.forward_kinematics(robot, lengths, s)
+    except KinematicsError:
+        return   # refusing is fine
+    np.testing.assert_allclose(result.pose, pose, atol=1e-6)
+
+
+@pytest.mark.parametrize('kwargs', [{'max_iterations': 'x'}, {'tolerance': NAN}, {'residual_limit': NAN},
+                                    {'max_iterations': -1}])
+def test_forward_kinematics_validates_its_settings(kwargs):
+    """Was: forward_kinematics(max_iterations='x') raised TypeError; NaN tolerance / residual_limit and a
+    negative max_iterations were accepted silently."""
+    lengths = kinematics.cable_lengths(ROBOT, [0.1, 0.0, 0.0])
+    with pytest.raises(InputError, match=list(kwargs)[0]):
+        kinematics.forward_kinematics(ROBOT, lengths, **kwargs)
+
+
+def test_aws_generators_rejects_nan_slider_accelerations():
+    """Was: aws_generators(slider_accel=[nan]*4) returned NaN tension bounds silently (effective_tension_bounds
+    does not validate slider_accel); robot_capacity_margin then blames 'lower/upper'."""
+    with pytest.raises(InputError, match='slider_accel'):
+        aws.aws_generators(ROBOT, np.zeros(3), None, slider_accel=[NAN] * 4)
+
+
+def test_robot_capacity_margin_names_a_short_slider_accel():
+    """Was: robot_capacity_margin(slider_accel=[0, 0, 0]) on a 4-slider robot: numpy broadcast ValueError."""
+    with pytest.raises(InputError, match='slider_accel'):
+        aws.robot_capacity_margin(ROBOT, np.zeros(3), None, slider_accel=[0.0] * 3)
+
+
+@pytest.mark.parametrize('call', [
+    lambda: wrench.paper_wrench_matrix(ROBOT, 'abc'),
+    lambda: aws.robot_capacity_margin(ROBOT, np.zeros(3), required='abc'),
+])
+def test_non_numeric_arguments_are_input_errors(call):
+    """Was: paper_wrench_matrix(pose='abc') and as_required('abc'): ValueError from np.asarray."""
+    with pytest.raises(InputError):
+        call()

@@ -8,7 +8,8 @@ Properties
 * AWS and allocation agree: capacity margin ``> eps`` => the allocation is optimal with a tiny
   residual; margin ``< -eps`` => ``infeasible_least_violation`` with a residual ``> 0``.
 * Forward kinematics inverts inverse kinematics at non-singular poses (from a nearby initial pose, as
-  in a control loop).
+  in a control loop); from a cold start on a bundled robot it returns a pose with the measured cable
+  lengths or raises KinematicsError, never another pose.
 * Robot YAML fuzz: a mutation of a valid description (field deleted, wrong type, NaN/inf, min > max,
   coincident exit points, zero-length cable) is either still valid or raises ConfigError naming the
   field, never another exception type.
@@ -229,6 +230,29 @@ def test_forward_kinematics_inverts_inverse_kinematics(config, offset):
     assert result.converged
     np.testing.assert_allclose(result.pose, pose, atol=1e-6)
     assert result.residual <= 1e-8
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(name=st.sampled_from(BUNDLED), u=st.lists(sym, min_size=3, max_size=3),
+       s=st.lists(st.floats(0.05, 0.95), min_size=4, max_size=4))
+def test_forward_kinematics_cold_start_never_returns_a_wrong_pose(name, u, s):
+    """No initial pose (start-up, or after a restart of a node): the true pose or KinematicsError."""
+    robot = load_robot(name)
+    fw, fh = robot.frame_size
+    pose = np.array([u[0] * 0.3 * fw, u[1] * 0.3 * fh, u[2] * 0.6])
+    sl = robot.slider_travel_min + np.array(s[:robot.n_sliders]) * (robot.slider_travel_max - robot.slider_travel_min)
+    try:
+        lengths = cable_lengths(robot, pose, sl)
+    except GeometryError:
+        assume(False)
+    try:
+        result = forward_kinematics(robot, lengths, sl)
+    except KinematicsError as exc:
+        assert exc.residual > 0 and np.isfinite(exc.residual)
+        return
+    # converged: the measured lengths, and (4 cables on 3 DOF, no measurement noise) the true pose
+    np.testing.assert_allclose(cable_lengths(robot, result.pose, sl), lengths, atol=1e-6)
+    np.testing.assert_allclose(result.pose, pose, atol=1e-6)
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -11,7 +11,6 @@ The helpers of this module are shared by the other ``test_ros_faults_*`` and ``t
 from __future__ import annotations
 
 import math
-import os
 import signal
 import threading
 import time
@@ -366,6 +365,9 @@ def _bad_states():
         'inconsistent_lengths': (lambda s: msg(p=np.r_[pos[:k], 1.6 * pos[k:]], stamp=s), 'did not converge'),
         'negative_length': (lambda s: msg(p=with_position(k + 2, -0.5), stamp=s), 'must be > 0'),
         'empty': (lambda s: msg(n=[], p=[], v=[], e=[], stamp=s), 'missing joint'),
+        # an encoder glitch: slider1 5 m along a rail of travel [-0.95, 0.95] m (was accepted and allocated
+        # for, on a geometry with the exit point 4 m outside the frame)
+        'slider_off_rail': (lambda s: msg(p=with_position(0, 5.0), stamp=s), 'outside its travel'),
     }
 
 
