@@ -531,6 +531,49 @@ def test_singular_poses_are_reported_not_crashed_on(ros_env, pose):
         rig.close()
 
 
+def _goal(x, y, phi=0.0, frame='world', q=None) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+    if q is None:
+        msg.pose.orientation.z, msg.pose.orientation.w = math.sin(phi / 2), math.cos(phi / 2)
+    else:
+        msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = q
+    return msg
+
+
+@pytest.mark.timeout(45)
+def test_bad_goals_are_rejected_with_a_reason_and_the_platform_stays(ros_env):
+    loop = FullLoop(ros_env)
+    assert loop.converged(), loop.outputs()
+    bad = [
+        ('outside the frame', _goal(5.0, 0.0), 'goal rejected'),
+        ('platform does not fit', _goal(0.95, 0.0), 'goal rejected'),
+        ('nan', _goal(math.nan, 0.0), 'non-finite'),
+        ('inf', _goal(0.0, math.inf), 'non-finite'),
+        ('other frame', _goal(0.1, 0.1, frame='platform'), "'platform'"),
+        ('not a unit quaternion', _goal(0.1, 0.1, q=(0.0, 0.0, 0.0, 2.0)), 'unit quaternion'),
+        ('not planar', _goal(0.1, 0.1, q=(0.7071068, 0.0, 0.0, 0.7071068)), 'non-planar'),
+    ]
+    controller = loop.procs['pose_controller']
+    for label, msg, text in bad:
+        t = time.monotonic()
+        loop.goal_pub.publish(msg)
+        st = wait_status(loop.probe, loop.diag, 'pose_controller: goal',
+                         lambda s: s.level == DiagnosticStatus.WARN and text in s.message, 3.0, since=t)
+        assert st is not None, (label, controller.output()[-1500:])
+        assert controller.running, label
+    assert controller.wait_for_output('goal rejected', 1.0)
+    values = status_values(wait_status(loop.probe, loop.diag, 'pose_controller: goal', lambda s: True, 2.0))
+    assert int(values['rejected']) >= len(bad)
+    # the platform stayed at the last good goal, and the next good goal is taken and reached
+    assert loop.error() < 2e-3, loop.true_pose()
+    loop.send_goal((-0.1, -0.1, 0.0))
+    assert loop.converged(), loop.outputs()
+    assert loop.audit.violations == []
+    no_traceback(*loop.procs.values())
+
+
 # ---------------------------------------------------------------------------------------------------
 # kill and restart, the other nodes running
 # ---------------------------------------------------------------------------------------------------
