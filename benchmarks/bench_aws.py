@@ -22,7 +22,8 @@ over repeated batches), the ratio of poses/s to ``hull``, and the largest |margi
 (exactness). Goal (on the median):
 >= 1,000,000 poses/s batched for every case (m <= 8) on one core. BLAS is pinned to one thread and the
 garbage collector is off inside timed loops. ``--json`` prints one JSON object, ``--check`` exits 1
-when the goal is missed, ``--quick`` runs fewer repetitions. The whole run stays well under a minute.
+when the goal is missed, ``--quick`` runs fewer repetitions. The whole run takes ~10 s on an idle
+core; the per-pose loops have wall-time caps so a busy machine cannot stretch it past a minute.
 
 Rows are produced by small functions (``*_row``) from a ``Case``; more row kinds (e.g. workspace
 sweeps) can be added to ``ROW_KINDS`` / ``main`` without touching the others.
@@ -135,26 +136,37 @@ def batched_row(case: Case, repeats: int) -> dict:
             'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
 
 
+#: Wall-time caps (s) of the per-pose loops, so that a busy machine cannot stretch the run past a minute.
+SINGLE_BUDGET_S = 2.0
+HULL_BUDGET_S = 3.0
+
+
 def single_row(case: Case, calls: int) -> dict:
     """One ``capacity_margin`` call per pose (3 x m matrix, bounds of that pose)."""
     per_pose = []
+    stop = time.perf_counter() + SINGLE_BUDGET_S
     for k in range(calls):
+        if k >= 100 and time.perf_counter() > stop:
+            break
         w = case.generators[k % case.n]
         lo, hi = case.bounds(k % case.n)
         per_pose.append(timed(lambda: aws.capacity_margin(w, lo, hi)))
-    return {'case': case.name, 'method': 'single', 'm': case.m, 'poses': calls,
+    return {'case': case.name, 'method': 'single', 'm': case.m, 'poses': len(per_pose),
             'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
 
 
 def hull_row(case: Case, poses: int) -> tuple:
     """The baseline: qhull on the 2^m images of each pose, then the facet distances."""
     per_pose, margins = [], []
+    stop = time.perf_counter() + HULL_BUDGET_S
     for k in range(poses):
+        if k >= 20 and time.perf_counter() > stop:
+            break
         lo, hi = case.bounds(k)
         out = []
         per_pose.append(timed(lambda: out.append(aws.polytope(case.generators[k], lo, hi).capacity_margin())))
         margins.append(out[0])
-    row = {'case': case.name, 'method': 'hull', 'm': case.m, 'poses': poses,
+    row = {'case': case.name, 'method': 'hull', 'm': case.m, 'poses': len(per_pose),
            'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
     return row, np.array(margins)
 
