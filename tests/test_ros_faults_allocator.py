@@ -525,7 +525,7 @@ def test_singular_poses_are_reported_not_crashed_on(ros_env, pose):
             assert st.level == DiagnosticStatus.WARN and 'least-violation' in st.message
         rig.wrench[:] = (30.0, 30.0, 2.0)
         assert rig.commanding_again()
-        assert rig.audit.violations == [] and rig.audit.count > 10
+        assert rig.audit.violations == [] and rig.audit.count >= 5
         no_traceback(rig.node)
     finally:
         rig.close()

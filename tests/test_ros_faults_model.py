@@ -33,7 +33,7 @@ class OutputAudit:
     """Every estimate / twist / Jacobian message: finite; estimates compared with the pose being fed."""
 
     def __init__(self, probe, truth):
-        self.truth = truth            # callable -> pose the feeder currently sends (None: bad input)
+        self.truth = truth            # callable -> poses an estimate may show now (None: bad input)
         self.counts = {'pose': 0, 'twist': 0, 'jacobian': 0}
         self.violations: list = []
         self.latest_pose = None
@@ -56,8 +56,8 @@ class OutputAudit:
             pose, _ = conversions.pose_from_msg(msg)
             self.latest_pose = pose
             truth = self.truth()
-            if truth is not None and np.max(np.abs(pose - truth)) > 1e-6:
-                problem = f'estimate {pose.tolist()} for true pose {list(truth)}'
+            if truth is not None and min(np.max(np.abs(pose - t)) for t in truth) > 1e-6:
+                problem = f'estimate {pose.tolist()} for true pose(s) {[list(t) for t in truth]}'
         except conversions.ConversionError as exc:
             problem = str(exc)
         self._add('pose', problem)
@@ -87,13 +87,29 @@ class ModelRig:
         params = {'robot': ROBOT_NAME, 'diagnostics_period_s': 0.1, 'aws_rate_hz': 20.0, **parameters}
         self.node = ros_env.start_node('model_node', parameters=params)
         self.probe = ros_env.probe()
-        self.pose = np.array(pose, dtype=float)
+        self._pose = np.array(pose, dtype=float)
+        self._previous = []           # (pose, until): samples of it may still be in flight
         self.feeding_good = True
-        self.audit = OutputAudit(self.probe, lambda: self.pose if self.feeding_good else None)
+        self.audit = OutputAudit(self.probe, self.acceptable_poses)
         self.diag = self.probe.subscribe('/diagnostics', DiagnosticArray, qos.diagnostics())
         self.aws = self.probe.subscribe('aws_summary', Float64MultiArray, qos.latched())
         self.joints = Feeder(self.probe, 'joint_states', JointState, qos.sensor_data(), self.good_state, 100.0)
         assert self.probe.wait_for(lambda: self.audit.counts['pose'] > 5, START_TIMEOUT), self.node.output()
+
+    @property
+    def pose(self) -> np.ndarray:
+        return self._pose
+
+    @pose.setter
+    def pose(self, value) -> None:
+        self._previous.append((self._pose, time.monotonic() + 0.5))
+        self._pose = np.array(value, dtype=float)
+
+    def acceptable_poses(self):
+        if not self.feeding_good:
+            return None
+        now = time.monotonic()
+        return [self._pose] + [p for p, until in self._previous if until > now]
 
     def good_state(self, stamp):
         return joint_state_msg(ROBOT, self.pose, stamp=stamp)
