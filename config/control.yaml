@@ -32,8 +32,8 @@
     slider_force_weight: 1.0
     rate_weight: 0.0                # weight of |x - x_prev|^2
     max_step: 0.0                   # largest force change per command (N); 0: no rate limit
-    slider_kp: 100.0                # slider hold: a = clip(kp (s_t - s) - kd v, +-a_max)  (1/s^2)
-    slider_kd: 20.0                 # (1/s)
+    slider_kp: 25.0                 # slider hold: a = clip(kp (s_t - s) - kd v, +-a_max)  (1/s^2)
+    slider_kd: 9.0                  # (1/s)
     slider_max_accel: 4.0           # a_max (m/s^2)
     slider_max_speed: 0.2           # hold reference speed towards a new target (m/s)
     state_timeout_s: 0.2            # no usable joint_states for this long: stop commanding
@@ -44,9 +44,10 @@
 
 /**/pose_controller:
   ros__parameters:
-    rate_hz: 100.0                  # wrench_command rate (Hz)
-    kp: [150.0, 150.0, 4.0]         # N/m, N/m, N m/rad
-    kd: [30.0, 30.0, 0.6]           # N s/m, N s/m, N m s/rad
+    rate_hz: 100.0                  # wrench_command rate (Hz): the cap with trigger estimate
+    trigger: estimate               # estimate: a command per pose estimate (least delay) | timer
+    kp: [50.0, 50.0, 1.5]           # N/m, N/m, N m/rad
+    kd: [18.0, 18.0, 0.45]          # N s/m, N s/m, N m s/rad
     ki: [0.0, 0.0, 0.0]             # integral gains; 0 disables
     integral_limit: [5.0, 5.0, 0.2] # N, N, N m
     max_speed: [0.25, 0.25, 0.5]    # peak reference speed (m/s, m/s, rad/s)

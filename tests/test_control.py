@@ -238,7 +238,7 @@ def test_locking_a_slider_drops_its_column_and_it_gets_a_target_when_active_agai
 
 # ----- pose control loop -------------------------------------------------------------------------------
 
-SETTINGS = C.PoseControlSettings(gains=C.PoseGains(kp=[150.0, 150.0, 4.0], kd=[30.0, 30.0, 0.6]))
+SETTINGS = C.PoseControlSettings(gains=C.PoseGains(kp=[50.0, 50.0, 1.5], kd=[18.0, 18.0, 0.45]))
 
 
 def test_goals_outside_the_frame_or_infeasible_are_rejected_with_a_reason():
@@ -274,7 +274,8 @@ def test_a_goal_outside_the_home_closure_interval_is_planned_with_a_slider_move(
 
 
 def test_step_scales_the_feedback_into_the_available_wrench_set():
-    ctl = C.PoseControlLoop(ROBOT, SETTINGS)
+    stiff = C.PoseGains(kp=[150.0, 150.0, 4.0], kd=[30.0, 30.0, 0.6])
+    ctl = C.PoseControlLoop(ROBOT, dataclasses.replace(SETTINGS, gains=stiff, aws_refresh_s=0.0))
     ctl.hold(np.zeros(3), HOME, 0.0)
     small = ctl.step([0.01, 0.0, 0.0], np.zeros(3), HOME, 0.0)
     assert small.scale == 1.0
@@ -365,9 +366,9 @@ def test_closed_loop_reaches_an_orientation_only_a_slider_move_makes_feasible():
     loop = InProcessLoop()
     d = loop.ctl.set_goal([0.0, 0.0, 0.4], np.zeros(3), HOME, 0.0)
     assert d.reconfigure
-    loop.run(d.duration + 1.5)
+    loop.run(d.duration + 2.5)
     pos, ang = loop.error()
-    assert pos < 1e-3 and ang < 2e-3, (pos, ang)
+    assert pos < 1e-3 and ang < 3e-3, (pos, ang)
     np.testing.assert_allclose(loop.sim.state.sliders, d.slider_goal, atol=2e-3)
     assert loop.statuses.count(STATUS_OPTIMAL) == len(loop.statuses)
     assert loop.max_tension < ROBOT.tension_max[0]

@@ -389,21 +389,26 @@ def zonotope_halfspaces(generators: Any, lower: Any, upper: Any, tol: float = 1e
     r = 0.5 * (hi - lo)
     centre = g @ (0.5 * (lo + hi))
     use = np.flatnonzero(r > 0)
-    scale = float(np.max(np.linalg.norm(g[:, use], axis=0), initial=0.0))
-    normals = []
-    for a_pos, i in enumerate(use):
-        for j in use[a_pos + 1:]:
-            c = np.cross(g[:, i], g[:, j])
-            nc = float(np.linalg.norm(c))
-            if nc <= tol * max(scale * scale, 1e-300):
-                continue
-            normals.append(c / nc)
-    if not normals:
+    if use.size < 2:
         return np.zeros((0, 3)), np.zeros(0)
-    n = np.array(normals)
+    i, j = _pairs(use.size)
+    a, b = g[:, use[i]], g[:, use[j]]
+    c = np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    nc = np.sqrt(np.sum(c * c, axis=0))
+    scale = float(np.max(np.sum(g[:, use] ** 2, axis=0)))
+    keep = nc > tol * max(scale, 1e-300)
+    if not np.any(keep):
+        return np.zeros((0, 3)), np.zeros(0)
+    n = (c[:, keep] / nc[keep]).T
     half = np.abs(n @ g) @ r
     mid = n @ centre
     return np.vstack([n, -n]), np.concatenate([mid + half, -mid + half])
+
+
+def _pairs(m: int) -> tuple:
+    """Index arrays ``(i, j)`` of every pair ``i < j`` of ``m`` items."""
+    i, j = np.triu_indices(m, 1)
+    return i, j
 
 
 def scale_into_halfspaces(base: Any, delta: Any, A: np.ndarray, b: np.ndarray, margin: Any = 0.0) -> float:
@@ -447,8 +452,8 @@ class SliderHoldGains:
         Speed (m/s, > 0) at which the hold reference moves to a new target.
     """
 
-    kp: float = 100.0
-    kd: float = 20.0
+    kp: float = 25.0
+    kd: float = 9.0
     max_accel: float = 4.0
     max_speed: float = 0.2
 
@@ -835,6 +840,9 @@ class PoseControlSettings:
         Margin evaluations of one plan (> 0).
     min_gap : float
         Least gap between sliders sharing a rail (m), >= 0.
+    aws_refresh_s : float
+        Age (s) after which the available wrench set used for the saturation is recomputed, >= 0
+        (0: every cycle); it changes slowly with the configuration.
     """
 
     gains: PoseGains
@@ -848,6 +856,7 @@ class PoseControlSettings:
     required: Any = None
     planner_budget: int = 1000
     min_gap: float = 0.1
+    aws_refresh_s: float = 0.05
 
     def __post_init__(self) -> None:
         if not isinstance(self.gains, PoseGains):
@@ -856,7 +865,8 @@ class PoseControlSettings:
             raise ConfigError(f'PoseControlSettings.formulation: {self.formulation!r} is not one of {FORMULATIONS}')
         object.__setattr__(self, 'max_speed', _gains(self.max_speed, 'PoseControlSettings.max_speed', positive=True))
         for name, lo, hi in (('min_duration', 0.0, 3600.0), ('slider_speed', 1e-6, 100.0), ('aws_usage', 1e-6, 1.0),
-                             ('margin_threshold', -1e9, 1e9), ('margin_target', -1e9, 1e9), ('min_gap', 0.0, 100.0)):
+                             ('margin_threshold', -1e9, 1e9), ('margin_target', -1e9, 1e9), ('min_gap', 0.0, 100.0),
+                             ('aws_refresh_s', 0.0, 10.0)):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and lo <= v <= hi):
                 raise ConfigError(f'PoseControlSettings.{name}: must be in [{lo:g}, {hi:g}], got {getattr(self, name)!r}')
@@ -964,14 +974,30 @@ class PoseControlLoop:
         self.decision: GoalDecision | None = None
         self._segments: list = []
         self._start_time = 0.0
-        self._hold_sliders: np.ndarray | None = None
+        self._aws: tuple | None = None     # (time, A, b, b_scaled) of the saturation
 
     def set_robot(self, robot: Robot) -> None:
         """New slider statuses (same rig); the running move continues."""
         self.robot = robot
+        self._aws = None
 
     def set_settings(self, settings: PoseControlSettings) -> None:
         self.settings = settings
+        self._aws = None
+
+    def _halfspaces(self, pose: np.ndarray, sliders: np.ndarray, now: float) -> tuple:
+        """``(A, b, b_scaled)`` of the AWS at the current configuration, refreshed every ``aws_refresh_s``."""
+        from .aws import aws_generators
+        st = self.settings
+        cached = self._aws
+        if cached is not None and 0.0 <= now - cached[0] < st.aws_refresh_s:
+            return cached[1:]
+        gens, lo, hi, _ = aws_generators(self.robot, pose, sliders, st.formulation, 'world')
+        A, b = zonotope_halfspaces(gens, lo, hi)
+        centre = A @ (gens @ (0.5 * (lo + hi))) if A.shape[0] else np.zeros(0)
+        scaled = centre + st.aws_usage * (b - centre)
+        self._aws = (float(now), A, b, scaled)
+        return A, b, scaled
 
     # ----- goals ---------------------------------------------------------------------------------
     def _margins(self, poses: np.ndarray, sliders: np.ndarray) -> np.ndarray:
@@ -1087,7 +1113,6 @@ class PoseControlLoop:
         InputError
             No goal or hold pose set, or malformed inputs.
         """
-        from .aws import aws_generators
         if not self._segments:
             raise InputError('no goal: call set_goal or hold first')
         st, r = self.settings, self.robot
@@ -1095,13 +1120,10 @@ class PoseControlLoop:
         s = _vector(sliders, 'sliders', r.n_sliders)
         ref, s_ref, v_ref = self.reference(now)
         pd = pd_wrench(r, p, twist, ref, st.gains, integral)
-        gens, lo, hi, _ = aws_generators(r, p, s, st.formulation, 'world')
-        A, b = zonotope_halfspaces(gens, lo, hi)
+        A, b, shrunk = self._halfspaces(p, s, now)
         scale = 1.0
         if A.shape[0]:
-            centre = A @ (gens @ (0.5 * (lo + hi)))
-            shrunk = centre + st.aws_usage * (b - centre)
-            # Keep inside the shrunk set; if the feed-forward alone is outside it, inside the whole set;
+            # Keep inside the scaled set; if the feed-forward alone is outside it, inside the whole set;
             # if it is outside that too, scaling cannot help: the allocator gives the least violation.
             for bound in (shrunk, b):
                 if np.all(A @ pd.feedforward <= bound):

@@ -45,7 +45,7 @@ from rcdpr_ros.core.errors import RcdprError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import wrench_jacobian
 from rcdpr_ros.ros import conversions, qos
-from rcdpr_ros.ros.node_main import run_node
+from rcdpr_ros.ros.shutdown import run_control_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
 from rcdpr_ros.ros.robot_parameters import (PendingRobot, formulation_spec, required_wrench_box_spec,
                                             required_wrench_set, robot_spec, slider_status_spec)
@@ -246,7 +246,7 @@ class ModelNode(Node):
 
 def main(args: list | None = None) -> int:
     """Entry point of ``model_node`` (console script and ``python -m rcdpr_ros.ros.model_node``)."""
-    return run_node(ModelNode, args)
+    return run_control_node(ModelNode, args)
 
 
 if __name__ == '__main__':

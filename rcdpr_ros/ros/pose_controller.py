@@ -11,8 +11,10 @@ Subscribes
 * ``aws_summary`` (transient local, from ``model_node``): reported in the diagnostics only (the
   decisions use the core at the goal pose).
 
-Every ``1 / rate_hz`` s it publishes ``wrench_command`` (``geometry_msgs/WrenchStamped``, frame
-``world``): ``M a_r + C v_r - m g + Kp (q_r - q) + Kd (v_r - v) (+ integral)`` along a minimum-jerk
+On every pose estimate (``trigger: estimate``, the default: the least delay; at most ``rate_hz``) or
+every ``1 / rate_hz`` s (``trigger: timer``) it publishes ``wrench_command``
+(``geometry_msgs/WrenchStamped``, frame ``world``, stamped with the estimate's stamp, i.e. the
+time of the joint-state sample the command is based on): ``M a_r + C v_r - m g + Kp (q_r - q) + Kd (v_r - v) (+ integral)`` along a minimum-jerk
 reference to the goal, with the feedback part scaled down so the total stays inside the available
 wrench set at the current configuration (``aws_usage``). When the capacity margin at the goal with
 the current sliders is below ``margin_threshold`` the reconfiguration planner (least travel to
@@ -43,8 +45,8 @@ from rcdpr_ros.core.control import PoseControlLoop, PoseControlSettings, PoseGai
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.ros import conversions, qos
-from rcdpr_ros.ros.node_main import run_node
-from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters
+from rcdpr_ros.ros.shutdown import run_control_node
+from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
 from rcdpr_ros.ros.robot_parameters import (PendingRobot, formulation_spec, required_wrench_box_spec,
                                             required_wrench_set, robot_spec, slider_status_spec)
 
@@ -61,10 +63,14 @@ def parameter_specs(robot) -> list:
         formulation_spec(),
         slider_status_spec(robot),
         required_wrench_box_spec(),
-        ParameterSpec('rate_hz', 100.0, 'Rate (Hz) of wrench_command.', range=(1.0, 2000.0), read_only=True),
-        ParameterSpec('kp', [150.0, 150.0, 4.0], 'Stiffness (N/m, N/m, N m/rad) of the PD law.', range=(0.0, 1e6),
+        ParameterSpec('rate_hz', 100.0, 'Rate (Hz) of wrench_command with trigger timer; the largest rate with '
+                      'trigger estimate.', range=(1.0, 2000.0), read_only=True),
+        ParameterSpec('trigger', 'estimate', 'When to compute a command: estimate (on each platform_pose_estimate, '
+                      'the least delay) or timer (every 1/rate_hz s).', read_only=True,
+                      validator=one_of('estimate', 'timer')),
+        ParameterSpec('kp', [50.0, 50.0, 1.5], 'Stiffness (N/m, N/m, N m/rad) of the PD law.', range=(0.0, 1e6),
                       validator=_three),
-        ParameterSpec('kd', [30.0, 30.0, 0.6], 'Damping (N s/m, N s/m, N m s/rad) of the PD law.',
+        ParameterSpec('kd', [18.0, 18.0, 0.45], 'Damping (N s/m, N s/m, N m s/rad) of the PD law.',
                       range=(0.0, 1e5), validator=_three),
         ParameterSpec('ki', [0.0, 0.0, 0.0], 'Integral gains (N/(m s), N/(m s), N m/(rad s)); 0 disables.',
                       range=(0.0, 1e6), validator=_three),
@@ -112,6 +118,8 @@ class PoseController(Node):
         self.twist = np.zeros(3)
         self.sliders: np.ndarray | None = None
         self.estimate_time = -math.inf
+        self.estimate_stamp = None
+        self._last_command_time = -math.inf
         self.aws: dict = {}
         self.integral = np.zeros(3)
         self.last_output = None
@@ -142,7 +150,7 @@ class PoseController(Node):
                                                   qos.sensor_data(), qos_overriding_options=overrides)
         self.aws_sub = self.create_subscription(Float64MultiArray, 'aws_summary', self._on_aws, qos.latched(),
                                                 qos_overriding_options=overrides)
-        self.timer = self.create_timer(1.0 / p.rate_hz, self._on_cycle)
+        self.timer = self.create_timer(1.0 / p.rate_hz if p.trigger == 'timer' else 0.1, self._on_timer)
         self.get_logger().info(f'controlling {base.name} at {p.rate_hz:g} Hz (kp {list(p.kp)}, kd {list(p.kd)})')
 
     # ----- parameters ------------------------------------------------------------------------------
@@ -182,6 +190,19 @@ class PoseController(Node):
             self.get_logger().warning(f'platform_pose_estimate rejected: {exc}', throttle_duration_sec=1.0)
             return
         self.estimate_time = time.monotonic()
+        self.estimate_stamp = msg.header.stamp
+        p = self.params.snapshot
+        if p.trigger == 'estimate' and self.estimate_time - self._last_command_time >= 0.5 / p.rate_hz:
+            self._on_cycle()
+
+    def _on_timer(self) -> None:
+        if self.params.snapshot.trigger == 'timer':
+            self._on_cycle()
+        else:
+            now = time.monotonic()
+            if now - self.estimate_time > self.params.snapshot.estimate_timeout_s:
+                self.skipped += 1
+            self._maybe_diagnostics(now)
 
     def _on_twist(self, msg: TwistStamped) -> None:
         try:
@@ -272,7 +293,10 @@ class PoseController(Node):
         if np.any(gains.ki > 0) and out.scale >= 1.0:   # anti-windup: integrate only when not saturated
             err = out.error
             self.integral = np.clip(self.integral + gains.ki * err * dt, -gains.integral_limit, gains.integral_limit)
-        self.wrench_pub.publish(conversions.wrench_to_msg(out.wrench, 'world', stamp=self.get_clock().now().to_msg()))
+        # stamped with the measurement the command is based on: receivers can measure the loop delay
+        stamp = self.estimate_stamp if self.estimate_stamp is not None else self.get_clock().now().to_msg()
+        self.wrench_pub.publish(conversions.wrench_to_msg(out.wrench, 'world', stamp=stamp))
+        self._last_command_time = now
         self._publish_targets(out.slider_targets, out.slider_velocities, now)
         self.last_output = out
         self.cycles += 1
@@ -338,7 +362,7 @@ class PoseController(Node):
 
 def main(args: list | None = None) -> int:
     """Entry point of ``pose_controller`` (console script and ``python -m rcdpr_ros.ros.pose_controller``)."""
-    return run_node(PoseController, args)
+    return run_control_node(PoseController, args)
 
 
 if __name__ == '__main__':

@@ -25,7 +25,9 @@ warm-started) with the slider-equilibrium rows fed by the hold law
   with the stamp of the command;
 * ``/diagnostics`` every ``diagnostics_period_s`` (default 0.5 s): counts of optimal, infeasible
   (least-violation answer), fallback (last safe command / safe hold) and rejected cycles, solve time
-  p50 / p99 / max over the period, state age.
+  p50 / p99 / max over the period, state age, and the age of the commands' stamps
+  (``command_age_ms_*``: with ``pose_controller`` that is the delay from the joint-state sample to
+  the allocation).
 
 Safety: every command is checked (finite, inside the actuator bounds) right before it is published;
 if the allocator fails, the last safe command (or the safe hold: hold tension, sliders balancing their
@@ -56,7 +58,7 @@ from rcdpr_ros.core.control import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAF
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.ros import conversions, qos
-from rcdpr_ros.ros.node_main import run_node
+from rcdpr_ros.ros.shutdown import run_control_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
 from rcdpr_ros.ros.robot_parameters import PendingRobot, formulation_spec, robot_spec, slider_status_spec
 
@@ -87,9 +89,9 @@ def parameter_specs(robot) -> list:
                       range=(0.0, 1e9)),
         ParameterSpec('max_step', 0.0, 'Rate limit: largest change of any actuator force between two commands (N); '
                       '0 disables it.', range=(0.0, 1e6)),
-        ParameterSpec('slider_kp', 100.0, 'Slider hold stiffness kp (1/s^2) of a_des = clip(kp (s_t - s) - kd v).',
+        ParameterSpec('slider_kp', 25.0, 'Slider hold stiffness kp (1/s^2) of a_des = clip(kp (s_t - s) - kd v).',
                       range=(0.0, 1e5)),
-        ParameterSpec('slider_kd', 20.0, 'Slider hold damping kd (1/s).', range=(0.0, 1e4)),
+        ParameterSpec('slider_kd', 9.0, 'Slider hold damping kd (1/s).', range=(0.0, 1e4)),
         ParameterSpec('slider_max_accel', 4.0, 'a_max (m/s^2) of the slider hold law.', range=(1e-3, 100.0)),
         ParameterSpec('slider_max_speed', 0.2, 'Speed (m/s) at which a slider\'s hold reference moves to a new '
                       'target.', range=(1e-3, 10.0)),
@@ -116,17 +118,20 @@ class _Stats:
         self.window = dict.fromkeys(self.KEYS, 0)
         self.solve_times: collections.deque = collections.deque(maxlen=SOLVE_TIME_WINDOW)
         self.cycle_times: collections.deque = collections.deque(maxlen=SOLVE_TIME_WINDOW)
+        self.ages: collections.deque = collections.deque(maxlen=SOLVE_TIME_WINDOW)
 
     def count(self, key: str) -> None:
         self.total[key] += 1
         self.window[key] += 1
 
     def roll(self) -> tuple:
-        window, times, cycles = dict(self.window), list(self.solve_times), list(self.cycle_times)
+        window, times, cycles, ages = dict(self.window), list(self.solve_times), list(self.cycle_times), \
+            list(self.ages)
         self.window = dict.fromkeys(self.KEYS, 0)
         self.solve_times.clear()
         self.cycle_times.clear()
-        return window, times, cycles
+        self.ages.clear()
+        return window, times, cycles, ages
 
 
 class TensionAllocatorNode(Node):
@@ -282,6 +287,9 @@ class TensionAllocatorNode(Node):
         self.command_pub.publish(conversions.actuator_command_to_msg(self._layout(values, names), self._layout_names(
             self.loop.robot)))
         self.stats.cycle_times.append(time.perf_counter() - t_start)
+        sent = conversions.stamp_to_seconds(msg.header.stamp)
+        if sent > 0.0:   # age of the measurement the command is based on (same clock on one machine)
+            self.stats.ages.append(self.get_clock().now().nanoseconds * 1e-9 - sent)
         self.stats.count('commands')
         key = {STATUS_OPTIMAL: 'optimal', STATUS_INFEASIBLE: 'infeasible', STATUS_LAST_SAFE: 'last_safe',
                STATUS_HOLD: 'safe_hold'}.get(status, 'infeasible')
@@ -319,11 +327,13 @@ class TensionAllocatorNode(Node):
         return full
 
     # ----- diagnostics -----------------------------------------------------------------------------
-    def diagnostic_statuses(self, window: dict, times: list, cycles: list, period: float) -> list:
+    def diagnostic_statuses(self, window: dict, times: list, cycles: list, period: float,
+                            ages: list = ()) -> list:
         robot, hw = self.loop.robot, self.loop.robot.name
         tot = self.stats.total
         t = np.array(times) * 1e3 if times else np.zeros(0)
         c = np.array(cycles) * 1e3 if cycles else np.zeros(0)
+        a = np.array(ages) * 1e3 if ages else np.zeros(0)
 
         def pct(a, q):
             return float(np.percentile(a, q)) if a.size else 0.0
@@ -333,7 +343,7 @@ class TensionAllocatorNode(Node):
             'last_safe': window['last_safe'], 'safe_hold': window['safe_hold'], 'rejected': window['rejected'],
             'stale': window['stale'], 'rate_hz': window['commands'] / period if period > 0 else 0.0,
             'solve_ms_p50': pct(t, 50), 'solve_ms_p99': pct(t, 99), 'solve_ms_max': float(t.max()) if t.size else 0.0,
-            'cycle_ms_p99': pct(c, 99), 'total_commands': tot['commands'], 'total_optimal': tot['optimal'],
+            'cycle_ms_p99': pct(c, 99), 'command_age_ms_p50': pct(a, 50), 'command_age_ms_p99': pct(a, 99), 'total_commands': tot['commands'], 'total_optimal': tot['optimal'],
             'total_infeasible': tot['infeasible'], 'total_fallback': tot['last_safe'] + tot['safe_hold'],
             'total_rejected': tot['rejected'], 'last_rejection': self.last_rejection,
             'last_fallback': self.last_fallback, 'state_age_s': time.monotonic() - self.last_state_time,
@@ -370,14 +380,14 @@ class TensionAllocatorNode(Node):
             return
         self._last_diag = now
         period, self._window_start = now - self._window_start, now
-        window, times, cycles = self.stats.roll()
-        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses(window, times, cycles, period),
+        window, times, cycles, ages = self.stats.roll()
+        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses(window, times, cycles, period, ages),
                                                            stamp=self.get_clock().now().to_msg()))
 
 
 def main(args: list | None = None) -> int:
     """Entry point of ``tension_allocator`` (console script and ``python -m rcdpr_ros.ros.tension_allocator``)."""
-    return run_node(TensionAllocatorNode, args)
+    return run_control_node(TensionAllocatorNode, args)
 
 
 if __name__ == '__main__':
