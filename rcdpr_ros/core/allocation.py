@@ -67,12 +67,17 @@ import warnings
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+import daqp  # the default solver, imported with the module so no control cycle pays for it
 import numpy as np
+import scipy.optimize  # least-violation fallback (lsq_linear), imported for the same reason
 
 from .errors import ConfigError, InputError, RcdprError
 
 STATUS_OPTIMAL = 'optimal'
 STATUS_INFEASIBLE = 'infeasible_least_violation'
+#: Requested wrenches beyond this multiple of the largest producible wrench norm are scaled down (kept in
+#: direction) before the least-violation stage.
+ABSURD_WRENCH_RATIO = 1e3
 #: Weight of the slider-equilibrium rows relative to the wrench rows in the least-violation stage.
 EQUALITY_ROW_PRIORITY = 1e3
 STATUS_INVALID = 'invalid_input'
@@ -631,7 +636,6 @@ def bounded_least_squares(A: Any, b: Any, lower: Any, upper: Any) -> tuple:
 
 
 def _bounded_lsq_daqp(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
-    import daqp
     m = A.shape[1]
     H = 2.0 * (A.T @ A)
     f = -2.0 * (A.T @ b)
@@ -649,7 +653,6 @@ def _bounded_lsq_daqp(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarr
 def _least_squares_with_equalities(J: np.ndarray, w: np.ndarray, E: np.ndarray, e: np.ndarray,
                                    lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
     """``argmin ||J x - w||^2`` s.t. ``E x = e``, ``lo <= x <= hi`` (DAQP, proximal); ``None`` if infeasible."""
-    import daqp
     m = J.shape[1]
     H = 2.0 * (J.T @ J)
     f = -2.0 * (J.T @ w)
@@ -670,12 +673,11 @@ def _least_squares_with_equalities(J: np.ndarray, w: np.ndarray, E: np.ndarray, 
 
 
 def _bounded_lsq_scipy(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple:
-    from scipy.optimize import lsq_linear
     for method in ('bvls', 'trf'):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter('ignore')
-                res = lsq_linear(A, b, bounds=(lo, hi), method=method, tol=1e-13, lsq_solver='exact')
+                res = scipy.optimize.lsq_linear(A, b, bounds=(lo, hi), method=method, tol=1e-13, lsq_solver='exact')
         except Exception:  # noqa: BLE001 - try the next method
             continue
         if np.all(np.isfinite(res.x)):
@@ -713,6 +715,7 @@ class _Workspace:
             self.ref[:n] = ref
         self.lower, self.upper = np.zeros(m), np.zeros(m)   # actuator bounds (not rate-limited)
         self._lower_bytes = self._upper_bytes = b''
+        self.bounds_consistent = True
         self._actuator_bounds_loaded = False
         self.active_tol = np.zeros(m)
         self.hdiag = self.weights.copy()        # effective weights w (+ w_rate)
@@ -748,6 +751,7 @@ class _Workspace:
             self.lower[:] = lower
             self.upper[:] = upper
             self._lower_bytes, self._upper_bytes = self.lower.tobytes(), self.upper.tobytes()
+            self.bounds_consistent = not bool(np.any(self.lower > self.upper))
             self.active_tol = 1e-9 * (1.0 + np.maximum(np.abs(self.lower), np.abs(self.upper)))
             if self.ref_from_bounds:
                 n = self.n
@@ -797,7 +801,6 @@ class _Workspace:
 
 
 def _daqp_fresh(ws: _Workspace, b: np.ndarray) -> tuple:
-    import daqp
     bu = np.concatenate([ws.hi, b])
     bl = np.concatenate([ws.lo, b])
     try:
@@ -989,6 +992,8 @@ class TensionAllocator:
             if ws is None or ws.key != (d, r, m, n_cables):
                 ws = self._workspace(d, r, m, n_cables)
             changed = ws.load(matrix, wrench, lower, upper, equality_matrix, equality_rhs, ws.x_prev)
+            if not ws.bounds_consistent:   # a warm DAQP model would still answer: refuse
+                raise ValueError('lower > upper')
         except RcdprError:      # e.g. ConfigError: a per-column setting does not fit this problem
             raise
         except (ValueError, TypeError, AttributeError, IndexError) as exc:
@@ -1021,7 +1026,6 @@ class TensionAllocator:
         model = ws.daqp_model
         try:
             if model is None:
-                import daqp
                 model = daqp.Model()
                 settings = model.settings
                 settings['primal_tol'] = DAQP_PRIMAL_TOL
@@ -1153,6 +1157,14 @@ class TensionAllocator:
         # first (an unbalanced carriage would move). Only when the rows alone cannot be met within the
         # bounds (e.g. a slider acceleration beyond its force limit) are they weighted instead.
         x1, method = None, 'failed'
+        # A wrench far beyond anything the actuators can produce is solved in its direction only:
+        # scaled to ABSURD_WRENCH_RATIO times the largest producible wrench norm, so the solvers keep
+        # their accuracy (an absurd 1e20 N request must not break the slider rows).
+        b = b.copy()
+        reach = float(np.sum(np.linalg.norm(ws.A[:ws.d], axis=0) * np.maximum(np.abs(ws.lo), np.abs(ws.hi))))
+        wnorm = float(np.linalg.norm(b[:ws.d]))
+        if wnorm > ABSURD_WRENCH_RATIO * max(reach, 1e-300):
+            b[:ws.d] *= ABSURD_WRENCH_RATIO * reach / wnorm
         if ws.r:
             x1 = _least_squares_with_equalities(ws.A[:ws.d], b[:ws.d], ws.A[ws.d:], b[ws.d:], ws.lo, ws.hi)
             method = 'daqp_eq'

@@ -58,8 +58,14 @@ HOLD_FRACTION = 0.1
 RATE_LIMIT_PER_TMAX = 10.0
 
 
+def _number(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError(f'{name}: expected a number, got {type(value).__name__} {value!r}')
+    return float(value)
+
+
 def _positive(value: float, name: str) -> float:
-    v = float(value)
+    v = _number(value, name)
     if not math.isfinite(v) or v <= 0:
         raise ConfigError(f'{name}: must be finite and > 0, got {value!r}')
     return v
@@ -94,12 +100,13 @@ class SimParameters:
 
     def __post_init__(self) -> None:
         _positive(self.dt, 'dt')
-        tau = float(self.winch_time_constant)
+        tau = _number(self.winch_time_constant, 'winch_time_constant')
         if not math.isfinite(tau) or tau < 0:
             raise ConfigError(f'winch_time_constant: must be finite and >= 0, got {self.winch_time_constant!r}')
         if self.winch_rate_limit is not None:
             _positive(self.winch_rate_limit, 'winch_rate_limit')
-        if self.hold_tension is not None and (not math.isfinite(self.hold_tension) or self.hold_tension < 0):
+        if self.hold_tension is not None and (not math.isfinite(_number(self.hold_tension, 'hold_tension'))
+                                              or self.hold_tension < 0):
             raise ConfigError(f'hold_tension: must be finite and >= 0, got {self.hold_tension!r}')
         _positive(self.command_timeout, 'command_timeout')
 
@@ -191,7 +198,10 @@ class SimCommand:
             Wrong length or non-finite value (the message names the actuator).
         """
         names = robot.actuator_names
-        v = np.asarray(values, dtype=float).reshape(-1) if np.ndim(values) else np.array([values], float)
+        try:
+            v = np.asarray(values, dtype=float).reshape(-1) if np.ndim(values) else np.array([values], float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f'actuator command: not numeric ({values!r})') from exc
         if v.shape[0] != len(names):
             raise InputError(f'actuator command: expected {len(names)} values ({", ".join(names)}), '
                              f'got {v.shape[0]}')
@@ -361,9 +371,14 @@ def step(robot: Robot, state: SimState, command: SimCommand, dt: float,
 
     Raises
     ------
+    InputError
+        ``dt`` not finite and positive.
     GeometryError
         A cable reached zero length.
     """
+    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(dt) or dt <= 0:
+        raise InputError(f'dt: time step must be finite and > 0 s, got {dt!r}')
     params = params or _DEFAULT_PARAMS
     model = _Model.of(robot, params)
     # Winches: exact first-order response, then the rate limit.
