@@ -18,7 +18,8 @@ from .core.errors import RcdprError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='rcdpr', description=__doc__.splitlines()[0].strip('`: '))
+    parser = argparse.ArgumentParser(prog='rcdpr', description='Command-line front end of rcdpr_ros: '
+                                     'kinematics, wrench sets, allocation, analysis and the simulated suite.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
     sub.required = True
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):

@@ -294,3 +294,16 @@ def test_robot_from_dict_does_not_mutate_its_input():
     before = copy.deepcopy(data)
     robot_from_dict(data)
     assert data == before
+
+
+@pytest.mark.parametrize('path', [(), ('platform',), ('frame',), ('chains', 0), ('chains', 0, 'joints', 0),
+                                  ('chains', 0, 'joints', 0, 'rail'), ('chains', 0, 'joints', 2)])
+def test_unknown_fields_are_rejected_with_their_location(path):
+    """A typo in an optional field (e.g. 'damping' spelled 'dampng') must not silently use the default."""
+    raw = copy.deepcopy(yaml.safe_load(resolve_robot_path('lab_4prpr').read_text()))
+    node = raw
+    for p in path:
+        node = node[p]
+    node['dampng'] = 1.0
+    with pytest.raises(ConfigError, match=r"unknown field\(s\) \['dampng'\]"):
+        robot_from_dict(raw, source='lab')

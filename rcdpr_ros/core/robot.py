@@ -30,6 +30,7 @@ import dataclasses
 import math
 import os
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -194,30 +195,30 @@ class Robot:
         """Number of sliders (chains with a rail), whatever their status."""
         return len(self.slider_chains)
 
-    @property
+    @cached_property
     def cable_names(self) -> tuple:
         return tuple(c.cable for c in self.chains)
 
-    @property
+    @cached_property
     def slider_names(self) -> tuple:
         return tuple(self.chains[i].slider.name for i in self.slider_chains)
 
-    @property
+    @cached_property
     def slider_status(self) -> tuple:
         """Status of each slider, in slider order."""
         return tuple(self.chains[i].slider.status for i in self.slider_chains)
 
-    @property
+    @cached_property
     def active_sliders(self) -> tuple:
         """Indices (into the slider list) of the active sliders."""
         return tuple(j for j, s in enumerate(self.slider_status) if s == ACTIVE)
 
-    @property
+    @cached_property
     def actuator_names(self) -> tuple:
         """Actuated joints in command order: every cable, then every *active* slider."""
         return self.cable_names + tuple(self.slider_names[j] for j in self.active_sliders)
 
-    @property
+    @cached_property
     def joint_names(self) -> tuple:
         """Measured joints in ``joint_states`` order: every slider, then every cable."""
         return self.slider_names + self.cable_names
@@ -268,6 +269,14 @@ class Robot:
 # ======================================================================================================
 # YAML loading and validation
 # ======================================================================================================
+
+def _known_keys(d: Any, allowed: Iterable[str], where: str) -> None:
+    """Reject unknown keys: a typo in an optional field must not silently fall back to its default."""
+    if isinstance(d, Mapping):
+        unknown = sorted(str(k) for k in d if k not in set(allowed))
+        if unknown:
+            raise ConfigError(f'{where}: unknown field(s) {unknown}; allowed: {sorted(allowed)}')
+
 
 def _field(d: Mapping, key: str, where: str, default: Any = ..., ) -> Any:
     if not isinstance(d, Mapping):
@@ -334,6 +343,7 @@ def _joint_type(joint: Mapping, where: str) -> str:
 
 
 def _parse_chain(raw: Mapping, where: str) -> Chain:
+    _known_keys(raw, ('name', 'joints'), where)
     name = _name(_field(raw, 'name', where), f'{where}.name')
     joints = _field(raw, 'joints', where)
     if not isinstance(joints, list):
@@ -347,7 +357,9 @@ def _parse_chain(raw: Mapping, where: str) -> Chain:
     if types == 'PRPR':
         j = joints[0]
         jw = f'{where}.joints[0]'
+        _known_keys(j, ('name', 'type', 'status', 'force', 'mass', 'damping', 'rail'), jw)
         rail_raw = _field(j, 'rail', jw)
+        _known_keys(rail_raw, ('origin', 'direction', 'travel', 'home'), f'{jw}.rail')
         origin = _vector(_field(rail_raw, 'origin', f'{jw}.rail'), f'{jw}.rail.origin')
         direction = _vector(_field(rail_raw, 'direction', f'{jw}.rail'), f'{jw}.rail.direction')
         norm = float(np.hypot(*direction))
@@ -371,6 +383,10 @@ def _parse_chain(raw: Mapping, where: str) -> Chain:
     else:
         pivot_j, cable_j, contact_j, base = joints[0], joints[1], joints[2], 0
         anchor = _vector(_field(pivot_j, 'anchor', f'{where}.joints[0]'), f'{where}.joints[0].anchor')
+    _known_keys(pivot_j, ('name', 'type', 'status') + (('anchor',) if base == 0 else ()),
+                f'{where}.joints[{base}]')
+    _known_keys(cable_j, ('name', 'type', 'status', 'tension', 'length'), f'{where}.joints[{base + 1}]')
+    _known_keys(contact_j, ('name', 'type', 'status', 'attachment'), f'{where}.joints[{base + 2}]')
     for k, j in ((base, pivot_j), (base + 2, contact_j)):
         _status(_field(j, 'status', f'{where}.joints[{k}]', PASSIVE), f'{where}.joints[{k}].status',
                 (PASSIVE,))
@@ -401,11 +417,14 @@ def robot_from_dict(raw: Mapping, source: str = 'robot') -> Robot:
     """
     if not isinstance(raw, Mapping):
         raise ConfigError(f'{source}: expected a mapping at top level, got {type(raw).__name__}')
+    _known_keys(raw, ('name', 'description', 'frame', 'platform', 'gravity', 'chains'), source)
     name = _name(_field(raw, 'name', source), f'{source}.name')
     frame = _field(raw, 'frame', source)
+    _known_keys(frame, ('width', 'height'), f'{source}.frame')
     frame_size = (_number(_field(frame, 'width', f'{source}.frame'), f'{source}.frame.width', positive=True),
                   _number(_field(frame, 'height', f'{source}.frame'), f'{source}.frame.height', positive=True))
     p = _field(raw, 'platform', source)
+    _known_keys(p, ('width', 'height', 'mass', 'inertia', 'linear_damping', 'angular_damping'), f'{source}.platform')
     pw = f'{source}.platform'
     width = _number(_field(p, 'width', pw), f'{pw}.width', positive=True)
     height = _number(_field(p, 'height', pw), f'{pw}.height', positive=True)
