@@ -139,6 +139,23 @@ def _fmt_iv(intervals: list) -> str:
     return ', '.join(f'[{a:+.3f}, {b:+.3f}]' for a, b in intervals) or 'none'
 
 
+def _asymmetry_reason(vals: dict) -> str:
+    """One line on why the Fig. 4c asymmetry claim does not hold in a formulation (from the numbers)."""
+    parts = []
+    for f in ('paper', 'statics'):
+        v = vals[f]
+        if v['max_mz_plus'] > 1e-6 and v['min_mz_minus'] >= -1e-6:
+            continue
+        why = []
+        if v['min_mz_minus'] < -1e-6:
+            why.append(f'at -0.4 it still reaches m_z = {v["min_mz_minus"]:.3g} < 0')
+        if v['max_mz_plus'] <= 1e-6:
+            why.append('at +0.4 it does not pass m_z = 0 (the slider adds no moment)')
+        parts.append(f'{f}: ' + ' and '.join(why) + f' (margins +0.4 / -0.4: {v["margin_plus"]:.3g} / '
+                     f'{v["margin_minus"]:.3g})')
+    return '; '.join(parts)
+
+
 def _margin_at(robot: Robot, phi: float, formulation: str) -> float:
     mats, lo, hi, _ = aws_generators(robot, np.array([CENTRE[0], CENTRE[1], phi]), None, formulation)
     return float(capacity_margin(mats, lo, hi))
@@ -425,8 +442,7 @@ def _r_cdpr_claims() -> list:
                   'moments can be sustained', quantity='AWS extent past m_z = 0 (N m) and capacity margin at -/+0.4',
         paper=fmt5(vals['paper']), statics=fmt5(vals['statics']),
         verdict=HOLDS if ok_p and ok_s else (HOLDS_PAPER if ok_p else (HOLDS_STATICS if ok_s else FAILS)),
-        reason=('no asymmetry: the paper model extends past m_z = 0 at both -0.4 and +0.4 (similar margins); '
-                'statics at neither (the slider adds no moment)') if not (ok_p or ok_s) else '', values=vals))
+        reason=_asymmetry_reason(vals) if not (ok_p and ok_s) else '', values=vals))
 
     # Single mobile base greatly increases the AWS.
     vals = {}
