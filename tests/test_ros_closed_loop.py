@@ -205,7 +205,6 @@ def test_invalid_parameters_are_refused_with_a_reason_and_nothing_changes(suite)
 
 
 def test_a_goal_where_the_platform_does_not_fit_is_rejected_and_the_pose_is_held(suite):
-    p0 = suite.pose()
     t0 = time.monotonic()
     suite.goal.publish(conversions.pose_to_msg((0.95, 0.0, 0.0), 'world'))
     time.sleep(0.2)                          # (keep-last-1: let the first goal be taken before the next)
@@ -217,7 +216,8 @@ def test_a_goal_where_the_platform_does_not_fit_is_rejected_and_the_pose_is_held
         suite.procs['pose_controller'].wait_for_output('does not fit inside', 1.0)
     assert suite.procs['pose_controller'].wait_for_output("goals must be in 'world'", 2.0)
     time.sleep(0.5)
-    assert np.max(np.abs(suite.pose() - p0)) < 1e-3
+    e = pose_error((0.0, 0.0, 0.0), suite.pose())      # still holding the previous goal, not moving away
+    assert math.hypot(e[0], e[1]) < POS_TOL and abs(e[2]) < ANG_TOL, suite.pose()
 
 
 def test_every_node_stops_cleanly_on_sigint(suite):

@@ -698,6 +698,8 @@ class AllocationLoop:
 
     def _build_jacobian(self, est: ConfigurationEstimate) -> None:
         jac = wrench_jacobian(self.robot, est.pose, est.sliders, formulation=self.formulation, frame='world')
+        band = 1e-9 * (1.0 + np.maximum(np.abs(jac.lower), np.abs(jac.upper)))
+        self._low_band, self._high_band = jac.lower - band, jac.upper + band
         c, s = math.cos(est.pose[2]), math.sin(est.pose[2])
         m = jac.matrix
         self._platform_matrix = np.ascontiguousarray(np.vstack([c * m[0] + s * m[1], -s * m[0] + c * m[1], m[2]]))
@@ -710,33 +712,38 @@ class AllocationLoop:
 
     # ----- commands ------------------------------------------------------------------------------
     def slider_accelerations(self, now: float) -> np.ndarray:
-        """Advance the hold references to ``now`` (s) and return ``a_des`` per slider (k,) (m/s^2)."""
+        """Advance the hold references to ``now`` (s) and return ``a_des`` per slider (k,) (m/s^2).
+
+        Scalar arithmetic per active slider (a handful): cheaper than numpy calls in the command path.
+        """
         r, est, h = self.robot, self.estimator.last, self.hold
-        k = r.n_sliders
-        acc = np.zeros(k)
+        acc = np.zeros(r.n_sliders)
         dt = 0.0 if self._last_time is None else min(max(now - self._last_time, 0.0), 0.1)
         self._last_time = now
         if est is None:
             return acc
+        kp, kd, amax, vmax = h.kp, h.kd, h.max_accel, h.max_speed
+        targets, refs, tvs, ttimes = self.targets, self.reference, self.target_velocities, self.target_times
+        s_meas, v_meas = est.sliders, est.slider_velocities
         for j in r.active_sliders:
-            t, ref, vt = self.targets[j], self.reference[j], self.target_velocities[j]
-            if not math.isfinite(t):
+            t, ref, vt = float(targets[j]), float(refs[j]), float(tvs[j])
+            if t != t:   # NaN: no target yet
                 continue
             if vt != 0.0:
-                age = min(max(now - self.target_times[j], 0.0), self.TARGET_EXTRAPOLATION_S)
-                t = min(max(t + vt * age, r.slider_travel_min[j]), r.slider_travel_max[j])
-            if not math.isfinite(ref):
+                age = min(max(now - float(ttimes[j]), 0.0), self.TARGET_EXTRAPOLATION_S)
+                t = min(max(t + vt * age, float(r.slider_travel_min[j])), float(r.slider_travel_max[j]))
+            if ref != ref:
                 ref = t
-            step = max(h.max_speed, abs(vt)) * dt
+            step = max(vmax, abs(vt)) * dt
             d = t - ref
             if abs(d) <= step + 1e-12:
-                ref, vref = t, max(-h.max_speed, min(h.max_speed, vt))
+                ref, vref = t, max(-vmax, min(vmax, vt))
             else:
-                ref, vref = ref + math.copysign(step, d), math.copysign(h.max_speed, d)
-            self.reference[j] = ref
+                ref, vref = ref + math.copysign(step, d), math.copysign(vmax, d)
+            refs[j] = ref
             self.reference_velocity[j] = vref
-            acc[j] = float(slider_hold_acceleration(ref, est.sliders[j], est.slider_velocities[j], h.kp, h.kd,
-                                                    h.max_accel, vref))
+            a = kp * (ref - float(s_meas[j])) + kd * (vref - float(v_meas[j]))
+            acc[j] = max(-amax, min(amax, a))
         return acc
 
     def command(self, wrench: Any, frame: str = 'world', now: float = 0.0) -> AllocationOutput:
@@ -789,15 +796,17 @@ class AllocationLoop:
     def _guard(self, x: np.ndarray | None, status: str, message: str, jac: WrenchJacobian) -> tuple:
         """Finite and inside the bounds, else the last safe command, else the safe hold."""
         lo, hi = jac.lower, jac.upper
-        if x is not None and x.shape == lo.shape and np.all(np.isfinite(x)):
-            band = 1e-9 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
-            if np.all(x >= lo - band) and np.all(x <= hi + band):
-                x = np.minimum(np.maximum(x, lo), hi)
+        if x is not None and x.shape == lo.shape:
+            # (NaN fails every comparison, so this also rejects non-finite entries)
+            if bool(((x >= self._low_band) & (x <= self._high_band)).all()):
+                np.maximum(x, lo, out=x)
+                np.minimum(x, hi, out=x)
                 self.last_safe = x
                 return x, status, message
-            message = (message + '; ' if message else '') + 'allocator answer outside the bounds'
+            what = 'not finite' if not np.all(np.isfinite(x)) else 'outside the bounds'
+            message = (message + '; ' if message else '') + f'allocator answer {what}'
         elif x is not None:
-            message = (message + '; ' if message else '') + 'allocator answer not finite or of the wrong size'
+            message = (message + '; ' if message else '') + 'allocator answer of the wrong size'
         if self.last_safe is not None and self.last_safe.shape == lo.shape:
             return self.last_safe.copy(), STATUS_LAST_SAFE, message
         x = np.minimum(np.maximum(hold_command(self.robot, jac.geometry, self.hold_tension), lo), hi)

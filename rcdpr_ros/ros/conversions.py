@@ -52,7 +52,8 @@ __all__ = [
     'diagnostic_status', 'diagnostic_array', 'triangle_list_marker', 'stamp_from_seconds',
     'stamp_to_seconds', 'DIAGNOSTIC_LEVELS', 'WRENCH_ROWS',
     'twist_to_msg', 'twist_from_msg', 'labelled_vector_to_msg', 'labelled_vector_from_msg',
-    'AWS_SUMMARY_FIELDS', 'aws_summary_to_msg', 'aws_summary_from_msg',
+    'AWS_SUMMARY_FIELDS', 'aws_summary_to_msg', 'aws_summary_from_msg', 'ActuatorCommandWriter',
+    'fill_wrench_msg',
 ]
 
 #: Row labels of a planar wrench ``(f_x, f_y, m_z)``.
@@ -330,6 +331,27 @@ def wrench_to_msg(wrench: Any, frame_id: str, *, stamp: Any = None) -> WrenchSta
     return msg
 
 
+def fill_wrench_msg(msg: WrenchStamped, wrench: Any, frame_id: str, stamp: Time) -> WrenchStamped:
+    """Write a planar wrench into an existing ``WrenchStamped`` (a publisher may reuse one message).
+
+    Same content as :func:`wrench_to_msg` without building a new message (which costs more than the
+    rest of a 1 kHz allocation cycle); ``stamp`` must be a ``builtin_interfaces/Time``.
+
+    Raises
+    ------
+    ConversionError
+        ``wrench`` is not 3 finite values.
+    """
+    fx, fy, mz = (float(v) for v in wrench)
+    if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(mz)):
+        _finite_vector(wrench, 'wrench', 3)   # raises naming the entry
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    f, t = msg.wrench.force, msg.wrench.torque
+    f.x, f.y, t.z = fx, fy, mz
+    return msg
+
+
 def wrench_from_msg(msg: WrenchStamped, *, expected_frame: str | None = None,
                     out_of_plane_tolerance: float = 1e-9) -> tuple:
     """Planar wrench of a ``WrenchStamped``.
@@ -492,6 +514,36 @@ def actuator_command_to_msg(values: Any, actuator_names: Sequence[str], *,
                                               size=len(names), stride=len(names))]
     msg.data = v.tolist()
     return msg
+
+
+class ActuatorCommandWriter:
+    """:func:`actuator_command_to_msg` for one fixed actuator order, for high-rate publishers.
+
+    The names and the ``actuators:`` label are validated and built once; each call only checks the
+    values (count, finite) and fills a new message.
+
+    Parameters
+    ----------
+    actuator_names : sequence of str, (m,)
+    label : bool
+        Add the ``actuators:<names>`` layout dimension (see :func:`actuator_command_to_msg`).
+    """
+
+    def __init__(self, actuator_names: Sequence[str], *, label: bool = True):
+        self.names = _check_names(actuator_names, 'actuator_names')
+        self._dims = [MultiArrayDimension(label=_label('actuators', self.names, 'actuator_names'),
+                                          size=len(self.names), stride=len(self.names))] if label else []
+
+    def __call__(self, values: Any) -> Float64MultiArray:
+        """The message of ``values`` (m,) (N); raises :class:`ConversionError` like
+        :func:`actuator_command_to_msg`."""
+        v = np.asarray(values, dtype=float)
+        if v.shape != (len(self.names),) or not np.isfinite(v).all():
+            _finite_vector(values, 'actuator command', len(self.names))   # raises with the details
+        msg = Float64MultiArray()
+        msg.layout.dim = list(self._dims)
+        msg.data = v.tolist()
+        return msg
 
 
 def actuator_command_from_msg(msg: Float64MultiArray, actuator_names: Sequence[str]) -> np.ndarray:

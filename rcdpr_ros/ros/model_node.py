@@ -7,7 +7,8 @@ Per ``joint_states`` sample (``sensor_msgs/JointState``, sensor-data QoS, matche
   data QoS, stamp of the joint state);
 * least-squares twist from the joint velocities (``l_dot = J_l twist + J_s s_dot``) ->
   ``platform_twist_estimate`` (``geometry_msgs/TwistStamped``, world frame, sensor data QoS);
-* ``wrench_jacobian`` (``std_msgs/Float64MultiArray``, reliable keep-last-1): rows ``fx, fy, mz`` (the
+* ``wrench_jacobian`` (``std_msgs/Float64MultiArray``, reliable keep-last-1, with every sample but at
+  most ``jacobian_max_rate_hz``): rows ``fx, fy, mz`` (the
   platform wrench per unit actuator force, frame ``aws_frame``) then one ``equilibrium_<slider>`` row
   per active or passive slider (statics: ``F_j - c_i T_i = m_j a_j`` for active, ``c_i T_i = 0`` for
   passive sliders); columns = the robot's ``actuator_names`` (cables, then active sliders).
@@ -44,7 +45,7 @@ from rcdpr_ros.core.control import ConfigurationEstimate, ConfigurationEstimator
 from rcdpr_ros.core.errors import RcdprError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import wrench_jacobian
-from rcdpr_ros.ros import conversions, qos
+from rcdpr_ros.ros import conversions, hot_path, qos
 from rcdpr_ros.ros.shutdown import run_control_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
 from rcdpr_ros.ros.robot_parameters import (PendingRobot, formulation_spec, required_wrench_box_spec,
@@ -61,6 +62,8 @@ def parameter_specs(robot) -> list:
         required_wrench_box_spec(),
         ParameterSpec('aws_rate_hz', 10.0, 'Rate (Hz) of the available-wrench-set computation (aws_summary, '
                       'aws_polytope, diagnostics) on the latest configuration.', range=(0.1, 100.0), read_only=True),
+        ParameterSpec('jacobian_max_rate_hz', 100.0, 'wrench_jacobian goes out with every joint-state sample, '
+                      'at most this often (Hz); 0: every sample.', range=(0.0, 10000.0)),
         ParameterSpec('fk_tolerance', 1e-9, 'Forward kinematics stops when the pose step is below this (m, rad).',
                       range=(1e-14, 1e-3)),
         ParameterSpec('frame_id', 'world', 'Frame of platform_pose_estimate and platform_twist_estimate.',
@@ -82,7 +85,7 @@ class ModelNode(Node):
     """The model node (see the module docstring)."""
 
     def __init__(self, **kwargs: Any):
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
         self.robot_params = declare_parameters(self, [robot_spec()])
         base = load_robot(self.robot_params.snapshot.robot)
         self.params = declare_parameters(self, ParameterTable(parameter_specs(base)))
@@ -95,6 +98,7 @@ class ModelNode(Node):
         self.received = self.published = self.rejected = self.fk_failures = 0
         self.last_error = ''
         self.last_state_time = -math.inf
+        self._last_jacobian_time = -math.inf
         self._aws_dirty = False
         self._aws_values: dict = {}
         self._aws_error = ''
@@ -102,21 +106,23 @@ class ModelNode(Node):
         self._last_diag = -math.inf
 
         overrides = QoSOverridingOptions.with_default_policies()
+        quiet_pub, quiet_sub = hot_path.quiet_publisher(), hot_path.quiet_subscription()
         self.pose_pub = self.create_publisher(PoseStamped, 'platform_pose_estimate', qos.sensor_data(),
-                                              qos_overriding_options=overrides)
+                                              qos_overriding_options=overrides, event_callbacks=quiet_pub)
         self.twist_pub = self.create_publisher(TwistStamped, 'platform_twist_estimate', qos.sensor_data(),
-                                               qos_overriding_options=overrides)
+                                               qos_overriding_options=overrides, event_callbacks=quiet_pub)
         self.jacobian_pub = self.create_publisher(Float64MultiArray, 'wrench_jacobian', qos.commands(),
-                                                  qos_overriding_options=overrides)
+                                                  qos_overriding_options=overrides, event_callbacks=quiet_pub)
         self.aws_pub = self.create_publisher(Float64MultiArray, 'aws_summary', qos.latched(),
                                              qos_overriding_options=overrides)
         self.marker_pub = self.create_publisher(Marker, 'aws_polytope', qos.latched(),
                                                 qos_overriding_options=overrides)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
         self.joint_sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                                  qos.sensor_data(), qos_overriding_options=overrides)
+                                                  qos.sensor_data(), qos_overriding_options=overrides,
+                                                  event_callbacks=quiet_sub)
         self.aws_timer = self.create_timer(1.0 / p.aws_rate_hz, self._on_aws_timer)
-        self.diag_timer = self.create_timer(0.05, self._on_diag_timer)
+        self.diag_timer = self.create_timer(0.1, self._on_diag_timer)
         self.get_logger().info(f'modelling {base.name} ({p.formulation}), sliders {list(p.slider_status)}; '
                                f'AWS at {p.aws_rate_hz:g} Hz')
 
@@ -148,8 +154,6 @@ class ModelNode(Node):
             sl, cb = js.select(robot.slider_names), js.select(robot.cable_names)
             est = self.estimator.update(sl.positions, cb.positions, sl.velocities,
                                         cb.velocities, stamp=js.stamp)
-            jac = wrench_jacobian(robot, est.pose, est.sliders, self.params.snapshot.formulation,
-                                  self.params.snapshot.aws_frame)
         except RcdprError as exc:
             self.rejected += 1
             if isinstance(exc, conversions.ConversionError):
@@ -163,10 +167,22 @@ class ModelNode(Node):
         frame = self.params.snapshot.frame_id
         self.pose_pub.publish(conversions.pose_to_msg(est.pose, frame, stamp=msg.header.stamp))
         self.twist_pub.publish(conversions.twist_to_msg(est.twist, frame, stamp=msg.header.stamp))
+        self.published += 1
+        self._aws_dirty = True
+        cap = self.params.snapshot.jacobian_max_rate_hz
+        if cap > 0 and self.last_state_time - self._last_jacobian_time < 0.9 / cap:   # (10 % jitter allowed)
+            return
+        self._last_jacobian_time = self.last_state_time
+        p = self.params.snapshot
+        try:
+            jac = wrench_jacobian(robot, est.pose, est.sliders, p.formulation, p.aws_frame)
+        except RcdprError as exc:  # pragma: no cover - FK succeeded at this configuration
+            self.last_error = f'wrench Jacobian failed: {exc}'
+            self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+            return
         rows = conversions.WRENCH_ROWS + tuple(f'equilibrium_{n.split(":", 1)[1]}' for n in jac.equality_names)
         self.jacobian_pub.publish(conversions.matrix_to_msg(np.vstack([jac.matrix, jac.equality_matrix]), rows,
                                                             jac.columns))
-        self.published += 1
         self._aws_dirty = True
 
     # ----- available wrench set --------------------------------------------------------------------

@@ -44,7 +44,7 @@ from std_msgs.msg import Float64MultiArray
 from rcdpr_ros.core.control import PoseControlLoop, PoseControlSettings, PoseGains
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.robot import load_robot
-from rcdpr_ros.ros import conversions, qos
+from rcdpr_ros.ros import conversions, hot_path, qos
 from rcdpr_ros.ros.shutdown import run_control_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
 from rcdpr_ros.ros.robot_parameters import (PendingRobot, formulation_spec, required_wrench_box_spec,
@@ -104,7 +104,7 @@ class PoseController(Node):
     """The pose controller node (see the module docstring)."""
 
     def __init__(self, **kwargs: Any):
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
         self.robot_params = declare_parameters(self, [robot_spec()])
         base = load_robot(self.robot_params.snapshot.robot)
         self.params = declare_parameters(self, ParameterTable(parameter_specs(base), cross_check=_cross_check))
@@ -135,19 +135,23 @@ class PoseController(Node):
         self._last_time: float | None = None
 
         overrides = QoSOverridingOptions.with_default_policies()
+        quiet_pub, quiet_sub = hot_path.quiet_publisher(), hot_path.quiet_subscription()
         self.wrench_pub = self.create_publisher(WrenchStamped, 'wrench_command', qos.commands(),
-                                                qos_overriding_options=overrides)
+                                                qos_overriding_options=overrides, event_callbacks=quiet_pub)
         self.targets_pub = self.create_publisher(JointState, 'slider_targets', qos.commands(),
                                                  qos_overriding_options=overrides)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
         self.goal_sub = self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, qos.commands(),
                                                  qos_overriding_options=overrides)
         self.pose_sub = self.create_subscription(PoseStamped, 'platform_pose_estimate', self._on_pose,
-                                                 qos.sensor_data(), qos_overriding_options=overrides)
+                                                 qos.sensor_data(), qos_overriding_options=overrides,
+                                                  event_callbacks=quiet_sub)
         self.twist_sub = self.create_subscription(TwistStamped, 'platform_twist_estimate', self._on_twist,
-                                                  qos.sensor_data(), qos_overriding_options=overrides)
+                                                  qos.sensor_data(), qos_overriding_options=overrides,
+                                                  event_callbacks=quiet_sub)
         self.joint_sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                                  qos.sensor_data(), qos_overriding_options=overrides)
+                                                  qos.sensor_data(), qos_overriding_options=overrides,
+                                                  event_callbacks=quiet_sub)
         self.aws_sub = self.create_subscription(Float64MultiArray, 'aws_summary', self._on_aws, qos.latched(),
                                                 qos_overriding_options=overrides)
         self.timer = self.create_timer(1.0 / p.rate_hz if p.trigger == 'timer' else 0.1, self._on_timer)

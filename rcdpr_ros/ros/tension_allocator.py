@@ -57,7 +57,7 @@ from rcdpr_ros.core.control import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAF
                                     SliderHoldGains)
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.robot import load_robot
-from rcdpr_ros.ros import conversions, qos
+from rcdpr_ros.ros import conversions, hot_path, qos
 from rcdpr_ros.ros.shutdown import run_control_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
 from rcdpr_ros.ros.robot_parameters import PendingRobot, formulation_spec, robot_spec, slider_status_spec
@@ -138,7 +138,7 @@ class TensionAllocatorNode(Node):
     """The allocator node (see the module docstring)."""
 
     def __init__(self, **kwargs: Any):
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
         self.robot_params = declare_parameters(self, [robot_spec()])
         base = load_robot(self.robot_params.snapshot.robot)
         self.params = declare_parameters(self, ParameterTable(parameter_specs(base)))
@@ -157,17 +157,23 @@ class TensionAllocatorNode(Node):
         self.stale = True
         self._last_diag = self._window_start = time.monotonic()
         self._last_output = None
+        self._writer: conversions.ActuatorCommandWriter | None = None
+        self._achieved_msg = WrenchStamped()    # reused: publish() serialises it at once
 
         overrides = QoSOverridingOptions.with_default_policies()
+        # hot-path entities without polled QoS event handlers (see rcdpr_ros.ros.hot_path)
+        quiet_pub, quiet_sub = hot_path.quiet_publisher(), hot_path.quiet_subscription()
         self.command_pub = self.create_publisher(Float64MultiArray, 'actuator_commands', qos.commands(),
-                                                 qos_overriding_options=overrides)
+                                                 qos_overriding_options=overrides, event_callbacks=quiet_pub)
         self.achieved_pub = self.create_publisher(WrenchStamped, 'achieved_wrench', qos.commands(),
-                                                  qos_overriding_options=overrides)
+                                                  qos_overriding_options=overrides, event_callbacks=quiet_pub)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
         self.joint_sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                                  qos.sensor_data(), qos_overriding_options=overrides)
+                                                  qos.sensor_data(), qos_overriding_options=overrides,
+                                                  event_callbacks=quiet_sub)
         self.wrench_sub = self.create_subscription(WrenchStamped, 'wrench_command', self._on_wrench,
-                                                   qos.commands(), qos_overriding_options=overrides)
+                                                   qos.commands(), qos_overriding_options=overrides,
+                                                   event_callbacks=quiet_sub)
         self.target_sub = self.create_subscription(JointState, 'slider_targets', self._on_targets,
                                                    qos.commands(), qos_overriding_options=overrides)
         self.diag_timer = self.create_timer(0.05, self._on_diag_timer)
@@ -284,12 +290,14 @@ class TensionAllocatorNode(Node):
             if values is None or len(values) != len(names):
                 values, status = self.loop.safe_hold(), STATUS_HOLD
         values, status = self._checked(values, names, status)
-        self.command_pub.publish(conversions.actuator_command_to_msg(self._layout(values, names), self._layout_names(
-            self.loop.robot)))
+        layout = self._layout_names(self.loop.robot)
+        if self._writer is None or self._writer.names != layout:
+            self._writer = conversions.ActuatorCommandWriter(layout)
+        self.command_pub.publish(self._writer(self._layout(values, names)))
         self.stats.cycle_times.append(time.perf_counter() - t_start)
-        sent = conversions.stamp_to_seconds(msg.header.stamp)
-        if sent > 0.0:   # age of the measurement the command is based on (same clock on one machine)
-            self.stats.ages.append(self.get_clock().now().nanoseconds * 1e-9 - sent)
+        sent = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if sent > 0.0:   # age of the measurement the command is based on (ROS time = system time here)
+            self.stats.ages.append(time.time() - sent)
         self.stats.count('commands')
         key = {STATUS_OPTIMAL: 'optimal', STATUS_INFEASIBLE: 'infeasible', STATUS_LAST_SAFE: 'last_safe',
                STATUS_HOLD: 'safe_hold'}.get(status, 'infeasible')
@@ -298,8 +306,8 @@ class TensionAllocatorNode(Node):
             self.stats.solve_times.append(out.solve_time)
             if out.message and status != STATUS_OPTIMAL:
                 self.last_fallback = out.message
-            self.achieved_pub.publish(conversions.wrench_to_msg(out.achieved, out.frame if frame else '',
-                                                                stamp=msg.header.stamp))
+            self.achieved_pub.publish(conversions.fill_wrench_msg(self._achieved_msg, out.achieved, frame,
+                                                                  msg.header.stamp))
             self._last_output = out
         if status != STATUS_OPTIMAL:
             self.get_logger().warning(f'allocation {status}: {self.last_fallback or "least-violation command"}',
@@ -309,8 +317,8 @@ class TensionAllocatorNode(Node):
         """Final guard before publishing: finite and inside the actuator bounds, else the safe hold."""
         jac = self.loop.jacobian
         lo, hi = jac.lower, jac.upper
-        ok = values is not None and len(values) == len(names) == len(lo) and bool(np.all(np.isfinite(values))) \
-            and bool(np.all(values >= lo)) and bool(np.all(values <= hi))
+        # (NaN fails both comparisons: finiteness is checked too)
+        ok = values is not None and len(values) == len(names) == len(lo) and bool(((values >= lo) & (values <= hi)).all())
         if ok:
             return values, status
         self.last_fallback = 'command failed the final bounds check: safe hold sent'

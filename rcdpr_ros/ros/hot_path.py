@@ -1,0 +1,36 @@
+r"""Options for the entities of high-rate topics (100 Hz - 1 kHz callbacks in rclpy).
+
+rclpy's ``SingleThreadedExecutor`` polls every entity of a node on each wait: subscriptions,
+publishers' and subscriptions' QoS event handlers (two per entity by default: incompatible QoS and
+incompatible type), services (six parameter services plus the type-description service) and timers.
+At 1 kHz that polling costs more than an allocation. The control nodes therefore create their
+high-rate publishers and subscriptions without QoS event handlers (:func:`quiet_publisher`,
+:func:`quiet_subscription`; lower-rate topics keep the default warnings) and start without the
+type-description service (:func:`without_type_description_service`).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.parameter import Parameter
+
+__all__ = ['quiet_publisher', 'quiet_subscription', 'without_type_description_service']
+
+
+def quiet_publisher() -> PublisherEventCallbacks:
+    """Publisher event callbacks without the default (polled) QoS event handlers."""
+    return PublisherEventCallbacks(use_default_callbacks=False)
+
+
+def quiet_subscription() -> SubscriptionEventCallbacks:
+    """Subscription event callbacks without the default (polled) QoS event handlers."""
+    return SubscriptionEventCallbacks(use_default_callbacks=False)
+
+
+def without_type_description_service(kwargs: dict) -> dict:
+    """Node keyword arguments that start the node without the type-description service (unless the
+    caller passed its own ``parameter_overrides``)."""
+    out = dict(kwargs)
+    out.setdefault('parameter_overrides', [Parameter('start_type_description_service', value=False)])
+    return out
