@@ -11,8 +11,9 @@ In one run, with the nodes as separate processes and an in-process probe:
   ``f_x = 2 N + (k mod 1000) * 0.01 N``, and the probe recovers ``k`` from ``J x`` of the received
   command (``J`` of the known configuration; the allocator is exact to 1e-9 N);
 * ``model_node`` fed with ``joint_states`` at 500 Hz: how many samples it turned into a pose estimate
-  (published / dropped, from the probe's count and the node's own counters) and the latency from the
-  joint-state stamp to the estimate's arrival.
+  (published / dropped, from the probe's count and the node's own counters: received, published,
+  skipped by its ``max_rate_hz`` flood guard) and the latency from sending a sample to receiving its
+  estimate (matched by stamp).
 
 Reports p50 / p99 / max (ms) and the ratio of each p99 to the echo's p99. Goals: allocator p99 <= 2 ms
 and no dropped command at 1 kHz. Bounded (about 30 s); DDS stays on 127.0.0.1 (private network
@@ -298,7 +299,7 @@ def bench_model(probe, robot, rate: float, seconds: float, meter) -> dict:
     assert probe.wait_for(lambda: joints.get_subscription_count() > 0, 20.0), 'model_node did not appear'
     assert probe.wait_for(lambda: 'received' in diag, 5.0), 'no model_node diagnostics'
     with lock:
-        base = int(diag.get('received', 0)), int(diag.get('published', 0))
+        base = int(diag.get('received', 0)), int(diag.get('published', 0)), int(diag.get('skipped', 0))
 
     def send(k):
         stamp = conversions.stamp_from_seconds(2000.0 + k * 1e-4)
@@ -315,8 +316,10 @@ def bench_model(probe, robot, rate: float, seconds: float, meter) -> dict:
     with lock:
         node_received = int(diag.get('received', 0)) - base[0]
         node_published = int(diag.get('published', 0)) - base[1]
+        node_skipped = int(diag.get('skipped', 0)) - base[2]
         return {'rate_hz': rate, 'sent': n, 'received': len(lat), 'dropped': n - len(lat),
-                'node_received': node_received, 'node_published': node_published, **stats(lat)}
+                'node_received': node_received, 'node_published': node_published, 'node_skipped': node_skipped,
+                **stats(lat)}
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -401,7 +404,8 @@ def table(r: dict) -> str:
         lines.append(f'{name:<40} {d["rate_hz"]:>5.0f} {d["sent"]:>6d} {d["received"]:>6d} {dropped:>5d} '
                      f'{d["p50"]:>7.3f} {d["p99"]:>7.3f} {d["max"]:>7.3f}')
     m = r['model_node']
-    lines.append(f'model_node counters: received {m["node_received"]}, published {m["node_published"]} of {m["sent"]} sent')
+    lines.append(f'model_node counters: received {m["node_received"]}, published {m["node_published"]}, skipped '
+                 f'(max_rate_hz) {m["node_skipped"]} of {m["sent"]} sent')
     lines.append(f'p99 / echo p99: allocator {r["allocator"]["p99_over_echo_p99"]:.2f}, '
                  f'model_node {m["p99_over_echo_p99"]:.2f}; CPU of the node process while loaded: '
                  f'echo {r["echo"]["node_cpu_share"]:.0%}, allocator '

@@ -30,7 +30,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .allocation import STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationSettings, TensionAllocator
+# (.allocation, which loads scipy.optimize, is imported by AllocationLoop only: model_node and
+# pose_controller start faster without it)
 from .errors import ConfigError, InputError, KinematicsError, RcdprError
 from .kinematics import as_array, cable_geometry, forward_kinematics, wrap_angle
 from .robot import ACTIVE, Robot
@@ -99,12 +100,19 @@ def twist_from_joint_rates(robot: Robot, pose: Any, sliders: Any, length_rates: 
     """
     g = cable_geometry(robot, pose, sliders)
     ldot = _vector(length_rates, 'length_rates', robot.n_cables)
+    sdot = None if slider_rates is None else _vector(slider_rates, 'slider_rates', robot.n_sliders)
+    return _twist_from_geometry(robot, g, ldot, sdot)
+
+
+def _twist_from_geometry(robot: Robot, g: Any, ldot: np.ndarray, sdot: np.ndarray | None) -> np.ndarray:
     rhs = ldot.copy()
-    if robot.n_sliders and slider_rates is not None:
-        sdot = _vector(slider_rates, 'slider_rates', robot.n_sliders)
+    if robot.n_sliders and sdot is not None:
         chains = list(robot.slider_chains)
         rhs[chains] -= g.rail_projection[chains] * sdot
-    jl = -np.stack([g.directions[0], g.directions[1], g.moments], -1)
+    jl = np.empty((robot.n_cables, 3))
+    jl[:, 0], jl[:, 1], jl[:, 2] = -g.directions[0], -g.directions[1], -g.moments
+    if robot.n_cables == 3:
+        return np.linalg.solve(jl, rhs)
     twist, *_ = np.linalg.lstsq(jl, rhs, rcond=None)
     return twist
 
@@ -155,10 +163,14 @@ class ConfigurationEstimator:
         Starting guess of the first solve (the frame centre by default).
 
     Slider coordinates more than :attr:`TRAVEL_TOLERANCE` (m) outside their travel are rejected (an
-    encoder fault, not a configuration).
+    encoder fault, not a configuration). From a warm start a plain Gauss-Newton iteration runs first
+    (at most :attr:`FAST_ITERATIONS` steps, about a quarter of the damped solver's cost); when it does
+    not converge to the residual limit, :func:`~rcdpr_ros.core.kinematics.forward_kinematics` (damped,
+    with its cold-start strategy) decides.
     """
 
     TRAVEL_TOLERANCE = 0.01
+    FAST_ITERATIONS = 4
 
     def __init__(self, robot: Robot, tolerance: float = 1e-9, residual_limit: float | None = None,
                  initial_pose: Any = None):
@@ -193,24 +205,67 @@ class ConfigurationEstimator:
             j = int(np.argmax(off))
             raise InputError(f'sliders[{j}] ({r.slider_names[j]}): {s[j]:.6g} m is outside its travel '
                              f'[{r.slider_travel_min[j]:g}, {r.slider_travel_max[j]:g}] m')
+        l_meas = _vector(lengths, 'lengths', r.n_cables)
+        if np.any(l_meas <= 0):
+            raise InputError(f'lengths: must be > 0, got {l_meas.tolist()}')
         start = self.last.pose if self.last is not None else self._initial
-        try:
-            fk = forward_kinematics(r, lengths, s, initial_pose=start, tolerance=self.tolerance,
-                                    residual_limit=self.residual_limit)
-        except KinematicsError:
-            self.failures += 1
-            if start is None:
-                raise
-            # a bad warm start (e.g. after a jump): retry from the frame centre once
-            fk = forward_kinematics(r, lengths, s, initial_pose=None, tolerance=self.tolerance,
-                                    residual_limit=self.residual_limit)
+        fast = self._warm_gauss_newton(l_meas, s, start) if start is not None else None
+        if fast is not None:
+            pose, residual, iterations, g = fast
+        else:
+            try:
+                fk = forward_kinematics(r, l_meas, s, initial_pose=start, tolerance=self.tolerance,
+                                        residual_limit=self.residual_limit)
+            except KinematicsError:
+                self.failures += 1
+                if start is None:
+                    raise
+                # a bad warm start (e.g. after a jump): retry from the frame centre once
+                fk = forward_kinematics(r, l_meas, s, initial_pose=None, tolerance=self.tolerance,
+                                        residual_limit=self.residual_limit)
+            pose, residual, iterations, g = fk.pose, fk.residual, fk.iterations, None
         sv = np.zeros(r.n_sliders) if slider_velocities is None else \
             _vector(slider_velocities, 'slider_velocities', r.n_sliders)
-        twist = np.zeros(3) if length_rates is None else \
-            twist_from_joint_rates(r, fk.pose, s, length_rates, sv)
-        self.last = ConfigurationEstimate(pose=fk.pose, twist=twist, sliders=s, slider_velocities=sv,
-                                          residual=fk.residual, iterations=fk.iterations, stamp=float(stamp))
+        if length_rates is None:
+            twist = np.zeros(3)
+        elif g is None:
+            twist = twist_from_joint_rates(r, pose, s, length_rates, sv)
+        else:
+            twist = _twist_from_geometry(r, g, _vector(length_rates, 'length_rates', r.n_cables), sv)
+        self.last = ConfigurationEstimate(pose=pose, twist=twist, sliders=s, slider_velocities=sv,
+                                          residual=residual, iterations=iterations, stamp=float(stamp))
         return self.last
+
+    def _warm_gauss_newton(self, lengths: np.ndarray, sliders: np.ndarray, start: np.ndarray) -> tuple | None:
+        """Plain Gauss-Newton from the last estimate (the control-loop case: a few micrometres away).
+
+        Returns ``(pose, residual, iterations, geometry at pose)``, or ``None`` when it does not converge
+        in :attr:`FAST_ITERATIONS` steps or leaves a residual above the limit: the caller then runs the
+        damped solver of :func:`~rcdpr_ros.core.kinematics.forward_kinematics`.
+        """
+        r = self.robot
+        limit = self.residual_limit if self.residual_limit is not None else 1e-6 + 1e-3 * float(np.max(lengths))
+        p = np.array(start, dtype=float)
+        g = cable_geometry(r, p, sliders, check=False)
+        for it in range(1, self.FAST_ITERATIONS + 1):
+            res = g.lengths - lengths
+            jac = np.empty((r.n_cables, 3))
+            jac[:, 0], jac[:, 1], jac[:, 2] = -g.directions[0], -g.directions[1], -g.moments
+            try:
+                step = np.linalg.solve(jac.T @ jac, -(jac.T @ res))
+            except np.linalg.LinAlgError:
+                return None
+            p += step
+            g = cable_geometry(r, p, sliders, check=False)
+            if not np.all(np.isfinite(p)) or np.any(g.lengths < 1e-6):
+                return None
+            if float(np.max(np.abs(step))) < self.tolerance:
+                residual = float(np.max(np.abs(g.lengths - lengths)))
+                if residual > limit:
+                    return None
+                p[2] = float(wrap_angle(p[2]))
+                return p, residual, it, g
+        return None
 
 
 # ======================================================================================================
@@ -567,6 +622,10 @@ class AllocationLoop:
     ----------
     TARGET_EXTRAPOLATION_S : float
         Longest time (s) a moving target is extrapolated by its velocity.
+    WRENCH_LIMIT_FACTOR : float
+        Requests beyond this many times the rig's force (sum of ``T_max``) or moment (that times the
+        largest attachment radius) are scaled down to it before the solve (same direction, the answer is
+        the least violation anyway); the status stays ``infeasible_least_violation``.
 
     Parameters
     ----------
@@ -582,15 +641,21 @@ class AllocationLoop:
     """
 
     TARGET_EXTRAPOLATION_S = 0.05
+    WRENCH_LIMIT_FACTOR = 10.0
 
     def __init__(self, robot: Robot, formulation: str = 'statics', solver: str = 'daqp',
-                 settings: AllocationSettings | None = None, hold: SliderHoldGains | None = None,
+                 settings: 'AllocationSettings | None' = None, hold: SliderHoldGains | None = None,
                  hold_tension: float | None = None, fk_tolerance: float = 1e-9):
         if formulation not in FORMULATIONS:
             raise ConfigError(f'formulation: {formulation!r} is not one of {FORMULATIONS}')
         self.robot = robot
         self.formulation = formulation
+        from .allocation import AllocationSettings, TensionAllocator
         self.settings = settings or AllocationSettings()
+        total = float(np.sum(robot.tension_max))
+        radius = float(np.max(np.hypot(robot.attachments[0], robot.attachments[1])))
+        self._force_limit = self.WRENCH_LIMIT_FACTOR * total
+        self._moment_limit = self.WRENCH_LIMIT_FACTOR * total * max(radius, 1e-3)
         self.allocator = TensionAllocator(solver, self.settings)
         self.hold = hold or SliderHoldGains()
         self.hold_tension = hold_tension
@@ -776,14 +841,21 @@ class AllocationLoop:
         rhs = jac.equality_rhs(acc)
         names = jac.columns
         message = ''
+        # A wrench far beyond anything the cables can produce gets the least violation of its direction:
+        # scaled to WRENCH_LIMIT_FACTOR times the capacity first (huge magnitudes only slow the fallbacks).
+        force, moment = math.hypot(w[0], w[1]), abs(w[2])
+        excess = max(force / self._force_limit, moment / self._moment_limit)
+        solve_w = w / excess if excess > 1.0 else w
+        if excess > 1.0:
+            message = f'wrench {excess:.3g} times beyond the limit of the rig, direction kept'
         t0 = time.perf_counter()
         try:
-            x, status = self.allocator.solve_fast(matrix, w, jac.lower, jac.upper, self.robot.n_cables,
+            x, status = self.allocator.solve_fast(matrix, solve_w, jac.lower, jac.upper, self.robot.n_cables,
                                                   jac.equality_matrix, rhs)
             solver = self.allocator.last_solver or self.allocator.solver
-            message = self.allocator.last_message
+            message = '; '.join(m for m in (message, self.allocator.last_message) if m)
         except (RcdprError, ValueError, FloatingPointError) as exc:  # never let a bad solve through
-            x, status, solver, message = None, STATUS_INFEASIBLE, 'none', f'allocation failed: {exc}'
+            x, status, solver, message = None, 'infeasible_least_violation', 'none', f'allocation failed: {exc}'
         solve_time = time.perf_counter() - t0
         x, status, message = self._guard(x, status, message, jac)
         achieved = matrix @ x

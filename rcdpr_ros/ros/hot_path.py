@@ -15,7 +15,7 @@ from typing import Any
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.parameter import Parameter
 
-__all__ = ['quiet_publisher', 'quiet_subscription', 'without_type_description_service']
+__all__ = ['quiet_publisher', 'quiet_subscription', 'without_type_description_service', 'ThrottledLogger']
 
 
 def quiet_publisher() -> PublisherEventCallbacks:
@@ -34,3 +34,35 @@ def without_type_description_service(kwargs: dict) -> dict:
     out = dict(kwargs)
     out.setdefault('parameter_overrides', [Parameter('start_type_description_service', value=False)])
     return out
+
+
+class ThrottledLogger:
+    """``warning`` / ``error`` at most once per ``period`` s per call site, checked before rclpy is called.
+
+    rclpy's own ``throttle_duration_sec`` inspects the caller's frame (file system look-ups included) on
+    every call, even when the message is then suppressed: about 0.1 ms, a lot for a check done for every
+    1 kHz sample. This wrapper checks the time first and calls the logger only when it will print.
+    """
+
+    def __init__(self, logger: Any):
+        self.logger = logger
+        self._last: dict = {}
+
+    def _ready(self, period: float) -> bool:
+        import sys
+        import time
+        frame = sys._getframe(2)
+        key = (frame.f_code.co_filename, frame.f_lineno)
+        now = time.monotonic()
+        if now - self._last.get(key, -1e300) < period:
+            return False
+        self._last[key] = now
+        return True
+
+    def warning(self, text: str, period: float = 1.0) -> None:
+        if self._ready(period):
+            self.logger.warning(text)
+
+    def error(self, text: str, period: float = 1.0) -> None:
+        if self._ready(period):
+            self.logger.error(text)

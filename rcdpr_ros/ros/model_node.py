@@ -1,6 +1,7 @@
 r"""``model_node``: pose and twist estimates, wrench Jacobian and available wrench set from ``joint_states``.
 
-Per ``joint_states`` sample (``sensor_msgs/JointState``, sensor-data QoS, matched by name):
+Per ``joint_states`` sample (``sensor_msgs/JointState``, sensor-data QoS, matched by name; at most
+``max_rate_hz``, faster samples are skipped and counted):
 
 * forward kinematics from the cable lengths and slider coordinates, warm-started from the last
   estimate -> ``platform_pose_estimate`` (``geometry_msgs/PoseStamped``, frame ``frame_id``, sensor
@@ -62,6 +63,9 @@ def parameter_specs(robot) -> list:
         required_wrench_box_spec(),
         ParameterSpec('aws_rate_hz', 10.0, 'Rate (Hz) of the available-wrench-set computation (aws_summary, '
                       'aws_polytope, diagnostics) on the latest configuration.', range=(0.1, 100.0), read_only=True),
+        ParameterSpec('max_rate_hz', 500.0, 'Largest rate (Hz) of processed joint_states samples; faster ones are '
+                      'skipped (counted), so a flood cannot make the estimates lag; 0: every sample.',
+                      range=(0.0, 100000.0)),
         ParameterSpec('jacobian_max_rate_hz', 100.0, 'wrench_jacobian goes out with every joint-state sample, '
                       'at most this often (Hz); 0: every sample.', range=(0.0, 10000.0)),
         ParameterSpec('fk_tolerance', 1e-9, 'Forward kinematics stops when the pose step is below this (m, rad).',
@@ -77,6 +81,8 @@ def parameter_specs(robot) -> list:
                       validator=lambda v: None if len(v) == 3 else f'expected 3 values, got {len(v)}'),
         ParameterSpec('state_timeout_s', 0.5, 'joint_states older than this (s) mark the estimate stale in '
                       '/diagnostics.', range=(0.01, 60.0)),
+        ParameterSpec('stamp_tolerance_s', 1.0, 'joint_states stamps further than this from the clock (s) are '
+                      'reported (replayed or skewed sensor data).', range=(0.001, 1e6)),
         ParameterSpec('diagnostics_period_s', 1.0, 'Period (s) of /diagnostics.', range=(0.05, 60.0)),
     ]
 
@@ -86,6 +92,7 @@ class ModelNode(Node):
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
+        self._log = hot_path.ThrottledLogger(self.get_logger())
         self.robot_params = declare_parameters(self, [robot_spec()])
         base = load_robot(self.robot_params.snapshot.robot)
         self.params = declare_parameters(self, ParameterTable(parameter_specs(base)))
@@ -95,10 +102,16 @@ class ModelNode(Node):
         self.estimator = ConfigurationEstimator(self.model.robot, p.fk_tolerance)
         self._fk_tolerance_dirty = False
 
-        self.received = self.published = self.rejected = self.fk_failures = 0
+        self.received = self.published = self.rejected = self.fk_failures = self.skipped = 0
+        self._last_processed = -math.inf
         self.last_error = ''
         self.last_state_time = -math.inf
         self._last_jacobian_time = -math.inf
+        self._last_stamp: float | None = None
+        self.stamp_age = math.nan
+        self.stamp_problem = ''
+        self._stamp_problem_time = -math.inf
+        self.length_problem = ''
         self._aws_dirty = False
         self._aws_values: dict = {}
         self._aws_error = ''
@@ -147,6 +160,12 @@ class ModelNode(Node):
     # ----- joint states ----------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
         self.received += 1
+        cap = self.params.snapshot.max_rate_hz
+        now = time.monotonic()
+        if cap > 0 and now - self._last_processed < 0.9 / cap:
+            self.skipped += 1     # a flood: keep up with the newest samples instead of queueing
+            return
+        self._last_processed = now
         self._apply_pending()
         robot = self.model.robot
         try:
@@ -161,9 +180,10 @@ class ModelNode(Node):
             else:
                 self.fk_failures += 1
                 self.last_error = f'estimate failed: {exc}'
-            self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+            self._log.warning(self.last_error, 1.0)
             return
         self.last_state_time = time.monotonic()
+        self._check_sample(js.stamp, cb.positions, robot)
         frame = self.params.snapshot.frame_id
         self.pose_pub.publish(conversions.pose_to_msg(est.pose, frame, stamp=msg.header.stamp))
         self.twist_pub.publish(conversions.twist_to_msg(est.twist, frame, stamp=msg.header.stamp))
@@ -178,12 +198,30 @@ class ModelNode(Node):
             jac = wrench_jacobian(robot, est.pose, est.sliders, p.formulation, p.aws_frame)
         except RcdprError as exc:  # pragma: no cover - FK succeeded at this configuration
             self.last_error = f'wrench Jacobian failed: {exc}'
-            self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+            self._log.warning(self.last_error, 1.0)
             return
         rows = conversions.WRENCH_ROWS + tuple(f'equilibrium_{n.split(":", 1)[1]}' for n in jac.equality_names)
         self.jacobian_pub.publish(conversions.matrix_to_msg(np.vstack([jac.matrix, jac.equality_matrix]), rows,
                                                             jac.columns))
         self._aws_dirty = True
+
+    def _check_sample(self, stamp: float, lengths: np.ndarray, robot) -> None:
+        """Report stamps far from the clock or going backwards, and cable lengths out of their range."""
+        age = time.time() - stamp
+        backwards = self._last_stamp is not None and stamp < self._last_stamp
+        self._last_stamp, self.stamp_age = stamp, age
+        if abs(age) > self.params.snapshot.stamp_tolerance_s or backwards:
+            self.stamp_problem = ('joint_states stamp went backwards' if backwards else
+                                  f'joint_states stamps {age:.3g} s ' + ('old' if age > 0 else 'in the future'))
+            self._stamp_problem_time = self.last_state_time
+            self._log.warning(f'{self.stamp_problem} (clock skew or replayed data?)', 2.0)
+        bad = (lengths < robot.length_min) | (lengths > robot.length_max)
+        if bad.any():
+            self.length_problem = '; '.join(f'{n} length {v:.3g} m outside [{lo:g}, {hi:g}] m' for n, v, lo, hi, b in
+                                            zip(robot.cable_names, lengths, robot.length_min, robot.length_max, bad) if b)
+            self._log.warning(f'rig outside its admissible configurations: {self.length_problem}', 2.0)
+        else:
+            self.length_problem = ''
 
     # ----- available wrench set --------------------------------------------------------------------
     def _on_aws_timer(self) -> None:
@@ -201,7 +239,7 @@ class ModelNode(Node):
                                   polytope_result=poly)
         except RcdprError as exc:
             self._aws_error = f'available wrench set failed: {exc}'
-            self.get_logger().warning(self._aws_error, throttle_duration_sec=2.0)
+            self._log.warning(self._aws_error, 2.0)
             return
         self._aws_error = ''
         self._aws_time_s = time.perf_counter() - t0
@@ -228,13 +266,23 @@ class ModelNode(Node):
             level, message = 'WARN', 'waiting for joint_states' + (f' ({self.last_error})' if self.last_error else '')
         elif stale:
             level, message = 'WARN', f'stale: no usable joint_states for {age:.2f} s'
-        elif self.last_error and self.rejected:
-            level, message = 'OK', f'estimating; {self.rejected} sample(s) rejected, last: {self.last_error}'
         else:
-            level, message = 'OK', 'estimating'
+            notes = []
+            if self.length_problem:
+                notes.append(f'outside the admissible configurations: {self.length_problem}')
+            if self.stamp_problem and time.monotonic() - self._stamp_problem_time < 2.0:
+                notes.append(self.stamp_problem)
+            if notes:
+                level, message = 'WARN', 'estimating; ' + '; '.join(notes)
+            elif self.last_error and self.rejected:
+                level, message = 'OK', f'estimating; {self.rejected} sample(s) rejected, last: {self.last_error}'
+            else:
+                level, message = 'OK', 'estimating'
         values = {'received': self.received, 'published': self.published, 'rejected': self.rejected,
+                  'skipped': self.skipped,
                   'fk_failures': self.fk_failures, 'last_error': self.last_error,
-                  'slider_status': list(robot.slider_status), 'formulation': self.params.snapshot.formulation}
+                  'slider_status': list(robot.slider_status), 'formulation': self.params.snapshot.formulation,
+                  'state_stamp_age_s': self.stamp_age, 'cable_length_problem': self.length_problem}
         if est is not None:
             values.update({'pose': est.pose, 'twist': est.twist, 'sliders': est.sliders,
                            'fk_residual_m': est.residual, 'fk_iterations': est.iterations, 'state_age_s': age})

@@ -105,6 +105,7 @@ class PoseController(Node):
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
+        self._log = hot_path.ThrottledLogger(self.get_logger())
         self.robot_params = declare_parameters(self, [robot_spec()])
         base = load_robot(self.robot_params.snapshot.robot)
         self.params = declare_parameters(self, ParameterTable(parameter_specs(base), cross_check=_cross_check))
@@ -191,7 +192,7 @@ class PoseController(Node):
         try:
             self.pose, _ = conversions.pose_from_msg(msg)
         except RcdprError as exc:
-            self.get_logger().warning(f'platform_pose_estimate rejected: {exc}', throttle_duration_sec=1.0)
+            self._log.warning(f'platform_pose_estimate rejected: {exc}', 1.0)
             return
         self.estimate_time = time.monotonic()
         self.estimate_stamp = msg.header.stamp
@@ -212,14 +213,14 @@ class PoseController(Node):
         try:
             self.twist, _ = conversions.twist_from_msg(msg)
         except RcdprError as exc:
-            self.get_logger().warning(f'platform_twist_estimate rejected: {exc}', throttle_duration_sec=1.0)
+            self._log.warning(f'platform_twist_estimate rejected: {exc}', 1.0)
 
     def _on_joint_state(self, msg: JointState) -> None:
         robot = self.model.robot
         try:
             js = conversions.joint_state_to_arrays(msg, robot.joint_names, allow_extra=True)
         except RcdprError as exc:
-            self.get_logger().warning(f'joint_states rejected: {exc}', throttle_duration_sec=1.0)
+            self._log.warning(f'joint_states rejected: {exc}', 1.0)
             return
         self.sliders = js.select(robot.slider_names).positions
 
@@ -227,7 +228,7 @@ class PoseController(Node):
         try:
             self.aws = conversions.aws_summary_from_msg(msg)
         except RcdprError as exc:
-            self.get_logger().warning(f'aws_summary rejected: {exc}', throttle_duration_sec=5.0)
+            self._log.warning(f'aws_summary rejected: {exc}', 5.0)
 
     def _on_goal(self, msg: PoseStamped) -> None:
         self.goals_received += 1
@@ -291,7 +292,7 @@ class PoseController(Node):
             out = self.loop.step(self.pose, self.twist, self.sliders, now, self.integral)
         except RcdprError as exc:
             self.skipped += 1
-            self.get_logger().warning(f'control step failed: {exc}', throttle_duration_sec=1.0)
+            self._log.warning(f'control step failed: {exc}', 1.0)
             self._maybe_diagnostics(now)
             return
         if np.any(gains.ki > 0) and out.scale >= 1.0:   # anti-windup: integrate only when not saturated

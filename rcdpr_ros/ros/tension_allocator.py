@@ -45,6 +45,7 @@ import time
 from typing import Any
 
 import numpy as np
+import scipy.optimize  # noqa: F401 - the least-violation fallback: imported at start-up, not in a command
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
@@ -97,6 +98,8 @@ def parameter_specs(robot) -> list:
                       'target.', range=(1e-3, 10.0)),
         ParameterSpec('state_timeout_s', 0.2, 'Without a usable joint_states sample for this long (s) the node '
                       'stops publishing commands (the driver\'s watchdog takes over).', range=(0.005, 60.0)),
+        ParameterSpec('stamp_tolerance_s', 1.0, 'joint_states stamps further than this from the clock (s) are '
+                      'reported (replayed or skewed sensor data; the commands go on).', range=(0.001, 1e6)),
         ParameterSpec('hold_tension', -1.0, 'Cable tension (N) of the safe hold command; negative: T_min + 10 % '
                       'of the range.', range=(-1.0, 1e6)),
         ParameterSpec('command_layout', 'actuator_names', 'actuator_commands layout: actuator_names (cables then '
@@ -139,6 +142,7 @@ class TensionAllocatorNode(Node):
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
+        self._log = hot_path.ThrottledLogger(self.get_logger())
         self.robot_params = declare_parameters(self, [robot_spec()])
         base = load_robot(self.robot_params.snapshot.robot)
         self.params = declare_parameters(self, ParameterTable(parameter_specs(base)))
@@ -154,6 +158,13 @@ class TensionAllocatorNode(Node):
         self.last_rejection = ''
         self.last_fallback = ''
         self.last_target_problem = ''
+        self.length_problem = ''
+        self.stamp_problem = ''
+        self.stamp_age = math.nan
+        self.stamp_backwards = 0
+        self._last_stamp: float | None = None
+        self._stamp_problem_time = -math.inf
+        self._pending_state = None
         self.stale = True
         self._last_diag = self._window_start = time.monotonic()
         self._last_output = None
@@ -228,18 +239,57 @@ class TensionAllocatorNode(Node):
 
     # ----- inputs ----------------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
+        # Cheap: convert and keep the newest sample; its forward kinematics runs once, when a command
+        # (or the diagnostics timer) needs it, so a flood of samples cannot starve the commands.
         self._apply_pending()
         robot = self.loop.robot
         try:
             js = conversions.joint_state_to_arrays(msg, robot.joint_names, allow_extra=True)
-            sl, cb = js.select(robot.slider_names), js.select(robot.cable_names)
-            self.loop.update_state(sl.positions, cb.positions, sl.velocities, stamp=js.stamp)
+            self._pending_state = (js.select(robot.slider_names), js.select(robot.cable_names), time.monotonic())
         except RcdprError as exc:
-            self.last_state_error = str(exc)
-            self.get_logger().warning(f'joint_states not usable: {exc}', throttle_duration_sec=1.0)
+            self._pending_state = None
+            self._state_failed(exc)
             return
-        self.last_state_time = time.monotonic()
-        if self.stale and self.loop.estimate is not None:
+        self._check_stamp(js.stamp)
+
+    def _state_failed(self, exc: Exception) -> None:
+        self.last_state_error = str(exc)
+        self._log.warning(f'joint_states not usable: {exc}', 1.0)
+
+    def _check_stamp(self, stamp: float) -> None:
+        """Stamps far from the clock (replayed or skewed sensor data) or going backwards are reported."""
+        age = time.time() - stamp
+        backwards = self._last_stamp is not None and stamp < self._last_stamp
+        self._last_stamp = stamp
+        self.stamp_age = age
+        if backwards:
+            self.stamp_backwards += 1
+        if abs(age) > self.params.snapshot.stamp_tolerance_s or backwards:
+            self.stamp_problem = (f'joint_states stamp went backwards ({self.stamp_backwards} time(s))' if backwards
+                                  else f'joint_states stamps {age:.3g} s ' + ('old' if age > 0 else 'in the future'))
+            self._stamp_problem_time = time.monotonic()
+            self._log.warning(f'{self.stamp_problem} (clock skew or replayed data?); still commanding', 2.0)
+
+    def _refresh_state(self) -> None:
+        """Forward kinematics and Jacobian of the newest sample, if one arrived since the last call."""
+        pending, self._pending_state = self._pending_state, None
+        if pending is None:
+            return
+        sl, cb, arrival = pending
+        try:
+            self.loop.update_state(sl.positions, cb.positions, sl.velocities, stamp=sl.stamp)
+        except RcdprError as exc:
+            self._state_failed(exc)
+            return
+        self.last_state_time = arrival
+        robot = self.loop.robot
+        out = [f'{n} length {v:.3g} m outside [{lo:g}, {hi:g}] m'
+               for n, v, lo, hi in zip(robot.cable_names, cb.positions, robot.length_min, robot.length_max)
+               if not lo <= v <= hi]
+        self.length_problem = '; '.join(out)
+        if out:
+            self._log.warning(f'rig outside its admissible configurations: {self.length_problem}', 2.0)
+        if self.stale:
             self.stale = False
             self.get_logger().info('joint_states fresh: commanding')
             self._last_diag = -math.inf
@@ -253,11 +303,12 @@ class TensionAllocatorNode(Node):
                                                     now=time.monotonic())
         if problems:
             self.last_target_problem = '; '.join(problems)
-            self.get_logger().warning(f'slider_targets: {self.last_target_problem}', throttle_duration_sec=1.0)
+            self._log.warning(f'slider_targets: {self.last_target_problem}', 1.0)
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         t_start = time.perf_counter()
         self._apply_pending()
+        self._refresh_state()
         now = time.monotonic()
         timeout = self.params.snapshot.state_timeout_s
         if self.loop.estimate is None or now - self.last_state_time > timeout:
@@ -277,7 +328,7 @@ class TensionAllocatorNode(Node):
         except RcdprError as exc:
             self.stats.count('rejected')
             self.last_rejection = str(exc)
-            self.get_logger().warning(f'wrench_command rejected: {exc}', throttle_duration_sec=1.0)
+            self._log.warning(f'wrench_command rejected: {exc}', 1.0)
             return
         try:
             out = self.loop.command(wrench, frame, now)
@@ -285,7 +336,7 @@ class TensionAllocatorNode(Node):
             status = out.status
         except Exception as exc:  # noqa: BLE001 - a command must go out even if the loop breaks
             self.last_fallback = f'allocation loop failed: {exc}'
-            self.get_logger().error(self.last_fallback, throttle_duration_sec=1.0)
+            self._log.error(self.last_fallback, 1.0)
             out, values, names, status = None, self.loop.last_safe, self.loop.names, STATUS_LAST_SAFE
             if values is None or len(values) != len(names):
                 values, status = self.loop.safe_hold(), STATUS_HOLD
@@ -310,8 +361,7 @@ class TensionAllocatorNode(Node):
                                                                   msg.header.stamp))
             self._last_output = out
         if status != STATUS_OPTIMAL:
-            self.get_logger().warning(f'allocation {status}: {self.last_fallback or "least-violation command"}',
-                                      throttle_duration_sec=1.0)
+            self._log.warning(f'allocation {status}: {self.last_fallback or "least-violation command"}', 1.0)
 
     def _checked(self, values: np.ndarray, names: tuple, status: str) -> tuple:
         """Final guard before publishing: finite and inside the actuator bounds, else the safe hold."""
@@ -361,6 +411,8 @@ class TensionAllocatorNode(Node):
         if self._last_output is not None:
             values['last_command'] = self._last_output.command
             values['last_status'] = self._last_output.status
+        values.update({'state_stamp_age_s': self.stamp_age, 'state_stamp_backwards': self.stamp_backwards,
+                       'cable_length_problem': self.length_problem})
         stale = self.stale or values['state_age_s'] > self.params.snapshot.state_timeout_s
         if stale:
             why = 'waiting for joint_states' if self.loop.estimate is None else \
@@ -368,20 +420,31 @@ class TensionAllocatorNode(Node):
             if self.last_state_error:
                 why += f' (last error: {self.last_state_error})'
             level, message = 'WARN', why
-        elif window['last_safe'] or window['safe_hold']:
-            level, message = 'ERROR', f'fallback commands sent: {self.last_fallback}'
-        elif window['infeasible']:
-            level, message = 'WARN', f'{window["infeasible"]} infeasible cycle(s): least-violation commands'
-        elif window['rejected']:
-            level, message = 'WARN', f'{window["rejected"]} wrench command(s) rejected: {self.last_rejection}'
-        elif window['commands'] == 0:
-            level, message = 'OK', 'idle: no wrench_command'
         else:
-            level, message = 'OK', f'{window["optimal"]} optimal cycle(s)'
+            problems, level = [], 'OK'
+            if window['last_safe'] or window['safe_hold']:
+                problems.append(f'fallback commands sent: {self.last_fallback}')
+                level = 'ERROR'
+            if window['infeasible']:
+                problems.append(f'{window["infeasible"]} infeasible cycle(s): least-violation commands')
+            if window['rejected']:
+                problems.append(f'{window["rejected"]} wrench command(s) rejected: {self.last_rejection}')
+            if self.length_problem:
+                problems.append(f'outside the admissible configurations: {self.length_problem}')
+            if self.stamp_problem and time.monotonic() - self._stamp_problem_time < 2.0:
+                problems.append(self.stamp_problem)
+            if problems:
+                level = 'ERROR' if level == 'ERROR' else 'WARN'
+                message = '; '.join(problems)
+            elif window['commands'] == 0:
+                message = 'idle: no wrench_command'
+            else:
+                message = f'{window["optimal"]} optimal cycle(s)'
         status = conversions.diagnostic_status(f'{NODE_NAME}: allocation', level, message, values, hardware_id=hw)
         return [status]
 
     def _on_diag_timer(self) -> None:
+        self._refresh_state()   # keeps the state fresh (and its problems known) without commands
         now = time.monotonic()
         period = now - self._last_diag
         if period < self.params.snapshot.diagnostics_period_s:
