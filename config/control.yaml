@@ -16,6 +16,9 @@
 /**/model_node:
   ros__parameters:
     aws_rate_hz: 10.0               # available wrench set: aws_summary, aws_polytope, diagnostics (Hz)
+    max_rate_hz: 500.0              # flood guard: largest rate of processed joint_states (Hz); 0: all
+    jacobian_max_rate_hz: 200.0     # wrench_jacobian with each sample, at most this often (Hz)
+    stamp_tolerance_s: 1.0          # report joint_states stamps further than this from the clock (s)
     fk_tolerance: 1.0e-9            # forward kinematics step tolerance (m, rad)
     frame_id: world                 # frame of the pose and twist estimates
     aws_frame: platform             # frame of wrench_jacobian rows and of the AWS: platform | world
@@ -38,6 +41,7 @@
     slider_max_speed: 0.2           # hold reference speed towards a new target (m/s)
     state_timeout_s: 0.2            # no usable joint_states for this long: stop commanding
     hold_tension: -1.0              # safe hold tension (N); negative: T_min + 10 %
+    stamp_tolerance_s: 1.0          # report joint_states stamps further than this from the clock (s)
     command_layout: actuator_names  # actuator_names (cables + active sliders) | all_sliders
     fk_tolerance: 1.0e-9
     diagnostics_period_s: 0.5       # 2 Hz aggregated status, solve-time percentiles

@@ -198,6 +198,18 @@ def test_a_broken_allocator_falls_back_to_the_last_safe_command_then_the_safe_ho
     assert out.status == C.STATUS_HOLD and 'sabotaged' in out.message
 
 
+def test_command_layouts():
+    locked = ROBOT.with_slider_status(['locked', 'active', 'passive', 'active'])
+    values = [10.0, 11.0, 12.0, 13.0, 2.0, -3.0]
+    names, v = C.command_in_layout(locked, values)
+    assert names == ('cable1', 'cable2', 'cable3', 'cable4', 'slider2', 'slider4') and v.tolist() == values
+    names, v = C.command_in_layout(locked, values, 'all_sliders')
+    assert names == ROBOT.cable_names + ROBOT.slider_names
+    assert v.tolist() == [10.0, 11.0, 12.0, 13.0, 0.0, 2.0, 0.0, -3.0]
+    with pytest.raises(InputError, match='expected 6 values'):
+        C.command_in_layout(locked, values[:5])
+
+
 def test_hold_command_balances_every_active_slider():
     g = cable_geometry(ROBOT, np.zeros(3), HOME)
     x = C.hold_command(ROBOT, g)

@@ -40,7 +40,7 @@ from .wrench import FORMULATIONS, WrenchJacobian, wrench_jacobian
 __all__ = ['ConfigurationEstimate', 'ConfigurationEstimator', 'twist_from_joint_rates', 'pose_error',
            'PoseGains', 'MinimumJerkMove', 'ReferenceSample', 'pd_wrench', 'PdWrench', 'zonotope_halfspaces',
            'scale_into_halfspaces', 'SliderHoldGains', 'slider_hold_acceleration', 'hold_command',
-           'AllocationOutput', 'AllocationLoop', 'COMMAND_FRAMES', 'STATUS_HOLD', 'STATUS_LAST_SAFE',
+           'AllocationOutput', 'AllocationLoop', 'command_in_layout', 'COMMAND_FRAMES', 'STATUS_HOLD', 'STATUS_LAST_SAFE',
            'PoseControlSettings', 'GoalDecision', 'ControlOutput', 'PoseControlLoop']
 
 #: Frames a wrench command may be expressed in ('' means world).
@@ -531,6 +531,29 @@ def slider_hold_acceleration(target: Any, position: Any, velocity: Any, kp: floa
     e = np.asarray(target, dtype=float) - np.asarray(position, dtype=float)
     ev = np.asarray(target_velocity, dtype=float) - np.asarray(velocity, dtype=float)
     return np.clip(kp * e + kd * ev, -max_accel, max_accel)
+
+
+def command_in_layout(robot: Robot, values: Any, layout: str = 'actuator_names') -> tuple:
+    r"""An actuator command ``(names, values)`` in the layout a driver expects.
+
+    Parameters
+    ----------
+    values : array_like, (m,)
+        Cable tensions then active slider forces (``robot.actuator_names`` order, N).
+    layout : {'actuator_names', 'all_sliders'}
+        ``actuator_names``: as given (the order of ``sim_hardware``); ``all_sliders``: every cable then
+        every slider in robot order, 0 for locked and passive sliders.
+    """
+    v = _vector(values, 'values', len(robot.actuator_names))
+    if layout == 'actuator_names':
+        return robot.actuator_names, v
+    if layout != 'all_sliders':
+        raise ConfigError(f"layout: {layout!r} is not 'actuator_names' or 'all_sliders'")
+    n = robot.n_cables
+    full = np.zeros(n + robot.n_sliders)
+    full[:n] = v[:n]
+    full[n + np.array(robot.active_sliders, dtype=int)] = v[n:]
+    return robot.cable_names + robot.slider_names, full
 
 
 def hold_command(robot: Robot, geometry: Any = None, hold_tension: float | None = None) -> np.ndarray:

@@ -9,7 +9,7 @@ Per ``joint_states`` sample (``sensor_msgs/JointState``, sensor-data QoS, matche
 * least-squares twist from the joint velocities (``l_dot = J_l twist + J_s s_dot``) ->
   ``platform_twist_estimate`` (``geometry_msgs/TwistStamped``, world frame, sensor data QoS);
 * ``wrench_jacobian`` (``std_msgs/Float64MultiArray``, reliable keep-last-1, with every sample but at
-  most ``jacobian_max_rate_hz``): rows ``fx, fy, mz`` (the
+  most ``jacobian_max_rate_hz``, default 200 Hz): rows ``fx, fy, mz`` (the
   platform wrench per unit actuator force, frame ``aws_frame``) then one ``equilibrium_<slider>`` row
   per active or passive slider (statics: ``F_j - c_i T_i = m_j a_j`` for active, ``c_i T_i = 0`` for
   passive sliders); columns = the robot's ``actuator_names`` (cables, then active sliders).
@@ -66,7 +66,7 @@ def parameter_specs(robot) -> list:
         ParameterSpec('max_rate_hz', 500.0, 'Largest rate (Hz) of processed joint_states samples; faster ones are '
                       'skipped (counted), so a flood cannot make the estimates lag; 0: every sample.',
                       range=(0.0, 100000.0)),
-        ParameterSpec('jacobian_max_rate_hz', 100.0, 'wrench_jacobian goes out with every joint-state sample, '
+        ParameterSpec('jacobian_max_rate_hz', 200.0, 'wrench_jacobian goes out with every joint-state sample, '
                       'at most this often (Hz); 0: every sample.', range=(0.0, 10000.0)),
         ParameterSpec('fk_tolerance', 1e-9, 'Forward kinematics stops when the pose step is below this (m, rad).',
                       range=(1e-14, 1e-3)),

@@ -116,11 +116,13 @@ class PoseController(Node):
         self._settings_dirty = False
 
         self.pose: np.ndarray | None = None
+        self._joint_msg = None
         self.twist = np.zeros(3)
         self.sliders: np.ndarray | None = None
         self.estimate_time = -math.inf
         self.estimate_stamp = None
         self._last_command_time = -math.inf
+        self._next_command_time = -math.inf
         self.aws: dict = {}
         self.integral = np.zeros(3)
         self.last_output = None
@@ -197,7 +199,10 @@ class PoseController(Node):
         self.estimate_time = time.monotonic()
         self.estimate_stamp = msg.header.stamp
         p = self.params.snapshot
-        if p.trigger == 'estimate' and self.estimate_time - self._last_command_time >= 0.5 / p.rate_hz:
+        if p.trigger == 'estimate' and self.estimate_time >= self._next_command_time:
+            # at most rate_hz on average, tolerant to jitter: the schedule advances by one period
+            period = 1.0 / p.rate_hz
+            self._next_command_time = max(self._next_command_time + period, self.estimate_time - period)
             self._on_cycle()
 
     def _on_timer(self) -> None:
@@ -216,6 +221,12 @@ class PoseController(Node):
             self._log.warning(f'platform_twist_estimate rejected: {exc}', 1.0)
 
     def _on_joint_state(self, msg: JointState) -> None:
+        self._joint_msg = msg     # converted when a cycle needs the sliders (a flood stays cheap)
+
+    def _update_sliders(self) -> None:
+        msg, self._joint_msg = self._joint_msg, None
+        if msg is None:
+            return
         robot = self.model.robot
         try:
             js = conversions.joint_state_to_arrays(msg, robot.joint_names, allow_extra=True)
@@ -240,6 +251,7 @@ class PoseController(Node):
         except RcdprError as exc:
             self._reject(f'goal rejected: {exc}')
             return
+        self._update_sliders()
         if self.pose is None or self.sliders is None:
             self.pending_goal = goal
             self.last_goal_message = 'goal queued: waiting for the pose estimate and joint_states'
@@ -277,6 +289,7 @@ class PoseController(Node):
         dt = 0.0 if self._last_time is None else min(now - self._last_time, 0.1)
         self._last_time = now
         self._apply_pending()
+        self._update_sliders()
         p = self.params.snapshot
         if self.pose is None or self.sliders is None or now - self.estimate_time > p.estimate_timeout_s:
             self.skipped += 1

@@ -55,7 +55,7 @@ from std_msgs.msg import Float64MultiArray
 
 from rcdpr_ros.core.allocation import SOLVERS, STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationSettings
 from rcdpr_ros.core.control import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAFE, AllocationLoop,
-                                    SliderHoldGains)
+                                    SliderHoldGains, command_in_layout)
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.ros import conversions, hot_path, qos
@@ -239,18 +239,9 @@ class TensionAllocatorNode(Node):
 
     # ----- inputs ----------------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
-        # Cheap: convert and keep the newest sample; its forward kinematics runs once, when a command
-        # (or the diagnostics timer) needs it, so a flood of samples cannot starve the commands.
-        self._apply_pending()
-        robot = self.loop.robot
-        try:
-            js = conversions.joint_state_to_arrays(msg, robot.joint_names, allow_extra=True)
-            self._pending_state = (js.select(robot.slider_names), js.select(robot.cable_names), time.monotonic())
-        except RcdprError as exc:
-            self._pending_state = None
-            self._state_failed(exc)
-            return
-        self._check_stamp(js.stamp)
+        # Only keep the newest sample: its conversion and kinematics run once, when a command (or the
+        # diagnostics timer) needs them, so a flood of samples cannot starve the commands.
+        self._pending_state = (msg, time.monotonic())
 
     def _state_failed(self, exc: Exception) -> None:
         self.last_state_error = str(exc)
@@ -275,14 +266,22 @@ class TensionAllocatorNode(Node):
         pending, self._pending_state = self._pending_state, None
         if pending is None:
             return
-        sl, cb, arrival = pending
+        msg, arrival = pending
+        self._apply_pending()
+        robot = self.loop.robot
+        try:
+            js = conversions.joint_state_to_arrays(msg, robot.joint_names, allow_extra=True)
+            sl, cb = js.select(robot.slider_names), js.select(robot.cable_names)
+        except RcdprError as exc:
+            self._state_failed(exc)
+            return
+        self._check_stamp(js.stamp)
         try:
             self.loop.update_state(sl.positions, cb.positions, sl.velocities, stamp=sl.stamp)
         except RcdprError as exc:
             self._state_failed(exc)
             return
         self.last_state_time = arrival
-        robot = self.loop.robot
         out = [f'{n} length {v:.3g} m outside [{lo:g}, {hi:g}] m'
                for n, v, lo, hi in zip(robot.cable_names, cb.positions, robot.length_min, robot.length_max)
                if not lo <= v <= hi]
@@ -341,10 +340,10 @@ class TensionAllocatorNode(Node):
             if values is None or len(values) != len(names):
                 values, status = self.loop.safe_hold(), STATUS_HOLD
         values, status = self._checked(values, names, status)
-        layout = self._layout_names(self.loop.robot)
+        layout, out_values = command_in_layout(self.loop.robot, values, self.params.snapshot.command_layout)
         if self._writer is None or self._writer.names != layout:
             self._writer = conversions.ActuatorCommandWriter(layout)
-        self.command_pub.publish(self._writer(self._layout(values, names)))
+        self.command_pub.publish(self._writer(out_values))
         self.stats.cycle_times.append(time.perf_counter() - t_start)
         sent = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if sent > 0.0:   # age of the measurement the command is based on (ROS time = system time here)
@@ -373,16 +372,6 @@ class TensionAllocatorNode(Node):
             return values, status
         self.last_fallback = 'command failed the final bounds check: safe hold sent'
         return np.clip(self.loop.safe_hold(), lo, hi), STATUS_HOLD
-
-    def _layout(self, values: np.ndarray, names: tuple) -> np.ndarray:
-        robot = self.loop.robot
-        if self.params.snapshot.command_layout != 'all_sliders':
-            return values
-        n = robot.n_cables
-        full = np.zeros(n + robot.n_sliders)
-        full[:n] = values[:n]
-        full[n + np.array(robot.active_sliders, dtype=int)] = values[n:]
-        return full
 
     # ----- diagnostics -----------------------------------------------------------------------------
     def diagnostic_statuses(self, window: dict, times: list, cycles: list, period: float,
