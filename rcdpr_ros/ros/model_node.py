@@ -103,7 +103,7 @@ class ModelNode(Node):
         self._fk_tolerance_dirty = False
 
         self.received = self.published = self.rejected = self.fk_failures = self.skipped = 0
-        self._last_processed = -math.inf
+        self._next_sample_time = -math.inf
         self.last_error = ''
         self.last_state_time = -math.inf
         self._last_jacobian_time = -math.inf
@@ -161,11 +161,14 @@ class ModelNode(Node):
     def _on_joint_state(self, msg: JointState) -> None:
         self.received += 1
         cap = self.params.snapshot.max_rate_hz
-        now = time.monotonic()
-        if cap > 0 and now - self._last_processed < 0.9 / cap:
-            self.skipped += 1     # a flood: keep up with the newest samples instead of queueing
-            return
-        self._last_processed = now
+        if cap > 0:
+            # a flood: keep up with the newest samples instead of queueing (max_rate_hz on average; the
+            # schedule advances one period per sample, so jitter around the nominal rate is not skipped)
+            now = time.monotonic()
+            if now < self._next_sample_time:
+                self.skipped += 1
+                return
+            self._next_sample_time = max(self._next_sample_time + 1.0 / cap, now - 1.0 / cap)
         self._apply_pending()
         robot = self.model.robot
         try:
