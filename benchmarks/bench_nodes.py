@@ -160,7 +160,8 @@ def bench_echo(probe, rate: float, seconds: float, meter) -> dict:
                 lat.append(t - sent.pop(k))
 
     probe.node.create_subscription(WrenchStamped, 'echo_out', on_echo, deep)
-    pub = probe.node.create_publisher(WrenchStamped, 'echo_in', QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+    reliable1 = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+    pub = probe.node.create_publisher(WrenchStamped, 'echo_in', reliable1)
     assert probe.wait_for(lambda: pub.get_subscription_count() > 0, 20.0), 'echo node did not appear'
     time.sleep(0.5)
 
@@ -397,7 +398,8 @@ def table(r: dict) -> str:
     rows = [('echo round trip (plain rclpy)', r['echo']),
             ('allocator wrench -> actuator_commands', r['allocator']),
             ('model_node joint_states -> estimate', r['model_node'])]
-    head = f'{"measurement":<40} {"Hz":>5} {"sent":>6} {"recv":>6} {"drop":>5} {"p50 ms":>7} {"p99 ms":>7} {"max ms":>7}'
+    head = (f'{"measurement":<40} {"Hz":>5} {"sent":>6} {"recv":>6} {"drop":>5} {"p50 ms":>7} {"p99 ms":>7} '
+            f'{"max ms":>7}')
     lines = [head, '-' * len(head)]
     for name, d in rows:
         dropped = d.get('dropped', d['sent'] - d['received'])

@@ -22,7 +22,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -65,7 +65,8 @@ def demo_steps(robot: Robot) -> list:
     ]
     if k:
         steps.append(Step('lock', status=lock))
-        steps.append(Step('locked goal', (0.15 * sx, 0.1 * sy, 0.3), note=f'{", ".join(n for n, s in zip(robot.slider_names, lock) if s == "locked")} locked'))
+        locked = ', '.join(n for n, s in zip(robot.slider_names, lock) if s == 'locked')
+        steps.append(Step('locked goal', (0.15 * sx, 0.1 * sy, 0.3), note=f'{locked} locked'))
         steps.append(Step('unlock', status=tuple(robot.slider_status)))
     steps.append(Step('home', (0.0, 0.0, 0.0), note='sliders active again'))
     return steps
@@ -272,8 +273,11 @@ def _set_status(conductor, status: tuple, robot: Robot, printer) -> str:
         if not ok:
             return f'{node} refused slider_status {list(status)}: {reason}'
     expected = robot.with_slider_status(list(status)).actuator_names
-    if not conductor.wait_for(lambda: (lambda c: c is not None and tuple(c[1]) == expected)(conductor.latest('commands')),
-                              3.0):
+    def switched() -> bool:
+        latest = conductor.latest('commands')
+        return latest is not None and tuple(latest[1]) == expected
+
+    if not conductor.wait_for(switched, 3.0):
         return f'tension_allocator did not switch to the command order {list(expected)}'
     printer(f'slider_status -> {list(status)}: command order {list(expected)}')
     return ''
@@ -411,8 +415,8 @@ def run(args: argparse.Namespace) -> int:
         conductor = Conductor(robot, domain)
         ready = conductor.wait_for(lambda: _steady(conductor) or bool(group.exited()), START_TIMEOUT_S, 0.1)
         if not ready or group.exited():
-            failure = 'the suite did not start: ' + ('; '.join(f'{p.name} exited {p.returncode}' for p in group.exited())
-                                                     or f'no actuator commands within {START_TIMEOUT_S:g} s')
+            exited = '; '.join(f'{p.name} exited {p.returncode}' for p in group.exited())
+            failure = 'the suite did not start: ' + (exited or f'no actuator commands within {START_TIMEOUT_S:g} s')
         else:
             say(f'suite up in {time.monotonic() - t_origin:.1f} s; invalid parameter update: '
                 f'{_check_invalid_parameter(conductor)}')

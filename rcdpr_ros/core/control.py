@@ -25,22 +25,23 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Sequence
 
 import numpy as np
 
 # (.allocation, which loads scipy.optimize, is imported by AllocationLoop only: model_node and
 # pose_controller start faster without it)
 from .errors import ConfigError, InputError, KinematicsError, RcdprError
-from .kinematics import as_array, cable_geometry, forward_kinematics, wrap_angle
+from .kinematics import cable_geometry, forward_kinematics, wrap_angle
 from .robot import ACTIVE, Robot
 from .wrench import FORMULATIONS, WrenchJacobian, wrench_jacobian
 
 __all__ = ['ConfigurationEstimate', 'ConfigurationEstimator', 'twist_from_joint_rates', 'pose_error',
            'PoseGains', 'MinimumJerkMove', 'ReferenceSample', 'pd_wrench', 'PdWrench', 'zonotope_halfspaces',
            'scale_into_halfspaces', 'SliderHoldGains', 'slider_hold_acceleration', 'hold_command',
-           'AllocationOutput', 'AllocationLoop', 'command_in_layout', 'COMMAND_FRAMES', 'STATUS_HOLD', 'STATUS_LAST_SAFE',
+           'AllocationOutput', 'AllocationLoop', 'command_in_layout', 'COMMAND_FRAMES', 'STATUS_HOLD',
+           'STATUS_LAST_SAFE',
            'PoseControlSettings', 'GoalDecision', 'ControlOutput', 'PoseControlLoop']
 
 #: Frames a wrench command may be expressed in ('' means world).
@@ -973,7 +974,8 @@ class PoseControlSettings:
                              ('aws_refresh_s', 0.0, 10.0)):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and lo <= v <= hi):
-                raise ConfigError(f'PoseControlSettings.{name}: must be in [{lo:g}, {hi:g}], got {getattr(self, name)!r}')
+                raise ConfigError(f'PoseControlSettings.{name}: must be in [{lo:g}, {hi:g}], '
+                                  f'got {getattr(self, name)!r}')
             object.__setattr__(self, name, v)
         if self.margin_target < self.margin_threshold:
             raise ConfigError(f'PoseControlSettings.margin_target ({self.margin_target:g}) must be >= '

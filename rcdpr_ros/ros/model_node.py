@@ -220,8 +220,9 @@ class ModelNode(Node):
             self._log.warning(f'{self.stamp_problem} (clock skew or replayed data?)', 2.0)
         bad = (lengths < robot.length_min) | (lengths > robot.length_max)
         if bad.any():
-            self.length_problem = '; '.join(f'{n} length {v:.3g} m outside [{lo:g}, {hi:g}] m' for n, v, lo, hi, b in
-                                            zip(robot.cable_names, lengths, robot.length_min, robot.length_max, bad) if b)
+            self.length_problem = '; '.join(
+                f'{n} length {v:.3g} m outside [{lo:g}, {hi:g}] m'
+                for n, v, lo, hi, b in zip(robot.cable_names, lengths, robot.length_min, robot.length_max, bad) if b)
             self._log.warning(f'rig outside its admissible configurations: {self.length_problem}', 2.0)
         else:
             self.length_problem = ''

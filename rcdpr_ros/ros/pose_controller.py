@@ -14,7 +14,8 @@ Subscribes
 On every pose estimate (``trigger: estimate``, the default: the least delay; at most ``rate_hz``) or
 every ``1 / rate_hz`` s (``trigger: timer``) it publishes ``wrench_command``
 (``geometry_msgs/WrenchStamped``, frame ``world``, stamped with the estimate's stamp, i.e. the
-time of the joint-state sample the command is based on): ``M a_r + C v_r - m g + Kp (q_r - q) + Kd (v_r - v) (+ integral)`` along a minimum-jerk
+time of the joint-state sample the command is based on):
+``M a_r + C v_r - m g + Kp (q_r - q) + Kd (v_r - v) (+ integral)`` along a minimum-jerk
 reference to the goal, with the feedback part scaled down so the total stays inside the available
 wrench set at the current configuration (``aws_usage``). When the capacity margin at the goal with
 the current sliders is below ``margin_threshold`` the reconfiguration planner (least travel to

@@ -367,7 +367,8 @@ class TensionAllocatorNode(Node):
         jac = self.loop.jacobian
         lo, hi = jac.lower, jac.upper
         # (NaN fails both comparisons: finiteness is checked too)
-        ok = values is not None and len(values) == len(names) == len(lo) and bool(((values >= lo) & (values <= hi)).all())
+        ok = values is not None and len(values) == len(names) == len(lo) and \
+            bool(((values >= lo) & (values <= hi)).all())
         if ok:
             return values, status
         self.last_fallback = 'command failed the final bounds check: safe hold sent'
@@ -390,7 +391,8 @@ class TensionAllocatorNode(Node):
             'last_safe': window['last_safe'], 'safe_hold': window['safe_hold'], 'rejected': window['rejected'],
             'stale': window['stale'], 'rate_hz': window['commands'] / period if period > 0 else 0.0,
             'solve_ms_p50': pct(t, 50), 'solve_ms_p99': pct(t, 99), 'solve_ms_max': float(t.max()) if t.size else 0.0,
-            'cycle_ms_p99': pct(c, 99), 'command_age_ms_p50': pct(a, 50), 'command_age_ms_p99': pct(a, 99), 'total_commands': tot['commands'], 'total_optimal': tot['optimal'],
+            'cycle_ms_p99': pct(c, 99), 'command_age_ms_p50': pct(a, 50), 'command_age_ms_p99': pct(a, 99),
+            'total_commands': tot['commands'], 'total_optimal': tot['optimal'],
             'total_infeasible': tot['infeasible'], 'total_fallback': tot['last_safe'] + tot['safe_hold'],
             'total_rejected': tot['rejected'], 'last_rejection': self.last_rejection,
             'last_fallback': self.last_fallback, 'state_age_s': time.monotonic() - self.last_state_time,
@@ -441,8 +443,8 @@ class TensionAllocatorNode(Node):
         self._last_diag = now
         period, self._window_start = now - self._window_start, now
         window, times, cycles, ages = self.stats.roll()
-        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses(window, times, cycles, period, ages),
-                                                           stamp=self.get_clock().now().to_msg()))
+        statuses = self.diagnostic_statuses(window, times, cycles, period, ages)
+        self.diag_pub.publish(conversions.diagnostic_array(statuses, stamp=self.get_clock().now().to_msg()))
 
 
 def main(args: list | None = None) -> int:
