@@ -11,6 +11,7 @@ The helpers of this module are shared by the other ``test_ros_faults_*`` and ``t
 from __future__ import annotations
 
 import math
+import re
 import signal
 import threading
 import time
@@ -262,10 +263,24 @@ class FullLoop:
     def outputs(self) -> str:
         return '\n'.join(f'--- {n}\n' + p.output()[-1500:] for n, p in self.procs.items())
 
-    def send_goal(self, goal) -> None:
+    def send_goal(self, goal, attempts: int = 10) -> None:
+        """Publish ``goal`` until the controller says it took it (its ``goal`` diagnostic names it).
+
+        Re-sent every second: after a SIGKILL the dead controller's subscription still counts until its
+        lease expires, so a goal published right after a restart can reach nobody (keep-last-1, volatile).
+        """
         self.goal = np.array(goal, dtype=float)
         assert self.probe.wait_for(lambda: self.goal_pub.get_subscription_count() > 0, 10.0)
-        self.goal_pub.publish(conversions.pose_to_msg(self.goal, 'world'))
+        def names_this_goal(status) -> bool:
+            found = re.search(r'goal \(([^,]+), ([^,]+), ([^)]+)\) accepted', status.message)
+            return found is not None and np.allclose([float(v) for v in found.groups()], self.goal, atol=6e-4)
+
+        for _ in range(attempts):
+            t = time.monotonic()
+            self.goal_pub.publish(conversions.pose_to_msg(self.goal, 'world'))
+            if wait_status(self.probe, self.diag, 'pose_controller: goal', names_this_goal, 1.0, since=t) is not None:
+                return
+        raise AssertionError(f'pose_controller never took the goal {self.goal}\n' + self.outputs())
 
     def true_pose(self) -> np.ndarray:
         return conversions.pose_from_msg(self.pose.latest)[0]
