@@ -1,5 +1,5 @@
 # Parameters of the control nodes of the closed loop: model_node, tension_allocator, pose_controller.
-# Loaded after config/sim.yaml by `rcdpr demo`, `rcdpr sim` and `ros2 launch rcdpr_ros sim.launch.py`.
+# Loaded before config/sim.yaml by `rcdpr demo`, `rcdpr sim` and `ros2 launch rcdpr_ros sim.launch.py`.
 #
 # `/**:` applies to every node (values a node does not declare are ignored); `/**/<node>:` to one node
 # in any namespace. The values below are the nodes' built-in defaults, tuned on lab_4prpr

@@ -21,5 +21,5 @@
     # slider_status defaults to the robot file; e.g. [locked, locked, locked, active]
     # actuator_names is read back (the command order); set it here only to assert an order.
 
-# Sections of the other nodes (model_node, tension_allocator, pose_controller) go below, as
-# `/**/<node>:` with `ros__parameters:`.
+# The control nodes (model_node, tension_allocator, pose_controller) read config/control.yaml first;
+# a section `/**/<node>:` with `ros__parameters:` added here overrides it for that node.

@@ -29,7 +29,7 @@ log_level=None) -> list``
     Move the calling (main) thread into a new network namespace with only ``lo`` up (root only), so
     the processes started afterwards cannot reach any real network; used by ``rcdpr demo``.
 ``default_params_files() -> list``
-    The package parameter files of the suite (``config/sim.yaml``, ``config/control.yaml``) that exist.
+    The package parameter files of the suite (``config/control.yaml``, then ``config/sim.yaml``) that exist.
 """
 from __future__ import annotations
 
@@ -62,7 +62,7 @@ DDS_PROFILE = 'config/dds/fastdds_localhost.xml'
 #: Largest ROS domain id whose Fast DDS ports stay below 32768 (Linux ephemeral ports).
 MAX_DOMAIN_ID = 101
 #: Parameter files of the suite, relative to the package share directory, in the order they apply.
-PARAMS_FILES = ('config/sim.yaml', 'config/control.yaml')
+PARAMS_FILES = ('config/control.yaml', 'config/sim.yaml')
 
 
 def share_path(relative: str) -> Path:

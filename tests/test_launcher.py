@@ -112,6 +112,14 @@ def test_rcdpr_sim_stops_its_nodes_when_interrupted():
     assert 'stopped (interrupted): sim_hardware exit 0 after SIGINT' in proc.output()
 
 
+def test_rcdpr_sim_loads_the_parameter_files_in_the_launch_file_order():
+    default = [Path(f) for f in sim_command.params_files_for(None)]
+    assert [(p.parent.name, p.name) for p in default] == [('config', 'control.yaml'), ('config', 'sim.yaml')]
+    assert [str(p) for p in default] == launcher.default_params_files()
+    mine = sim_command.params_files_for(['mine.yaml', 'other.yaml'])
+    assert Path(mine[0]).name == 'control.yaml' and mine[1:] == ['mine.yaml', 'other.yaml']
+
+
 def test_rcdpr_sim_rejects_an_unknown_robot():
     out = run_rcdpr(['sim', '--robot', 'no_such_robot', '--duration', '1'])
     assert out.returncode == 2 and 'no_such_robot' in out.stderr

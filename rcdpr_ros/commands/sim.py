@@ -2,7 +2,8 @@
 
 Starts ``sim_hardware``, ``model_node``, ``tension_allocator`` and ``pose_controller`` (or the ones
 named with ``--nodes``; a node whose module is not installed is skipped with a message) with the
-parameter file ``config/sim.yaml`` and ``robot:=ROBOT``, prefixes and forwards their output, and
+parameter files ``config/control.yaml`` then ``config/sim.yaml`` (or ``--params-file``) and
+``robot:=ROBOT`` (the order of ``launch/sim.launch.py``), prefixes and forwards their output, and
 stops them with SIGINT, then SIGTERM, then SIGKILL on Ctrl-C, at the end of ``--duration``, or when a
 node exits on its own.
 
@@ -27,6 +28,23 @@ from ..core.errors import ConfigError
 from ..core.robot import resolve_robot_path
 
 DEFAULT_PARAMS = 'config/sim.yaml'
+#: Loaded before the parameter files, as in ``launch/sim.launch.py`` (the control nodes' parameters).
+CONTROL_PARAMS = 'config/control.yaml'
+
+
+def params_files_for(user_files: Sequence[str] | None) -> list:
+    """Parameter files of every node, in the order they apply (later files win).
+
+    The package ``config/control.yaml`` first, then ``user_files`` (the package ``config/sim.yaml`` when
+    ``None``), as ``launch/sim.launch.py`` does. Package files that are not installed are left out.
+    """
+    out = []
+    for rel in [CONTROL_PARAMS] + ([DEFAULT_PARAMS] if user_files is None else []):
+        try:
+            out.append(str(launcher.share_path(rel)))
+        except FileNotFoundError:
+            pass
+    return out + list(user_files or [])
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,7 +58,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--nodes', nargs='+', choices=launcher.NODES, default=list(launcher.NODES),
                         metavar='NODE', help=f'nodes to start, in this order (default: {" ".join(launcher.NODES)})')
     parser.add_argument('--params-file', action='append', metavar='YAML',
-                        help=f'parameter file (repeatable; default: the package {DEFAULT_PARAMS})')
+                        help=f'parameter file (repeatable; default: the package {DEFAULT_PARAMS}); '
+                             f'loaded after the package {CONTROL_PARAMS}')
     loc = parser.add_mutually_exclusive_group()
     loc.add_argument('--localhost', dest='localhost', action='store_true', default=True,
                      help='keep DDS on 127.0.0.1 with the loopback profile (default)')
@@ -71,12 +90,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f'--duration: must be > 0, got {args.duration}')
     if args.domain_id is not None and not 0 <= args.domain_id <= launcher.MAX_DOMAIN_ID:
         raise ConfigError(f'--domain-id: must be in 0..{launcher.MAX_DOMAIN_ID}, got {args.domain_id}')
-    params_files = args.params_file
-    if params_files is None:
-        try:
-            params_files = [str(launcher.share_path(DEFAULT_PARAMS))]
-        except FileNotFoundError:
-            params_files = []
+    params_files = params_files_for(args.params_file)
     try:
         env = launcher.localhost_env(args.domain_id) if args.localhost else None
     except FileNotFoundError as exc:
