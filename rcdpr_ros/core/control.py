@@ -221,7 +221,7 @@ class ConfigurationEstimator:
                 self.failures += 1
                 if start is None:
                     raise
-                # a bad warm start (e.g. after a jump): retry from the frame centre once
+                # a bad warm start (e.g. after a jump): retry once from a cold start (orientation scan)
                 fk = forward_kinematics(r, l_meas, s, initial_pose=None, tolerance=self.tolerance,
                                         residual_limit=self.residual_limit)
             pose, residual, iterations, g = fk.pose, fk.residual, fk.iterations, None
