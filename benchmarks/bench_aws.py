@@ -25,8 +25,13 @@ garbage collector is off inside timed loops. ``--json`` prints one JSON object, 
 when the goal is missed, ``--quick`` runs fewer repetitions. The whole run takes ~10 s on an idle
 core; the per-pose loops have wall-time caps so a busy machine cannot stretch it past a minute.
 
-Rows are produced by small functions (``*_row``) from a ``Case``; more row kinds (e.g. workspace
-sweeps) can be added to ``ROW_KINDS`` / ``main`` without touching the others.
+The same run then measures the workspace sweep rate (poses/s) of the reference robots with fixed and
+with optimally placed sliders, and the reconfiguration planner's time per pose, each against a per-pose
+baseline of the same run (``bench_workspace.py``, whose table and JSON it includes; ``--no-workspace``
+skips it, ~5 s).
+
+Rows are produced by small functions (``*_row``) from a ``Case``; more row kinds can be added to
+``ROW_KINDS`` / ``main`` without touching the others.
 """
 from __future__ import annotations
 
@@ -240,7 +245,9 @@ def main(argv: list | None = None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--quick', action='store_true', help='fewer poses and repetitions')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
-    parser.add_argument('--check', action='store_true', help='exit 1 when the batched goal is missed')
+    parser.add_argument('--check', action='store_true', help='exit 1 when a goal is missed')
+    parser.add_argument('--no-workspace', dest='workspace', action='store_false',
+                        help='skip the workspace sweep and planner section')
     args = parser.parse_args(argv)
     if args.quick:
         args.poses, args.repeats, args.single_calls, args.hull_poses = 50_000, 3, 300, 40
@@ -251,19 +258,29 @@ def main(argv: list | None = None) -> int:
         rows += case_rows(case, args.repeats, args.single_calls, args.hull_poses)
     summary = goal_summary(rows)
     summary['wall_s'] = time.perf_counter() - started
+    workspace = None
+    if args.workspace:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        import bench_workspace
+        workspace = bench_workspace.run(args.quick)
+        summary['workspace_goals_met'] = all(g['met'] for g in workspace['goals'].values())
     if limits is not None:
         limits.unregister()
     if args.json:
         print(json.dumps({'benchmark': 'aws.capacity_margin', 'python': sys.version.split()[0],
                           'numpy': np.__version__, 'machine': platform.machine(), 'rows': rows,
-                          'summary': summary}))
+                          'summary': summary, 'workspace': workspace}))
     else:
         print_table(rows)
         print(f'\nbatched goal >= {BATCHED_GOAL:,.0f} poses/s: '
               f'{"met" if summary["batched_goal_met"] else "MISSED"} (slowest case '
               f'{summary["batched_min_poses_per_s"]:,.0f} poses/s); largest |margin - hull| '
               f'{summary["max_abs_error_vs_hull"]:.1e}; wall {summary["wall_s"]:.1f} s')
-    return 1 if args.check and not summary['batched_goal_met'] else 0
+        if workspace is not None:
+            print()
+            bench_workspace.print_table(workspace)
+    met = summary['batched_goal_met'] and summary.get('workspace_goals_met', True)
+    return 1 if args.check and not met else 0
 
 
 if __name__ == '__main__':
