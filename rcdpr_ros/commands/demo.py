@@ -340,20 +340,20 @@ def _plot(rec, results: list, events: list, path: Path, t_origin: float) -> None
             ax.axvline(t_goal - t_origin, color='0.8', lw=0.8, zorder=0)
     axes[0].set_ylabel('pose (dashed: goals)')
     axes[0].set_title('grey band: sliders locked', fontsize=8, loc='left')
-    axes[0].legend(loc='upper right', fontsize=8)
+    axes[0].legend(loc='upper left', bbox_to_anchor=(1.005, 1.0), fontsize=8)
     if rec.tensions:
         t = np.array([p[0] for p in rec.tensions]) - t_origin
         v = np.array([p[1] for p in rec.tensions])
         for i in range(v.shape[1]):
             axes[1].plot(t, v[:, i], lw=1, label=f'cable{i + 1}')
-        axes[1].legend(loc='upper right', fontsize=8, ncol=4)
+        axes[1].legend(loc='upper left', bbox_to_anchor=(1.005, 1.0), fontsize=8)
     axes[1].set_ylabel('tension (N)')
     if rec.sliders:
         t = np.array([p[0] for p in rec.sliders]) - t_origin
         v = np.array([p[1] for p in rec.sliders])
         for i in range(v.shape[1]):
             axes[2].plot(t, v[:, i], lw=1, label=f'slider{i + 1}')
-        axes[2].legend(loc='upper right', fontsize=8, ncol=4)
+        axes[2].legend(loc='upper left', bbox_to_anchor=(1.005, 1.0), fontsize=8)
     axes[2].set_ylabel('slider (m)')
     if rec.margins:
         t = np.array([p[0] for p in rec.margins]) - t_origin
@@ -366,7 +366,7 @@ def _plot(rec, results: list, events: list, path: Path, t_origin: float) -> None
     fig.suptitle(f'rcdpr demo: {reached}/{len(results)} goals reached')
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, bbox_inches='tight')
     plt.close(fig)
 
 
