@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from rcdpr_ros.cli import main
-from rcdpr_ros.core.aws import robot_capacity_margin
+from rcdpr_ros.core.aws import robot_capacity_margin, robot_wrench_closure
 from rcdpr_ros.core.errors import InputError
 from rcdpr_ros.core.kinematics import cable_lengths
-from rcdpr_ros.core.reconfiguration import (FAST_BUDGET, configuration_margin, plan_sliders, plan_sliders_batch,
-                                            rail_lines, slider_constraints)
+from rcdpr_ros.core.reconfiguration import (FAST_BUDGET, FEASIBILITY_RTOL, configuration_margin,
+                                            feasibility_threshold, plan_sliders, plan_sliders_batch, rail_lines,
+                                            robot_feasibility_threshold, slider_constraints)
 from rcdpr_ros.core.robot import load_robot
 
 BUDGET = 600  # coarse budget: keeps the tests fast
@@ -167,3 +168,80 @@ def test_plan_cli_json_matches_the_core(capsys):
     assert main(['plan', 'lab_4prpr', '--pose', '0', '0', '0', '--objective', 'min_travel', '--target-margin', '1e6',
                  '--budget', str(BUDGET)]) == 1
     assert main(['plan', 'lab_4prpr', '--pose', '0', '0', '0', '--current', '0.1']) == 2
+
+
+def test_default_goal_is_wrench_closure_when_the_required_set_is_the_zero_wrench():
+    # paper_4rpr at phi = 0.5: no closure with the sliders at home, yet the zero wrench is available
+    # (T_min = 0), so its margin is 0 up to round-off and ">= 0" used to count as reached with no travel.
+    robot = load_robot('paper_4rpr')
+    pose = [0.0, 0.0, 0.5]
+    assert not robot_wrench_closure(robot, pose)
+    assert abs(float(robot_capacity_margin(robot, pose))) < 1e-12
+    tol = FEASIBILITY_RTOL * float(robot.tension_max.max())
+    assert feasibility_threshold(None, 1.0) == FEASIBILITY_RTOL
+    assert robot_feasibility_threshold(robot, [[-0.1, -0.1, -0.01], [0.1, 0.1, 0.01]]) == -tol
+    stuck = plan_sliders(robot, pose, objective='min_travel', movable=[], budget=BUDGET)
+    assert not stuck.reached and stuck.travel == 0.0 and stuck.target_margin == pytest.approx(tol)
+    plan = plan_sliders(robot, pose, objective='min_travel', budget=BUDGET)
+    assert plan.reached and plan.travel > 0.05 and plan.margin >= tol
+    assert robot_wrench_closure(robot, pose, plan.sliders)
+    best = plan_sliders(robot, pose, budget=BUDGET)
+    assert best.reached and best.margin > plan.margin
+    # With home sliders only (max_margin, nothing movable) the goal is not reached either.
+    assert not plan_sliders(robot, pose, movable=[], budget=BUDGET).reached
+    # A required box keeps "margin >= -tol": the box around 0 is not available without closure.
+    box = [[-0.01, -0.01, -0.001], [0.01, 0.01, 0.001]]
+    assert not plan_sliders(robot, pose, required=box, movable=[], budget=BUDGET).reached
+
+
+
+def test_plan_cli_default_goal_on_a_pose_without_closure(capsys):
+    args = ['plan', 'paper_4rpr', '--pose', '0', '0', '0.5', '--objective', 'min_travel', '--budget', str(BUDGET),
+            '--json']
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out['goal'] == 'wrench closure' and out['reached'] and out['travel'] > 0.05 and out['margin'] > 0
+    assert main(args + ['--movable', 'slider2']) == 1      # slider 2 alone cannot restore closure here
+    out = json.loads(capsys.readouterr().out)
+    assert not out['reached'] and out['margin'] < FEASIBILITY_RTOL
+
+
+def test_plan_cli_takes_several_poses_and_a_csv_file(tmp_path, capsys):
+    robot = load_robot('lab_4prpr')
+    poses = np.array([[0.3, 0.2, 0.1], [-0.2, 0.1, 0.0], [0.0, -0.3, -0.15]])
+    path = tmp_path / 'poses.csv'
+    path.write_text('x,y,phi\n# a comment\n' + '\n'.join(','.join(f'{v:g}' for v in p) for p in poses[1:]) + '\n')
+    code = main(['plan', 'lab_4prpr', '--pose', *map(str, poses[0]), '--poses', str(path), '--budget', str(BUDGET),
+                 '--json'])
+    out = json.loads(capsys.readouterr().out)
+    batch = plan_sliders_batch(robot, poses, None, budget=BUDGET)
+    assert code == (0 if batch.reached.all() else 1)
+    assert out['poses'] == 3 and len(out['plans']) == 3 and out['reached'] == int(batch.reached.sum())
+    for p, entry in enumerate(out['plans']):
+        np.testing.assert_allclose(entry['pose'], poses[p])
+        s = np.array([entry['sliders'][n] for n in robot.slider_names])
+        np.testing.assert_allclose(s, batch.sliders[p], atol=1e-12)
+        assert entry['margin'] == pytest.approx(float(robot_capacity_margin(robot, poses[p], s)), abs=1e-12)
+        assert entry['reached'] == bool(batch.reached[p])
+    # --pose repeated gives the same plans; text output has one block per pose.
+    assert main(['plan', 'lab_4prpr', '--pose', '0.3', '0.2', '0.1', '--pose', '-0.2', '0.1', '0', '--budget',
+                 str(BUDGET)]) == (0 if batch.reached[:2].all() else 1)
+    text = capsys.readouterr().out
+    assert text.count('\npose [') == 2 and 'poses reached' in text
+    # Malformed files and no pose at all are input errors (exit 2).
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('0.1,0.2,0.0\n0.1,0.2\n')
+    assert main(['plan', 'lab_4prpr', '--poses', str(bad)]) == 2
+    assert 'line 2' in capsys.readouterr().err
+    assert main(['plan', 'lab_4prpr', '--poses', str(tmp_path / 'missing.csv')]) == 2
+    assert main(['plan', 'lab_4prpr']) == 2
+
+
+def test_pose_controller_rejection_says_the_planner_found_no_placement():
+    # The planner is a bounded search: the controller's rejection must not claim that no placement exists.
+    from rcdpr_ros.core.control import PoseControlLoop, PoseControlSettings, PoseGains
+    robot = load_robot('lab_4prpr')
+    loop = PoseControlLoop(robot, PoseControlSettings(gains=PoseGains(kp=[50.0, 50.0, 1.5], kd=[18.0, 18.0, 0.45])))
+    d = loop.set_goal([0.0, 0.0, 1.5], np.zeros(3), robot.home_sliders(), 0.0)
+    assert not d.accepted and d.margin_planned < 0
+    assert 'not wrench-feasible for any placement of slider1, slider2, slider3, slider4 the planner found' in d.reason

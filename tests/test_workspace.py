@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rcdpr_ros.cli import main
-from rcdpr_ros.core.aws import robot_capacity_margin
+from rcdpr_ros.core.aws import robot_capacity_margin, robot_wrench_closure
 from rcdpr_ros.core.errors import InputError
 from rcdpr_ros.core.kinematics import cable_lengths
 from rcdpr_ros.core.workspace import (FEASIBILITY_RTOL, STATUS_CABLE_LENGTH, STATUS_EVALUATED, STATUS_OUTSIDE_FRAME,
@@ -80,6 +80,42 @@ def test_feasible_fraction_matches_a_per_pose_loop_of_the_core():
     assert wmap.margin[i, j, k] == pytest.approx(float(robot_capacity_margin(robot, pose, home, 'statics', BOX)),
                                                   abs=1e-12)
     np.testing.assert_allclose(wmap.feasible_area(), wmap.feasible.sum(axis=(0, 1)) * g.cell_area)
+
+
+@pytest.mark.parametrize('name, formulation', [('paper_4rpr', 'statics'), ('paper_3rpr_1prpr', 'paper'),
+                                               ('lab_4prpr', 'statics')])
+def test_default_zero_wrench_means_wrench_closure_not_every_pose(name, formulation):
+    # With T_min = 0 the zero wrench is always available (margin >= 0 everywhere): the default
+    # criterion must be wrench closure, checked here against the core's closure test (unit bounds).
+    robot = load_robot(name)
+    g = workspace_grid(robot, 11, 9, [0.0, 0.3, 0.5])
+    wmap = sweep_workspace(robot, g, formulation)
+    assert wmap.threshold == pytest.approx(FEASIBILITY_RTOL * float(robot.tension_max.max())) and wmap.threshold > 0
+    poses = g.poses().reshape(-1, 3)
+    home = np.broadcast_to(robot.home_sliders(), (poses.shape[0], robot.n_sliders))
+    closure = robot_wrench_closure(robot, poses, home, formulation).reshape(g.shape)
+    np.testing.assert_array_equal(wmap.feasible, closure & wmap.evaluated)
+    assert wmap.feasible.any()
+    if formulation == 'statics':                                  # (the paper model's slider keeps closure)
+        assert (wmap.evaluated & ~wmap.feasible).any()
+    if name == 'paper_4rpr':
+        assert np.all(wmap.margin[wmap.evaluated] >= -1e-12)      # why margin >= -tol was no criterion
+        assert wmap.feasible[:, :, 2].sum() == 0                  # closure ends at |phi| = 0.396 (centre)
+        assert wmap.summary()['criterion'] == 'wrench_closure'
+    # A user box keeps the ">= -tol" criterion, also for a box at the zero wrench with a width.
+    boxed = sweep_workspace(robot, g, formulation, [[0, 0, 0], [1e-6, 0, 0]])
+    assert boxed.threshold < 0 and boxed.summary()['criterion'] == 'required_set_available'
+    np.testing.assert_array_equal(boxed.feasible, boxed.evaluated & (boxed.margin >= boxed.threshold))
+
+
+def test_workspace_cli_default_reports_no_feasible_pose_without_closure(tmp_path, capsys):
+    code = main(['workspace', 'paper_4rpr', '--grid', '9', '9', '--orientations', '0', '0.5', '--quiet',
+                 '--no-plots', '--out', str(tmp_path), '--json'])
+    assert code == 0
+    s = json.loads(capsys.readouterr().out)['maps']['fixed']
+    assert s['criterion'] == 'wrench_closure'
+    assert s['slices'][1]['feasible_area_m2'] == 0.0 and s['slices'][0]['feasible_area_m2'] > 0
+    assert s['feasible_fraction_of_evaluated'] < 1.0
 
 
 def test_optimal_sliders_never_lower_the_margin_and_enlarge_the_workspace():

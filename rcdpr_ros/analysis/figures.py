@@ -39,6 +39,8 @@ FORMULATIONS = ('paper', 'statics')
 IMAGE_FORMATS = ('png', 'svg')
 AXIS_LABELS = ('$f_x$ [N]', '$f_y$ [N]', '$m_z$ [N m]')
 _COLORS = {'aws': '#4c72b0', 'max': '#d62728', 'min': '#2ca02c'}
+#: Orientation panels drawn per row of a workspace heatmap (evenly spaced) by default.
+MAX_SLICES = 6
 
 
 def _figure(width: float, height: float) -> Any:
@@ -395,7 +397,7 @@ def render_closure_figure(curves: Sequence[ClosureCurve], out_dir: str | Path, s
 # ======================================================================================================
 
 def render_workspace_maps(maps: Sequence[WorkspaceMap], out_dir: str | Path, stem: str,
-                          formats: Sequence[str] = ('png',), dpi: int = 100, max_slices: int = 6) -> list:
+                          formats: Sequence[str] = ('png',), dpi: int = 100, max_slices: int = MAX_SLICES) -> list:
     """Heatmaps of capacity margin: one row per map, a panel per orientation slice and a union panel.
 
     The union panel shows the largest margin over the orientations (a position is feasible if some

@@ -13,6 +13,7 @@ from typing import Any, Sequence, TextIO
 
 import numpy as np
 
+from ..analysis.figures import MAX_SLICES
 from ..core.errors import InputError
 from ..core.robot import load_robot
 from ..core.workspace import (SWEEP_PLAN_BUDGET, compare_workspaces, orientation_range, sweep_workspace,
@@ -46,6 +47,13 @@ class ProgressBar:
         self.stream.flush()
 
 
+#: Help of ``--required`` (workspace, plan): what the default means for feasibility.
+REQUIRED_HELP = ('required wrench box (N, N, N m, platform frame); a pose is feasible when the box lies in the AWS '
+                 '(margin >= -tol). Default: the zero wrench, and feasible then means wrench closure (margin > 0 '
+                 'above a tolerance of 1e-9 x the largest cable tension: with T_min = 0 the zero wrench is always '
+                 'available, so margin >= 0 would hold everywhere)')
+
+
 def required_from_args(values: Sequence[float] | None) -> Any:
     """``--required FXLO FYLO MZLO FXHI FYHI MZHI`` -> a (2, 3) box, or ``None`` (the zero wrench)."""
     if values is None:
@@ -72,8 +80,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         'workspace', help='wrench-feasible workspace: capacity margin over an (x, y, phi) grid',
         description='Capacity margin of the AWS over a cell-centred (x, y, phi) grid inside the frame. Poses '
                     'where the platform leaves the frame or a cable is outside its length limits are excluded '
-                    'and counted. --sliders optimal places the sliders per pose with the planner and compares '
-                    'with fixed (home) sliders on the same grid.')
+                    'and counted. A pose is feasible when the --required box lies in the AWS (margin >= -tol) '
+                    'or, with the default zero wrench, when the cables have wrench closure (margin > 0 above '
+                    'tol = 1e-9 x the largest cable tension). --sliders optimal places the sliders per pose '
+                    'with the planner and compares with fixed (home) sliders on the same grid.')
     parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. paper_4rpr) or YAML path')
     parser.add_argument('--grid', nargs=2, type=int, default=(41, 41), metavar=('NX', 'NY'),
                         help='cells along x and y (default 41 41)')
@@ -83,8 +93,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     phi.add_argument('--phi-range', nargs=3, type=float, metavar=('LO', 'HI', 'N'),
                      help='N orientations from LO to HI (rad)')
     parser.add_argument('--required', nargs=6, type=float,
-                        metavar=('FXLO', 'FYLO', 'MZLO', 'FXHI', 'FYHI', 'MZHI'),
-                        help='required wrench box (N, N, N m, platform frame); default: the zero wrench')
+                        metavar=('FXLO', 'FYLO', 'MZLO', 'FXHI', 'FYHI', 'MZHI'), help=REQUIRED_HELP)
     parser.add_argument('--sliders', choices=('fixed', 'optimal'), default='fixed',
                         help='fixed (home) sliders, or optimal per pose compared with fixed (default fixed)')
     parser.add_argument('--formulation', choices=('statics', 'paper'), default='statics',
@@ -95,6 +104,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--formats', nargs='+', choices=('png', 'svg'), default=['png'],
                         help='heatmap formats (default png)')
     parser.add_argument('--no-plots', action='store_true', help='write the NPZ/CSV data only')
+    parser.add_argument('--max-slices', type=int, default=MAX_SLICES, metavar='N',
+                        help=f'orientation panels drawn per heatmap row, evenly spaced (default {MAX_SLICES}; the '
+                             'union panel always uses every orientation)')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     add_planner_options(parser, SWEEP_PLAN_BUDGET)
@@ -125,6 +137,8 @@ def run(args: argparse.Namespace) -> int:
         phis = orientation_range(lo, hi, int(n))
     else:
         phis = np.asarray(args.orientations if args.orientations is not None else [0.0], dtype=float)
+    if args.max_slices < 1:
+        raise InputError(f'--max-slices: must be an integer >= 1, got {args.max_slices}')
     grid = workspace_grid(robot, args.grid[0], args.grid[1], phis)
     required = required_from_args(args.required)
     opts = dict(budget=args.budget, min_gap=None if args.allow_crossing else args.min_gap, movable=args.movable,
@@ -142,17 +156,20 @@ def run(args: argparse.Namespace) -> int:
     for m in maps:
         files += list(m.save(args.out, f'workspace_{m.slider_mode}').values())
     if not args.no_plots:
-        from ..analysis.figures import render_workspace_maps
+        from ..analysis.figures import render_workspace_maps  # matplotlib only when drawing
         files += [str(p) for p in render_workspace_maps(maps, args.out, f'workspace_{robot.name}_{args.sliders}',
-                                                        formats=args.formats)]
+                                                        formats=args.formats, max_slices=args.max_slices)]
     out = {'robot': robot.name, 'maps': {m.slider_mode: m.summary() for m in maps}, 'files': files}
     if len(maps) == 2:
         out['comparison'] = compare_workspaces(maps[0], maps[1])
     if args.json:
         print(json.dumps(out))
         return 0
+    crit = out['maps']['fixed']
     print(f'{robot.name} ({args.formulation}), grid {args.grid[0]} x {args.grid[1]} x {len(phis)} orientations, '
-          f'required {"zero wrench" if required is None else required.tolist()}')
+          f'required {"zero wrench" if required is None else required.tolist()}; feasible: '
+          + ('wrench closure' if crit['criterion'] == 'wrench_closure' else 'required box in the AWS')
+          + f' (margin >= {crit["feasibility_threshold"]:.3g})')
     for m in maps:
         _print_summary(out['maps'][m.slider_mode], sys.stdout)
     if 'comparison' in out:

@@ -33,6 +33,20 @@ calls: a few tens of milliseconds per pose at the default budget (see
 ``benchmarks/bench_workspace.py``); :data:`FAST_BUDGET` trades optimality for speed in control loops.
 
 Travel is the total slider motion ``sum_j |s_j - current_j|`` (m).
+
+Feasibility
+-----------
+A configuration is *wrench-feasible* when its margin reaches :func:`feasibility_threshold`:
+
+* a user-given required wrench set (a box or a non-zero wrench): margin ``>= -tol`` (the set lies in
+  the AWS; round-off at the boundary counts as feasible);
+* the default required set, the zero wrench: margin ``>= +tol``, i.e. the zero wrench lies strictly
+  inside the AWS. With ``T_min = 0`` the zero wrench (every cable slack) is always in the AWS, on its
+  boundary unless the cables have wrench closure, so its margin is never below 0 and ``>= -tol``
+  would call every pose feasible; ``>= +tol`` is wrench closure (with ``T_min > 0``: closure with the
+  zero wrench sustainable inside the tension limits).
+
+``tol`` is :data:`FEASIBILITY_RTOL` times the largest cable tension (N).
 """
 from __future__ import annotations
 
@@ -54,6 +68,8 @@ FAST_BUDGET = 1000
 #: Stop refining once every step is below this (m).
 DEFAULT_TOLERANCE = 1e-3
 OBJECTIVES = ('max_margin', 'min_travel')
+#: Feasibility tolerance on the margin, relative to the largest cable tension (see :func:`feasibility_threshold`).
+FEASIBILITY_RTOL = 1e-9
 
 _STENCIL_FULL_MAX_DIM = 4  # full 3^k stencil up to 4 movable sliders (80 neighbours)
 _STARTS_SMALL, _STARTS_LARGE = 2, 3  # local searches kept for the first iterations
@@ -188,6 +204,45 @@ def slider_constraints(robot: Robot, movable: Sequence[str] | None = None,
 
 
 # ======================================================================================================
+# Feasibility
+# ======================================================================================================
+
+def is_zero_wrench(required: Any) -> bool:
+    """Whether a required wrench set is the single zero wrench (the default, ``None``)."""
+    req = as_required(required)
+    return not (np.any(req.center != 0.0) or np.any(req.half_widths != 0.0))
+
+
+def feasibility_threshold(required: Any, tension_scale: float) -> float:
+    """Smallest capacity margin that counts as wrench-feasible.
+
+    Parameters
+    ----------
+    required : None, (3,), (2, 3) or RequiredWrenchSet
+        Required wrench set of the margin (platform frame).
+    tension_scale : float
+        Largest cable tension of the robot (N): the scale of the tolerance.
+
+    Returns
+    -------
+    float
+        ``+FEASIBILITY_RTOL * tension_scale`` when the required set is the zero wrench (wrench
+        closure: the zero wrench strictly inside the AWS), ``-FEASIBILITY_RTOL * tension_scale``
+        otherwise (the required set inside the AWS, round-off at its boundary included).
+    """
+    scale = float(tension_scale)
+    if not (np.isfinite(scale) and scale > 0):
+        raise InputError(f'tension_scale: must be a finite number > 0 (N), got {tension_scale!r}')
+    tol = FEASIBILITY_RTOL * scale
+    return tol if is_zero_wrench(required) else -tol
+
+
+def robot_feasibility_threshold(robot: Robot, required: Any) -> float:
+    """:func:`feasibility_threshold` with the robot's largest cable tension as the scale."""
+    return feasibility_threshold(required, float(np.max(robot.tension_max)))
+
+
+# ======================================================================================================
 # Batched evaluation
 # ======================================================================================================
 
@@ -253,10 +308,11 @@ class SliderPlan:
     objective : str
         ``'max_margin'`` or ``'min_travel'``.
     target_margin : float or None
-        Margin to reach (``min_travel``).
+        Margin to reach (``min_travel``; by default :func:`feasibility_threshold`).
     reached : bool
-        ``margin >= target_margin`` (``min_travel``), or ``margin >= 0`` (``max_margin``: the required
-        wrench set is available).
+        ``margin >= target_margin`` when a target is set (always for ``min_travel``), otherwise
+        (``max_margin``) ``margin >= feasibility_threshold``: the configuration is wrench-feasible
+        (a user-given required set lies in the AWS; the default zero wrench: wrench closure).
     slider_names : tuple
     movable : tuple
         Names of the sliders the planner was allowed to move.
@@ -463,8 +519,9 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
     cons = slider_constraints(robot, movable, min_gap)
     if not tolerance > 0:
         raise InputError(f'tolerance: must be > 0, got {tolerance!r}')
+    threshold = robot_feasibility_threshold(robot, req)
     if objective == 'min_travel':
-        target = 0.0 if target_margin is None else float(target_margin)
+        target = threshold if target_margin is None else float(target_margin)
         plans = [_plan_min_travel(robot, poses[p], cur[p], formulation, req, target, budget, cons,
                                   tolerance, seed) for p in range(n_poses)]
         return SliderPlanBatch(sliders=np.array([pl[0] for pl in plans]).reshape(n_poses, robot.n_sliders),
@@ -479,7 +536,7 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
     best_s, best_m, before, evals = _plan_max_margin(robot, poses, cur, formulation, req, budget, cons,
                                                       tolerance, seed)
     target = None if target_margin is None else float(target_margin)
-    reached = best_m >= (0.0 if target is None else target)
+    reached = best_m >= (threshold if target is None else target)
     return SliderPlanBatch(sliders=best_s, margin=best_m, margin_before=before, gain=_gain(best_m, before),
                            travel=np.abs(best_s - cur).sum(axis=1), evaluations=evals, reached=reached,
                            objective=objective, target_margin=target, slider_names=robot.slider_names,
@@ -506,7 +563,9 @@ def plan_sliders(robot: Robot, pose: Any, current_sliders: Any = None, formulati
     objective : {'max_margin', 'min_travel'}
         Maximise the margin, or reach ``target_margin`` with the least total slider travel.
     target_margin : float, optional
-        Margin to reach for ``min_travel`` (default 0: the required set is available).
+        Margin to reach for ``min_travel``, and the margin ``reached`` is judged by. Default
+        :func:`feasibility_threshold`: wrench-feasible (a user-given required set within the AWS,
+        margin ``>= -tol``; the default zero wrench: wrench closure, margin ``>= +tol``).
     budget : int
         Margin evaluations allowed (default :data:`DEFAULT_BUDGET`; :data:`FAST_BUDGET` is cheaper).
     movable : sequence of str, optional

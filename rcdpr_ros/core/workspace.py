@@ -1,8 +1,16 @@
 r"""Wrench-feasible workspace (WFW): batched capacity-margin sweeps over an ``(x, y, phi)`` grid.
 
-A pose belongs to the WFW when the required wrench set lies inside the available wrench set, i.e.
-its capacity margin (:func:`~rcdpr_ros.core.aws.robot_capacity_margin`, platform frame) is ``>= 0``
-(within :data:`FEASIBILITY_RTOL` times the largest cable tension). The sweep evaluates a
+A pose belongs to the WFW when its capacity margin (:func:`~rcdpr_ros.core.aws.robot_capacity_margin`,
+platform frame) reaches :func:`~rcdpr_ros.core.reconfiguration.feasibility_threshold`:
+
+* with a user-given required wrench set (``required`` a box or a non-zero wrench): the set lies inside
+  the available wrench set, margin ``>= -tol``;
+* with the default required set, the zero wrench: wrench closure, margin ``>= +tol`` (strictly
+  positive). With ``T_min = 0`` the zero wrench is always available (every cable slack), so its margin
+  is never negative and ``>= -tol`` would mark every pose feasible; closure puts the zero wrench
+  strictly inside the AWS.
+
+``tol`` is :data:`FEASIBILITY_RTOL` times the largest cable tension (N). The sweep evaluates a
 cell-centred grid over the frame rectangle (``x_i = -W/2 + (i + 1/2) W / n_x``, same for ``y``; a
 cell-centred grid is mirror-symmetric) and a list of orientations, in large vectorised batches.
 
@@ -36,15 +44,14 @@ import numpy as np
 from .aws import RequiredWrenchSet, as_required
 from .errors import InputError, RcdprError
 from .kinematics import as_array
-from .reconfiguration import DEFAULT_TOLERANCE, cable_lengths_ok, configuration_margin, plan_sliders_batch
+from .reconfiguration import (DEFAULT_TOLERANCE, FEASIBILITY_RTOL, cable_lengths_ok, configuration_margin,
+                              feasibility_threshold, plan_sliders_batch)
 from .robot import Robot
 
 #: Pose status codes stored in :attr:`WorkspaceMap.status`.
 STATUS_EVALUATED, STATUS_OUTSIDE_FRAME, STATUS_CABLE_LENGTH = 0, 1, 2
 STATUS_NAMES = ('evaluated', 'outside_frame', 'cable_length')
 SLIDER_MODES = ('fixed', 'optimal')
-#: A pose is feasible when its margin is >= -FEASIBILITY_RTOL * max(T_max) (round-off at the boundary).
-FEASIBILITY_RTOL = 1e-9
 #: Planner budget per pose used by sweeps with optimal sliders (cheaper than a single-pose plan).
 SWEEP_PLAN_BUDGET = 1000
 #: Poses per chunk: fixed sliders (one margin call each), optimal sliders (one planner batch each).
@@ -188,9 +195,14 @@ class WorkspaceMap:
         return self.status == STATUS_EVALUATED
 
     @property
+    def threshold(self) -> float:
+        """Smallest feasible margin: ``+tol`` (wrench closure) for the zero required wrench, else ``-tol``."""
+        return feasibility_threshold(self.required, self.tension_scale)
+
+    @property
     def feasible(self) -> np.ndarray:
-        """Wrench-feasible poses, bool (nx, ny, nphi)."""
-        return self.evaluated & (self.margin >= -FEASIBILITY_RTOL * self.tension_scale)
+        """Wrench-feasible poses, bool (nx, ny, nphi): evaluated and ``margin >= threshold``."""
+        return self.evaluated & (self.margin >= self.threshold)
 
     @property
     def feasible_union(self) -> np.ndarray:
@@ -229,6 +241,8 @@ class WorkspaceMap:
         return {'robot': self.robot, 'formulation': self.formulation, 'sliders': self.slider_mode,
                 'required': {'lower': (self.required.center - self.required.half_widths).tolist(),
                              'upper': (self.required.center + self.required.half_widths).tolist()},
+                'criterion': 'wrench_closure' if self.threshold > 0 else 'required_set_available',
+                'feasibility_threshold': self.threshold,
                 'grid': {'nx': int(self.grid.x.size), 'ny': int(self.grid.y.size),
                          'phi': self.grid.phi.tolist(), 'cell_m2': self.grid.cell_area},
                 'poses': n_total, 'status_counts': counts, 'feasible_poses': n_feas,
@@ -365,7 +379,8 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
         From :func:`workspace_grid`.
     formulation : {'statics', 'paper'}
     required : None, (3,), (2, 3) or RequiredWrenchSet
-        Required wrench set (platform frame; default the zero wrench: wrench closure with a margin).
+        Required wrench set (platform frame). Default the zero wrench: a pose is then feasible when the
+        cables have wrench closure (margin ``> 0``, see :attr:`WorkspaceMap.threshold`).
     sliders : {'fixed', 'optimal'}
         Keep the sliders at ``fixed_sliders`` or plan them per pose (maximum margin).
     fixed_sliders : array_like (k,), optional
