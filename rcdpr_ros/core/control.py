@@ -1145,7 +1145,8 @@ class PoseControlLoop:
             if plan.margin > margin_now:
                 s_goal, margin_goal, reconfigure = np.asarray(plan.sliders, dtype=float), float(plan.margin), True
         if not margin_goal >= 0.0:
-            what = 'with the current sliders' if not active else f'for any placement of {", ".join(active)}'
+            what = ('with the current sliders' if not active
+                    else f'for any placement of {", ".join(active)} the planner found')
             return GoalDecision(False, f'goal ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) is not wrench-feasible {what}: '
                                 f'capacity margin {margin_goal:.3g} < 0 (current sliders {margin_now:.3g})', g,
                                 margin_current=margin_now, margin_planned=margin_goal)
