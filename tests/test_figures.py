@@ -1,6 +1,8 @@
 """Figures and the reproduction report: files exist AND the plotted data / printed numbers match the core."""
 import csv
+import itertools
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +16,53 @@ from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.workspace import compare_workspaces, sweep_workspace, workspace_grid
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
+REPO = Path(__file__).resolve().parents[1]
+
+#: Every claim of the report and its verdict (a change of any verdict must be deliberate).
+VERDICTS = {
+    '3.2-case1-rank': 'fails',
+    '4-setup': 'holds',
+    '4.1-vertex-count': 'holds',
+    '4.1-symmetry': 'holds',
+    '4.1-internal-vertices': 'holds',
+    '4.1-mz-shift': 'holds',
+    '4.1-moment-direction': 'holds',
+    '4.1-extreme-orientation': 'holds',
+    '4.1-hypercubes': 'holds',
+    '4.1-cuboidal': 'holds',
+    '4.1-256-vertices': 'holds (paper model only)',
+    '4.2-16-vertices': 'inconsistent text',
+    '4.2-lower-limit': 'holds (statics only)',
+    '4.2-lowest-vertex': 'holds (statics only)',
+    '4.2-asymmetry': 'fails',
+    '4.2-single-base-gain': 'holds (paper model only)',
+    '5-redundancy-gain': 'holds (paper model only)',
+}
+
+# paper_4rpr written out by hand (config/robots/paper_4rpr.yaml): exit points at the frame corners (sliders
+# at home), attachments at the platform corners of the same quadrant. Independent of the core's Jacobians.
+EXITS_4RPR = np.array([[0.5, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.5, -0.5]])
+ATTACH_4RPR = np.array([[0.195, 0.08], [-0.195, 0.08], [-0.195, -0.08], [0.195, -0.08]])
+
+
+def columns_4rpr(phi):
+    """Cable wrench columns (f_x, f_y, m_z) of paper_4rpr at the frame centre, world frame, (3, 4)."""
+    c, s = np.cos(phi), np.sin(phi)
+    b = ATTACH_4RPR @ np.array([[c, s], [-s, c]])     # rotated attachments (rows R b_i)
+    u = EXITS_4RPR - b
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    return np.vstack([u.T, b[:, 0] * u[:, 1] - b[:, 1] * u[:, 0]])
+
+
+def zonotope_volume(w):
+    """Volume of {W x : 0 <= x <= 1}: the sum of |det| over the column triples."""
+    return sum(abs(np.linalg.det(w[:, list(t)])) for t in itertools.combinations(range(w.shape[1]), 3))
+
+
+def has_closure(w):
+    """A 3x4 full-rank matrix has wrench closure iff its null vector has entries of one strict sign."""
+    n = np.linalg.svd(w)[2][-1]
+    return bool(np.all(n > 1e-12) or np.all(n < -1e-12))
 
 
 def sorted_rows(a):
@@ -138,6 +187,62 @@ def test_report_rows_match_the_core(report):
     assert report.claim('3.2-case1-rank').verdict == 'fails'
     assert report.claim('4.1-symmetry').verdict == 'holds'
     assert report.claim('4.2-lower-limit').verdict == 'holds (statics only)'
+
+
+def test_every_verdict_is_pinned(report):
+    assert {c.key: c.verdict for c in report.claims} == VERDICTS
+    summary = {}
+    for v in VERDICTS.values():
+        summary[v] = summary.get(v, 0) + 1
+    text = render_markdown(report)
+    assert 'Summary: ' + ', '.join(f'{n} {v}' for v, n in sorted(summary.items())) + '.' in text
+    for c in report.claims:
+        assert f'**{c.verdict}**' in text
+
+
+def test_report_numbers_match_independent_references(report):
+    # AWS volume of the 4-RPR at phi = 0: the zonotope volume of the hand-built columns, T in [0, 1] N.
+    w0 = columns_4rpr(0.0)
+    assert zonotope_volume(w0) == pytest.approx(0.8427, abs=5e-5)
+    for form in ('paper', 'statics'):   # (locked sliders: both formulations are the plain 4-RPR)
+        assert report.claim('4.2-single-base-gain').values[form]['volume_4rpr'] == pytest.approx(zonotope_volume(w0),
+                                                                                                  rel=1e-9)
+        assert report.claim('5-redundancy-gain').values[form]['volume_4rpr'] == pytest.approx(zonotope_volume(w0),
+                                                                                               rel=1e-9)
+    # Closure at the centre ends where the null vector changes sign: bisection on the hand-built columns.
+    lo, hi = 0.3, 0.5
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if has_closure(columns_4rpr(mid)) else (lo, mid)
+    assert lo == pytest.approx(0.396, abs=5e-4) and has_closure(columns_4rpr(-lo + 1e-6))
+    for form in ('paper', 'statics'):
+        (a, b), = report.claim('4.1-extreme-orientation').values[form]['closure']
+        assert a == pytest.approx(-lo, abs=1e-5) and b == pytest.approx(lo, abs=1e-5)
+    # Centre of the AWS: W (lo + hi) / 2, its m_z at -0.35 (the moment is the same in both frames).
+    mz = 0.5 * columns_4rpr(-0.35)[2].sum()
+    assert mz == pytest.approx(0.1635, abs=5e-5)
+    # Cable 1 fixed at a bound: a translate of the zonotope of the other three columns.
+    for phi, share in ((0.0, 0.25), (-0.35, 0.0362), (0.35, 0.4638)):
+        w = columns_4rpr(phi)
+        ref = abs(np.linalg.det(w[:, 1:])) / zonotope_volume(w)
+        assert ref == pytest.approx(share, abs=5e-5)
+        for form in ('paper', 'statics'):
+            got = report.claim('4.1-hypercubes').values[form]['fraction'][str(phi)]
+            assert got == pytest.approx([ref, ref], rel=1e-7)
+    for form in ('paper', 'statics'):
+        v = report.claim('4.1-mz-shift').values[form]
+        assert v['centroid_mz_minus'] == pytest.approx(mz, rel=1e-9) and v['centroid_mz_plus'] == pytest.approx(-mz)
+    # Counts are powers of two of the actuators (extreme combinations): 2^8, 2^5 (paper) and 2^4 (statics).
+    assert report.claim('4.1-256-vertices').values['paper']['images'] == 2 ** 8
+    assert report.claim('4.2-16-vertices').values['paper']['images'] == 2 ** 5
+    assert report.claim('4.2-16-vertices').values['statics']['images'] == 2 ** 4
+
+
+def test_committed_reproduction_report_is_what_the_command_writes(tmp_path, capsys):
+    out = tmp_path / 'reproduction.md'
+    assert main(['report', '--out', str(out)]) == 0
+    committed = (REPO / 'docs' / 'reproduction.md').read_text()
+    assert out.read_text() == committed, 'docs/reproduction.md is stale: rerun `rcdpr report --out docs/reproduction.md`'
 
 
 def test_report_extension_matches_a_direct_sweep(report):
