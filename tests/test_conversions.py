@@ -234,3 +234,15 @@ def test_stamps():
     assert cv.stamp_to_seconds(cv.stamp_from_seconds(4.25)) == 4.25
     with pytest.raises(ConversionError):
         cv.stamp_from_seconds(-1.0)
+
+
+def test_extra_joint_watch_says_extra_names_once_per_name_set():
+    from sensor_msgs.msg import JointState
+    watch = cv.ExtraJointWatch()
+    msg = JointState(name=['slider1', 'cable1'])
+    assert watch.check(msg, ['slider1', 'cable1']) is None and watch.extra == []
+    merged = JointState(name=['slider1', 'gripper', 'cable1', 'pan'])
+    assert watch.check(merged, ['slider1', 'cable1']) == ['gripper', 'pan']
+    assert watch.check(merged, ['slider1', 'cable1']) is None      # same set: said already
+    assert watch.extra == ['gripper', 'pan']
+    assert watch.check(msg, ['slider1', 'cable1']) == [] and watch.extra == []   # gone again: nothing to say

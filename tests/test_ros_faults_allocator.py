@@ -410,9 +410,21 @@ def test_bad_joint_states_are_rejected_and_the_allocator_keeps_going(rig):
     no_traceback(rig.node)
 
 
-def test_stale_and_out_of_order_stamps_do_not_break_commanding(rig):
-    """Stamps 100 s in the past and jumping backwards: the allocator keeps commanding within bounds
-    (its watchdog uses the arrival time), and no exception escapes."""
+def _stops_commanding(rig, quiet_s: float = 0.6, within: float = 3.0) -> bool:
+    """True when no command arrives for ``quiet_s`` seconds, within ``within`` seconds."""
+    deadline = time.monotonic() + within
+    while time.monotonic() < deadline:
+        t = time.monotonic()
+        time.sleep(quiet_s)
+        if rig.audit.count_since(t) == 0:
+            return True
+    return False
+
+
+def test_stale_and_out_of_order_stamps_stop_the_commands_until_fresh_data_returns(rig):
+    """stale_stamps: reject (default). Samples stamped 100 s ago and going backwards, then unstamped ones:
+    not used, so after state_timeout_s the allocator stops commanding and says why (the rig's watchdog
+    holds); fresh samples resume the loop by themselves. No exception escapes."""
     old = rig.probe.node.get_clock().now().nanoseconds * 1e-9 - 100.0
     counter = {'k': 0}
 
@@ -420,14 +432,43 @@ def test_stale_and_out_of_order_stamps_do_not_break_commanding(rig):
         counter['k'] += 1
         return joint_state_msg(ROBOT, POSE, stamp=conversions.stamp_from_seconds(old - counter['k'] * 0.5))
 
-    rig.joints.make = backwards
-    assert rig.commanding_again()
-    rig.joints.make = lambda s: joint_state_msg(ROBOT, POSE, stamp=conversions.stamp_from_seconds(0.0))
-    assert rig.commanding_again()
-    rig.joints.make = rig.good_state
-    assert rig.commanding_again()
+    for label, make in (('old, backwards', backwards),
+                        ('unstamped', lambda s: joint_state_msg(ROBOT, POSE, stamp=conversions.stamp_from_seconds(0.0)))):
+        t = time.monotonic()
+        rig.joints.make = make
+        assert _stops_commanding(rig), label
+        st = wait_status(rig.probe, rig.diag, 'tension_allocator: allocation',
+                         lambda s: 'not commanding' in s.message and 'stamp' in s.message, 2.0, since=t)
+        assert st is not None, (label, rig.node.output()[-1500:])
+        rig.joints.make = rig.good_state
+        assert rig.commanding_again(), label
     assert rig.node.running and rig.audit.violations == []
     no_traceback(rig.node)
+
+
+def test_stale_stamps_report_keeps_commanding(ros_env):
+    """stale_stamps: report (drivers without a synchronised clock): old and backwards stamps are said
+    on /diagnostics but the samples are used, and the commands go on within bounds."""
+    rig = AllocatorRig(ros_env, stale_stamps='report')
+    try:
+        old = rig.probe.node.get_clock().now().nanoseconds * 1e-9 - 100.0
+        counter = {'k': 0}
+
+        def backwards(stamp):
+            counter['k'] += 1
+            return joint_state_msg(ROBOT, POSE, stamp=conversions.stamp_from_seconds(old - counter['k'] * 0.5))
+
+        t = time.monotonic()
+        rig.joints.make = backwards
+        time.sleep(0.5)
+        assert rig.commanding_again()
+        st = wait_status(rig.probe, rig.diag, 'tension_allocator: allocation',
+                         lambda s: 'stamp' in s.message and 'not commanding' not in s.message, 2.0, since=t)
+        assert st is not None, rig.node.output()[-1500:]
+        assert rig.node.running and rig.audit.violations == []
+        no_traceback(rig.node)
+    finally:
+        rig.close()
 
 
 def test_bad_wrench_commands_are_rejected_or_answered_in_bounds(rig):

@@ -52,7 +52,7 @@ __all__ = [
     'diagnostic_status', 'diagnostic_array', 'triangle_list_marker', 'stamp_from_seconds',
     'stamp_to_seconds', 'DIAGNOSTIC_LEVELS', 'WRENCH_ROWS',
     'twist_to_msg', 'twist_from_msg', 'labelled_vector_to_msg', 'labelled_vector_from_msg',
-    'AWS_SUMMARY_FIELDS', 'aws_summary_to_msg', 'aws_summary_from_msg', 'ActuatorCommandWriter',
+    'AWS_SUMMARY_FIELDS', 'aws_summary_to_msg', 'aws_summary_from_msg', 'ActuatorCommandWriter', 'ExtraJointWatch',
     'fill_wrench_msg',
 ]
 
@@ -180,6 +180,33 @@ class JointStateArrays:
                                 velocities=None if self.velocities is None else self.velocities[idx],
                                 efforts=None if self.efforts is None else self.efforts[idx],
                                 stamp=self.stamp)
+
+
+class ExtraJointWatch:
+    """Joints of ``joint_states`` that the robot does not have: ignored, but said once per name set.
+
+    A merged joint-state topic (other devices on the same topic) is legitimate, so extra names are not
+    an error (``joint_state_to_arrays(..., allow_extra=True)``); a typo in a driver's joint names is
+    also an extra name plus a missing one, which is an error. :meth:`check` costs one tuple comparison
+    while the names do not change.
+    """
+
+    def __init__(self) -> None:
+        self._names: tuple | None = None
+        self._expected: tuple | None = None
+        self.extra: list = []
+
+    def check(self, msg: JointState, joint_names: Sequence[str]) -> list | None:
+        """The extra names when they changed since the last call (``[]``: none any more), else ``None``."""
+        names, expected = tuple(msg.name), tuple(joint_names)
+        if names == self._names and expected == self._expected:
+            return None
+        self._names, self._expected = names, expected
+        known = set(expected)
+        extra = [n for n in names if n not in known]
+        changed = extra != self.extra
+        self.extra = extra
+        return extra if changed else None
 
 
 def joint_state_to_arrays(msg: JointState, joint_names: Sequence[str], *, allow_extra: bool = False,

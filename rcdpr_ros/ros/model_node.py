@@ -47,7 +47,8 @@ from rcdpr_ros.core.errors import RcdprError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import wrench_jacobian
 from rcdpr_ros.ros import conversions, hot_path, qos
-from rcdpr_ros.ros.shutdown import run_control_node
+from rcdpr_ros.ros.callback_guard import CallbackGuard
+from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
 from rcdpr_ros.ros.robot_parameters import (PendingRobot, formulation_spec, required_wrench_box_spec,
                                             required_wrench_set, robot_spec, slider_status_spec)
@@ -95,6 +96,7 @@ class ModelNode(Node):
         self._log = hot_path.ThrottledLogger(self.get_logger())
         self.robot_params = declare_parameters(self, [robot_spec()])
         base = load_robot(self.robot_params.snapshot.robot)
+        self.guard = CallbackGuard(self.get_logger(), f'{NODE_NAME}: callbacks', base.name)
         self.params = declare_parameters(self, ParameterTable(parameter_specs(base)))
         p = self.params.snapshot
         self.model = PendingRobot(base, p.slider_status)
@@ -112,6 +114,7 @@ class ModelNode(Node):
         self.stamp_problem = ''
         self._stamp_problem_time = -math.inf
         self.length_problem = ''
+        self.extra_joints = conversions.ExtraJointWatch()
         self._aws_dirty = False
         self._aws_values: dict = {}
         self._aws_error = ''
@@ -131,11 +134,12 @@ class ModelNode(Node):
         self.marker_pub = self.create_publisher(Marker, 'aws_polytope', qos.latched(),
                                                 qos_overriding_options=overrides)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
-        self.joint_sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+        self.joint_sub = self.create_subscription(JointState, 'joint_states',
+                                                  self.guard.wrap(self._on_joint_state, 'joint_states'),
                                                   qos.sensor_data(), qos_overriding_options=overrides,
                                                   event_callbacks=quiet_sub)
-        self.aws_timer = self.create_timer(1.0 / p.aws_rate_hz, self._on_aws_timer)
-        self.diag_timer = self.create_timer(0.1, self._on_diag_timer)
+        self.aws_timer = self.create_timer(1.0 / p.aws_rate_hz, self.guard.wrap(self._on_aws_timer, 'aws timer'))
+        self.diag_timer = self.create_timer(0.1, self.guard.wrap(self._on_diag_timer, 'diag timer'))
         self.get_logger().info(f'modelling {base.name} ({p.formulation}), sliders {list(p.slider_status)}; '
                                f'AWS at {p.aws_rate_hz:g} Hz')
 
@@ -173,6 +177,9 @@ class ModelNode(Node):
         robot = self.model.robot
         try:
             js = conversions.joint_state_to_arrays(msg, robot.joint_names, allow_extra=True)
+            extra = self.extra_joints.check(msg, robot.joint_names)
+            if extra:
+                self.get_logger().warning(f'joint_states: ignoring joint(s) {extra} that {robot.name} does not have')
             sl, cb = js.select(robot.slider_names), js.select(robot.cable_names)
             est = self.estimator.update(sl.positions, cb.positions, sl.velocities,
                                         cb.velocities, stamp=js.stamp)
@@ -210,7 +217,7 @@ class ModelNode(Node):
 
     def _check_sample(self, stamp: float, lengths: np.ndarray, robot) -> None:
         """Report stamps far from the clock or going backwards, and cable lengths out of their range."""
-        age = time.time() - stamp
+        age = self.get_clock().now().nanoseconds * 1e-9 - stamp   # ROS time: use_sim_time and replay work
         backwards = self._last_stamp is not None and stamp < self._last_stamp
         self._last_stamp, self.stamp_age = stamp, age
         if abs(age) > self.params.snapshot.stamp_tolerance_s or backwards:
@@ -286,7 +293,8 @@ class ModelNode(Node):
                   'skipped': self.skipped,
                   'fk_failures': self.fk_failures, 'last_error': self.last_error,
                   'slider_status': list(robot.slider_status), 'formulation': self.params.snapshot.formulation,
-                  'state_stamp_age_s': self.stamp_age, 'cable_length_problem': self.length_problem}
+                  'state_stamp_age_s': self.stamp_age, 'cable_length_problem': self.length_problem,
+                  'ignored_joints': self.extra_joints.extra}
         if est is not None:
             values.update({'pose': est.pose, 'twist': est.twist, 'sliders': est.sliders,
                            'fk_residual_m': est.residual, 'fk_iterations': est.iterations, 'state_age_s': age})
@@ -308,13 +316,13 @@ class ModelNode(Node):
         if now - self._last_diag < self.params.snapshot.diagnostics_period_s:
             return
         self._last_diag = now
-        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses(),
+        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses() + [self.guard.status()],
                                                            stamp=self.get_clock().now().to_msg()))
 
 
 def main(args: list | None = None) -> int:
     """Entry point of ``model_node`` (console script and ``python -m rcdpr_ros.ros.model_node``)."""
-    return run_control_node(ModelNode, args)
+    return run_node(ModelNode, args)
 
 
 if __name__ == '__main__':

@@ -13,6 +13,15 @@ Usage in a node module::
 destroys the node and shuts rclpy down. Exit codes: 0 after a normal stop, 2 when the node could
 not be built because of bad configuration (the one-line reason goes to stderr), 1 on any other
 error (with the traceback).
+
+rclpy's SIGINT handler shuts the context down from another thread; when that happens while the
+executor is taking a message, ``rclpy.spin`` can raise a ``RuntimeError`` from the C++ layer ("Unable
+to convert call argument '0' to Python object") instead of ``ExternalShutdownException``. The node
+was asked to stop and did, so that is a normal stop (exit 0) too. An error while the context is
+still running keeps exit code 1.
+
+Exceptions inside callbacks do not reach ``run_node``: every node wraps its callbacks with
+:class:`rcdpr_ros.ros.callback_guard.CallbackGuard`.
 """
 from __future__ import annotations
 
@@ -53,6 +62,8 @@ def run_node(node_factory: Callable[[], 'rclpy.node.Node'], args: Sequence[str] 
         print(f'{name}: configuration error: {exc}', file=sys.stderr, flush=True)
         return EXIT_CONFIG
     except Exception:  # noqa: BLE001 - report and exit non-zero instead of a bare crash
+        if node is not None and not rclpy.ok():
+            return EXIT_OK   # raised by the executor while a signal shut the context down
         traceback.print_exc()
         return EXIT_ERROR
     finally:

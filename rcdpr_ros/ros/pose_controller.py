@@ -46,7 +46,8 @@ from rcdpr_ros.core.control import PoseControlLoop, PoseControlSettings, PoseGai
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.ros import conversions, hot_path, qos
-from rcdpr_ros.ros.shutdown import run_control_node
+from rcdpr_ros.ros.callback_guard import CallbackGuard
+from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
 from rcdpr_ros.ros.robot_parameters import (PendingRobot, formulation_spec, required_wrench_box_spec,
                                             required_wrench_set, robot_spec, slider_status_spec)
@@ -109,6 +110,7 @@ class PoseController(Node):
         self._log = hot_path.ThrottledLogger(self.get_logger())
         self.robot_params = declare_parameters(self, [robot_spec()])
         base = load_robot(self.robot_params.snapshot.robot)
+        self.guard = CallbackGuard(self.get_logger(), f'{NODE_NAME}: callbacks', base.name)
         self.params = declare_parameters(self, ParameterTable(parameter_specs(base), cross_check=_cross_check))
         p = self.params.snapshot
         self.model = PendingRobot(base, p.slider_status)
@@ -145,20 +147,26 @@ class PoseController(Node):
         self.targets_pub = self.create_publisher(JointState, 'slider_targets', qos.commands(),
                                                  qos_overriding_options=overrides)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
-        self.goal_sub = self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, qos.commands(),
+        self.goal_sub = self.create_subscription(PoseStamped, 'goal_pose',
+                                                 self.guard.wrap(self._on_goal, 'goal_pose'), qos.commands(),
                                                  qos_overriding_options=overrides)
-        self.pose_sub = self.create_subscription(PoseStamped, 'platform_pose_estimate', self._on_pose,
+        self.pose_sub = self.create_subscription(PoseStamped, 'platform_pose_estimate',
+                                                 self.guard.wrap(self._on_pose, 'platform_pose_estimate'),
                                                  qos.sensor_data(), qos_overriding_options=overrides,
                                                   event_callbacks=quiet_sub)
-        self.twist_sub = self.create_subscription(TwistStamped, 'platform_twist_estimate', self._on_twist,
+        self.twist_sub = self.create_subscription(TwistStamped, 'platform_twist_estimate',
+                                                  self.guard.wrap(self._on_twist, 'platform_twist_estimate'),
                                                   qos.sensor_data(), qos_overriding_options=overrides,
                                                   event_callbacks=quiet_sub)
-        self.joint_sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+        self.joint_sub = self.create_subscription(JointState, 'joint_states',
+                                                  self.guard.wrap(self._on_joint_state, 'joint_states'),
                                                   qos.sensor_data(), qos_overriding_options=overrides,
                                                   event_callbacks=quiet_sub)
-        self.aws_sub = self.create_subscription(Float64MultiArray, 'aws_summary', self._on_aws, qos.latched(),
+        self.aws_sub = self.create_subscription(Float64MultiArray, 'aws_summary',
+                                                self.guard.wrap(self._on_aws, 'aws_summary'), qos.latched(),
                                                 qos_overriding_options=overrides)
-        self.timer = self.create_timer(1.0 / p.rate_hz if p.trigger == 'timer' else 0.1, self._on_timer)
+        self.timer = self.create_timer(1.0 / p.rate_hz if p.trigger == 'timer' else 0.1,
+                                       self.guard.wrap(self._on_timer, 'timer'))
         self.get_logger().info(f'controlling {base.name} at {p.rate_hz:g} Hz (kp {list(p.kp)}, kd {list(p.kd)})')
 
     # ----- parameters ------------------------------------------------------------------------------
@@ -374,14 +382,14 @@ class PoseController(Node):
         if now - self._last_diag < self.params.snapshot.diagnostics_period_s:
             return
         self._last_diag = now
-        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses(now),
+        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses(now) + [self.guard.status()],
                                                            stamp=self.get_clock().now().to_msg()))
         self.min_scale_window = 1.0
 
 
 def main(args: list | None = None) -> int:
     """Entry point of ``pose_controller`` (console script and ``python -m rcdpr_ros.ros.pose_controller``)."""
-    return run_control_node(PoseController, args)
+    return run_node(PoseController, args)
 
 
 if __name__ == '__main__':

@@ -37,6 +37,7 @@ from rcdpr_ros.core.errors import ConfigError, GeometryError, InputError
 from rcdpr_ros.core.robot import STATUSES, Robot, load_robot
 from rcdpr_ros.core.sim import RigSimulator, SimParameters
 from rcdpr_ros.ros import conversions, qos
+from rcdpr_ros.ros.callback_guard import CallbackGuard
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters
 
@@ -121,6 +122,7 @@ class SimHardware(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.robot_params = declare_parameters(self, [_robot_spec()])
         self.base_robot = load_robot(self.robot_params.snapshot.robot)
+        self.guard = CallbackGuard(self.get_logger(), f'{NODE_NAME}: callbacks', self.base_robot.name)
         self.pending_status = tuple(self.base_robot.slider_status)
         self.params = declare_parameters(self, ParameterTable(parameter_specs(self.base_robot),
                                                                     cross_check=_rates_consistent))
@@ -147,11 +149,12 @@ class SimHardware(Node):
         self.pose_pub = self.create_publisher(PoseStamped, 'platform_pose', qos.sensor_data(),
                                               qos_overriding_options=overrides)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
-        self.command_sub = self.create_subscription(Float64MultiArray, 'actuator_commands', self._on_command,
+        self.command_sub = self.create_subscription(Float64MultiArray, 'actuator_commands',
+                                                    self.guard.wrap(self._on_command, 'actuator_commands'),
                                                     qos.commands(), qos_overriding_options=overrides)
         self._last_wall = time.monotonic()
         self._last_diag = -math.inf
-        self.timer = self.create_timer(1.0 / p.publish_rate_hz, self._on_cycle)
+        self.timer = self.create_timer(1.0 / p.publish_rate_hz, self.guard.wrap(self._on_cycle, 'cycle'))
         self.get_logger().info(
             f'simulating {robot.name} at {p.rate_hz:g} Hz, publishing at {p.publish_rate_hz:g} Hz; '
             f'command order {list(robot.actuator_names)}; safe hold until the first command')
@@ -212,13 +215,16 @@ class SimHardware(Node):
             try:
                 n = self.sim.advance(elapsed, max_steps=max_steps)
             except GeometryError as exc:
-                self.failure = f'simulation stopped: {exc}'
+                self.failure = f'simulation stopped: {exc}; joint_states no longer published'
                 self.get_logger().error(self.failure)
                 n = 0
             if n:
                 self._step_time_s += time.perf_counter() - t0
                 self._steps += n
-        self._publish_state()
+        if not self.failure:
+            # a driver that lost its state stops measuring: consumers' watchdogs then trip instead of
+            # acting on a frozen sample with fresh stamps
+            self._publish_state()
         in_hold = self.sim.in_hold
         if in_hold != self._was_in_hold:
             self._was_in_hold = in_hold
@@ -287,7 +293,7 @@ class SimHardware(Node):
         return [watchdog, commands, saturation, model]
 
     def _publish_diagnostics(self) -> None:
-        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses(),
+        self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses() + [self.guard.status()],
                                                            stamp=self.get_clock().now().to_msg()))
 
 

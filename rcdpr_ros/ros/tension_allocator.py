@@ -59,7 +59,8 @@ from rcdpr_ros.core.control import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAF
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.ros import conversions, hot_path, qos
-from rcdpr_ros.ros.shutdown import run_control_node
+from rcdpr_ros.ros.callback_guard import CallbackGuard
+from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
 from rcdpr_ros.ros.robot_parameters import PendingRobot, formulation_spec, robot_spec, slider_status_spec
 
@@ -67,6 +68,7 @@ NODE_NAME = 'tension_allocator'
 #: Solve times kept for the percentiles of one diagnostics period.
 SOLVE_TIME_WINDOW = 20000
 LAYOUTS = ('actuator_names', 'all_sliders')
+STAMP_POLICIES = ('reject', 'report')
 
 
 def _solver_ok(value: str) -> str | None:
@@ -99,7 +101,11 @@ def parameter_specs(robot) -> list:
         ParameterSpec('state_timeout_s', 0.2, 'Without a usable joint_states sample for this long (s) the node '
                       'stops publishing commands (the driver\'s watchdog takes over).', range=(0.005, 60.0)),
         ParameterSpec('stamp_tolerance_s', 1.0, 'joint_states stamps further than this from the clock (s) are '
-                      'reported (replayed or skewed sensor data; the commands go on).', range=(0.001, 1e6)),
+                      'stale (replayed, frozen or skewed sensor data; see stale_stamps).', range=(0.001, 1e6)),
+        ParameterSpec('stale_stamps', 'reject', 'joint_states samples with a stale stamp or one older than the '
+                      'previous sample: reject (not used; the state watchdog then stops the commands) or report '
+                      '(used, with a warning; for drivers whose clock is not synchronised).',
+                      validator=one_of(*STAMP_POLICIES)),
         ParameterSpec('hold_tension', -1.0, 'Cable tension (N) of the safe hold command; negative: T_min + 10 % '
                       'of the range.', range=(-1.0, 1e6)),
         ParameterSpec('command_layout', 'actuator_names', 'actuator_commands layout: actuator_names (cables then '
@@ -145,6 +151,7 @@ class TensionAllocatorNode(Node):
         self._log = hot_path.ThrottledLogger(self.get_logger())
         self.robot_params = declare_parameters(self, [robot_spec()])
         base = load_robot(self.robot_params.snapshot.robot)
+        self.guard = CallbackGuard(self.get_logger(), f'{NODE_NAME}: callbacks', base.name)
         self.params = declare_parameters(self, ParameterTable(parameter_specs(base)))
         p = self.params.snapshot
         self.model = PendingRobot(base, p.slider_status)
@@ -165,6 +172,7 @@ class TensionAllocatorNode(Node):
         self._last_stamp: float | None = None
         self._stamp_problem_time = -math.inf
         self._pending_state = None
+        self.extra_joints = conversions.ExtraJointWatch()
         self.stale = True
         self._last_diag = self._window_start = time.monotonic()
         self._last_output = None
@@ -179,15 +187,19 @@ class TensionAllocatorNode(Node):
         self.achieved_pub = self.create_publisher(WrenchStamped, 'achieved_wrench', qos.commands(),
                                                   qos_overriding_options=overrides, event_callbacks=quiet_pub)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
-        self.joint_sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+        guarded = self.guard.wrap
+        self.joint_sub = self.create_subscription(JointState, 'joint_states',
+                                                  guarded(self._on_joint_state, 'joint_states'),
                                                   qos.sensor_data(), qos_overriding_options=overrides,
                                                   event_callbacks=quiet_sub)
-        self.wrench_sub = self.create_subscription(WrenchStamped, 'wrench_command', self._on_wrench,
+        self.wrench_sub = self.create_subscription(WrenchStamped, 'wrench_command',
+                                                   guarded(self._on_wrench, 'wrench_command'),
                                                    qos.commands(), qos_overriding_options=overrides,
                                                    event_callbacks=quiet_sub)
-        self.target_sub = self.create_subscription(JointState, 'slider_targets', self._on_targets,
+        self.target_sub = self.create_subscription(JointState, 'slider_targets',
+                                                   guarded(self._on_targets, 'slider_targets'),
                                                    qos.commands(), qos_overriding_options=overrides)
-        self.diag_timer = self.create_timer(0.05, self._on_diag_timer)
+        self.diag_timer = self.create_timer(0.05, guarded(self._on_diag_timer, 'diagnostics timer'))
         self.get_logger().info(f'allocating for {base.name} ({p.formulation}, {p.solver}); command order '
                                f'{list(self._layout_names(self.model.robot))}')
 
@@ -243,23 +255,36 @@ class TensionAllocatorNode(Node):
         # diagnostics timer) needs them, so a flood of samples cannot starve the commands.
         self._pending_state = (msg, time.monotonic())
 
-    def _state_failed(self, exc: Exception) -> None:
+    def _state_failed(self, exc: Exception | str) -> None:
         self.last_state_error = str(exc)
         self._log.warning(f'joint_states not usable: {exc}', 1.0)
 
-    def _check_stamp(self, stamp: float) -> None:
-        """Stamps far from the clock (replayed or skewed sensor data) or going backwards are reported."""
-        age = time.time() - stamp
+    def _check_stamp(self, stamp: float) -> bool:
+        """Whether a sample's stamp makes it usable.
+
+        Stamps further than ``stamp_tolerance_s`` from the node's clock (replayed, frozen or skewed sensor
+        data; an unstamped sample is ~1.7e9 s old) or older than the previous sample are reported; with
+        ``stale_stamps: reject`` (the default) such a sample is not used either.
+        """
+        p = self.params.snapshot
+        age = self.get_clock().now().nanoseconds * 1e-9 - stamp   # ROS time: use_sim_time and replay work
         backwards = self._last_stamp is not None and stamp < self._last_stamp
         self._last_stamp = stamp
         self.stamp_age = age
         if backwards:
             self.stamp_backwards += 1
-        if abs(age) > self.params.snapshot.stamp_tolerance_s or backwards:
-            self.stamp_problem = (f'joint_states stamp went backwards ({self.stamp_backwards} time(s))' if backwards
-                                  else f'joint_states stamps {age:.3g} s ' + ('old' if age > 0 else 'in the future'))
-            self._stamp_problem_time = time.monotonic()
-            self._log.warning(f'{self.stamp_problem} (clock skew or replayed data?); still commanding', 2.0)
+        if abs(age) <= p.stamp_tolerance_s and not backwards:
+            return True
+        self.stamp_problem = (f'joint_states stamp went backwards ({self.stamp_backwards} time(s))' if backwards
+                              else f'joint_states stamps {age:.3g} s ' + ('old' if age > 0 else 'in the future')
+                              + f' (stamp_tolerance_s {p.stamp_tolerance_s:g})')
+        self._stamp_problem_time = time.monotonic()
+        if p.stale_stamps == 'reject':
+            self._state_failed(f'{self.stamp_problem}: sample not used (clock skew or replayed data? '
+                               f'stale_stamps:=report uses such samples)')
+            return False
+        self._log.warning(f'{self.stamp_problem} (clock skew or replayed data?); still commanding', 2.0)
+        return True
 
     def _refresh_state(self) -> None:
         """Forward kinematics and Jacobian of the newest sample, if one arrived since the last call."""
@@ -275,7 +300,11 @@ class TensionAllocatorNode(Node):
         except RcdprError as exc:
             self._state_failed(exc)
             return
-        self._check_stamp(js.stamp)
+        extra = self.extra_joints.check(msg, robot.joint_names)
+        if extra:
+            self.get_logger().warning(f'joint_states: ignoring joint(s) {extra} that {robot.name} does not have')
+        if not self._check_stamp(js.stamp):
+            return
         try:
             self.loop.update_state(sl.positions, cb.positions, sl.velocities, stamp=sl.stamp)
         except RcdprError as exc:
@@ -346,8 +375,8 @@ class TensionAllocatorNode(Node):
         self.command_pub.publish(self._writer(out_values))
         self.stats.cycle_times.append(time.perf_counter() - t_start)
         sent = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        if sent > 0.0:   # age of the measurement the command is based on (ROS time = system time here)
-            self.stats.ages.append(time.time() - sent)
+        if sent > 0.0:   # age of the wrench request at the time its command goes out (ROS time)
+            self.stats.ages.append(self.get_clock().now().nanoseconds * 1e-9 - sent)
         self.stats.count('commands')
         key = {STATUS_OPTIMAL: 'optimal', STATUS_INFEASIBLE: 'infeasible', STATUS_LAST_SAFE: 'last_safe',
                STATUS_HOLD: 'safe_hold'}.get(status, 'infeasible')
@@ -403,7 +432,7 @@ class TensionAllocatorNode(Node):
             values['last_command'] = self._last_output.command
             values['last_status'] = self._last_output.status
         values.update({'state_stamp_age_s': self.stamp_age, 'state_stamp_backwards': self.stamp_backwards,
-                       'cable_length_problem': self.length_problem})
+                       'cable_length_problem': self.length_problem, 'ignored_joints': self.extra_joints.extra})
         stale = self.stale or values['state_age_s'] > self.params.snapshot.state_timeout_s
         if stale:
             why = 'waiting for joint_states' if self.loop.estimate is None else \
@@ -443,13 +472,13 @@ class TensionAllocatorNode(Node):
         self._last_diag = now
         period, self._window_start = now - self._window_start, now
         window, times, cycles, ages = self.stats.roll()
-        statuses = self.diagnostic_statuses(window, times, cycles, period, ages)
+        statuses = self.diagnostic_statuses(window, times, cycles, period, ages) + [self.guard.status()]
         self.diag_pub.publish(conversions.diagnostic_array(statuses, stamp=self.get_clock().now().to_msg()))
 
 
 def main(args: list | None = None) -> int:
     """Entry point of ``tension_allocator`` (console script and ``python -m rcdpr_ros.ros.tension_allocator``)."""
-    return run_control_node(TensionAllocatorNode, args)
+    return run_node(TensionAllocatorNode, args)
 
 
 if __name__ == '__main__':
