@@ -131,13 +131,17 @@ def test_launch_file_declares_the_loop_and_its_arguments():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)  # importable without launch_ros
     assert module.NODES == launcher.NODES
-    assert [a[0] for a in module.ARGUMENTS] == ['robot', 'namespace', 'params_file']
+    assert [a[0] for a in module.ARGUMENTS] == ['robot', 'namespace', 'params_file', 'use_sim_hardware']
     assert all(a[2] for a in module.ARGUMENTS)  # every argument has a description
+    # a robot given on the command line wins; none given: the parameter files' robot is kept
+    assert module.node_parameters('c.yaml', 'mine.yaml', 'paper_4rpr') == ['c.yaml', 'mine.yaml',
+                                                                          {'robot': 'paper_4rpr'}]
+    assert module.node_parameters('c.yaml', 'mine.yaml', '') == ['c.yaml', 'mine.yaml']
     if not module.HAVE_LAUNCH_ROS:
         with pytest.raises(RuntimeError, match='rcdpr sim'):
             module.generate_launch_description()
     else:  # pragma: no cover - in a ROS 2 install
-        assert len(module.generate_launch_description().entities) == 3 + len(launcher.NODES)
+        assert len(module.generate_launch_description().entities) == len(module.ARGUMENTS) + 1
 
 
 def test_sim_yaml_only_sets_declared_sim_hardware_parameters():

@@ -3,7 +3,8 @@
 Starts ``sim_hardware``, ``model_node``, ``tension_allocator`` and ``pose_controller`` (or the ones
 named with ``--nodes``; a node whose module is not installed is skipped with a message) with the
 parameter files ``config/control.yaml`` then ``config/sim.yaml`` (or ``--params-file``) and
-``robot:=ROBOT`` (the order of ``launch/sim.launch.py``), prefixes and forwards their output, and
+``robot:=ROBOT`` when ``--robot`` is given (as ``launch/sim.launch.py`` does; ``--nodes model_node
+tension_allocator pose_controller`` is its ``use_sim_hardware:=false``), prefixes and forwards their output, and
 stops them with SIGINT, then SIGTERM, then SIGKILL on Ctrl-C, at the end of ``--duration``, or when a
 node exits on its own.
 
@@ -51,7 +52,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         'sim', help='run the simulated closed loop (sim_hardware + model, allocator, controller nodes)',
         description=__doc__.split('\n\n')[1].replace('\n', ' '))
-    parser.add_argument('--robot', default='lab_4prpr', help='robot name or YAML path (default: lab_4prpr)')
+    parser.add_argument('--robot', default=None,
+                        help='robot name or YAML path; default: the robot of the parameter files (lab_4prpr in '
+                             'the package config/sim.yaml), so a --params-file naming your rig is not overridden')
     parser.add_argument('--namespace', default='', help='ROS namespace of every node (default: none)')
     parser.add_argument('--duration', type=float, metavar='S',
                         help='stop after S seconds (default: run until Ctrl-C)')
@@ -85,7 +88,8 @@ class _Stop(Exception):
 
 
 def run(args: argparse.Namespace) -> int:
-    resolve_robot_path(args.robot)  # fail early (exit 2) on an unknown robot
+    if args.robot is not None:
+        resolve_robot_path(args.robot)  # fail early (exit 2) on an unknown robot
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f'--duration: must be > 0, got {args.duration}')
     if args.domain_id is not None and not 0 <= args.domain_id <= launcher.MAX_DOMAIN_ID:
@@ -117,7 +121,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         for name in start:
             cmd = launcher.node_command(name, namespace=args.namespace or None, params_files=params_files,
-                                        parameters={'robot': args.robot}, log_level=args.log_level)
+                                        parameters={'robot': args.robot} if args.robot else {},
+                                        log_level=args.log_level)
             group.start(name, cmd, env)
         print(f'rcdpr sim: started {", ".join(f"{p.name} (pid {p.pid})" for p in group.processes)}'
               + (' with loopback-only DDS' if args.localhost else ''), flush=True)
@@ -135,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     signals = {p.name: p.stop_signal for p in group.processes}
     ok = not early and all(c == 0 for c in codes.values())
     if args.json:
-        print(json.dumps({'robot': args.robot, 'started': start, 'skipped': skipped, 'reason': reason,
+        print(json.dumps({'robot': args.robot or 'from the parameter files', 'started': start, 'skipped': skipped, 'reason': reason,
                           'exit_codes': codes, 'stop_signals': signals,
                           'seconds': round(time.monotonic() - t0, 3), 'ok': ok}))
     else:
