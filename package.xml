@@ -24,10 +24,11 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- QP solvers are not in rosdep's Ubuntu keys; install them with pip (see README). -->
+  <!-- QP solvers: pip-only. Their rosdep keys are in rosdep/rcdpr_ros.yaml (see README). -->
   <exec_depend>python3-qpsolvers-pip</exec_depend>
   <exec_depend>python3-osqp-pip</exec_depend>
   <exec_depend>python3-daqp-pip</exec_depend>
+  <exec_depend>python3-quadprog-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
