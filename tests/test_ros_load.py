@@ -4,7 +4,11 @@ The four nodes run on ``lab_4prpr`` and hold a goal. For 3 s the probe floods on
 
 * ``joint_states`` at 1 kHz (nominal 100 Hz): the latest rig sample replayed;
 * ``wrench_command`` at 1 kHz (nominal 100 Hz): the controller's latest wrench replayed;
-* ``goal_pose`` at 50 Hz (nominal 5 Hz, e.g. a joystick): two nearby goals alternating.
+* ``goal_pose`` at 50 Hz (nominal 5 Hz, e.g. a joystick): two nearby goals alternating;
+* ``actuator_commands`` into ``sim_hardware`` at 1 kHz (nominal 100 Hz): the allocator's latest
+  command replayed (with its labels);
+* ``slider_targets`` into ``tension_allocator`` at 1 kHz (nominal 100 Hz while a slider moves): the
+  active sliders' current positions, i.e. "hold here".
 
 Throughout, every ``actuator_commands`` message is audited against the actuator limits, and the latency
 ``wrench_command -> actuator_commands`` is measured on probe requests with unique stamps (the allocator
@@ -26,14 +30,17 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from rcdpr_ros.ros import conversions, qos
-from test_ros_faults_allocator import FullLoop, no_traceback, status_values, vm_rss_kib, wait_status, wrench_msg
+from test_ros_faults_allocator import (ROBOT, FullLoop, no_traceback, status_values, vm_rss_kib, wait_status,
+                                       wrench_msg)
+
+ROBOT_ACTUATORS = ROBOT.actuator_names
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
 BURST_S = 3.0
-# Bounds that hold on a loaded 2-core host. Measured (see docs/robustness.md): wrench and goal bursts
-# p99 12-50 ms; the joint_states burst p99 18-370 ms, max up to 0.74 s (the allocator runs forward
-# kinematics on every sample, ~0.6 ms each, so 1.1 kHz of samples saturates its executor).
+# Bounds that hold on a loaded 2-core host. Measured (see docs/robustness.md): every burst p99 8-30 ms,
+# max below 50 ms since the allocator runs its kinematics once per command (before: joint_states burst
+# p99 up to 370 ms, max 0.74 s). The bounds are generous on purpose: the host load varies.
 LATENCY_P99_S = 0.5
 LATENCY_MAX_S = 1.0
 RSS_GROWTH_KIB = 20 * 1024
@@ -210,3 +217,45 @@ def test_goal_pose_burst(ros_env):
     assert loop.converged(timeout=8.0), loop.outputs()
     # the controller took the goals (accepted or rejected with a reason), it did not fall over
     assert loop.procs['pose_controller'].wait_for_output('accepted', 1.0)
+
+
+def test_actuator_commands_burst(ros_env):
+    from std_msgs.msg import Float64MultiArray
+    replay = {}
+
+    def flood(loop, lat):
+        with loop.audit._lock:
+            values = loop.audit.latest
+        if values is None:
+            return
+        if 'pub' not in replay:
+            replay['pub'] = ros_env.probe('flood').publisher('actuator_commands', Float64MultiArray, qos.commands())
+            replay['names'] = ROBOT_ACTUATORS
+        replay['pub'].publish(conversions.actuator_command_to_msg(values, replay['names']))
+
+    figures = burst_scenario(ros_env, flood, rate=1000.0)
+    loop = figures['loop']
+    assert figures['flood_rate_hz'] > 500.0, figures
+    assert loop.converged(timeout=5.0), loop.outputs()
+    # the rig took the replayed commands as good ones: nothing rejected, no safe hold
+    st = wait_status(loop.probe, loop.diag, 'sim_hardware: commands', lambda s: True, 2.0)
+    assert st is not None and status_values(st)['rejected'] == '0', status_values(st)
+
+
+def test_slider_targets_burst(ros_env):
+    replay = {}
+
+    def flood(loop, lat):
+        js = loop.joints.latest
+        if js is None:
+            return
+        if 'pub' not in replay:
+            replay['pub'] = ros_env.probe('flood').publisher('slider_targets', JointState, qos.commands())
+        arrays = conversions.joint_state_to_arrays(js, ROBOT.joint_names).select(ROBOT.slider_names)
+        replay['pub'].publish(conversions.joint_state_from_arrays(ROBOT.slider_names, arrays.positions,
+                                                                  np.zeros(ROBOT.n_sliders)))
+
+    figures = burst_scenario(ros_env, flood, rate=1000.0)
+    loop = figures['loop']
+    assert figures['flood_rate_hz'] > 500.0, figures
+    assert loop.converged(timeout=5.0), loop.outputs()
