@@ -29,8 +29,8 @@ VERDICTS = {
     '4.1-moment-direction': 'holds',
     '4.1-extreme-orientation': 'holds',
     '4.1-hypercubes': 'holds',
-    '4.1-cuboidal': 'holds',
-    '4.1-256-vertices': 'holds (paper model only)',
+    '4.1-cuboidal': 'holds (as a parallelepiped)',
+    '4.1-256-vertices': 'holds as a combination count (32 hull vertices)',
     '4.2-16-vertices': 'inconsistent text',
     '4.2-lower-limit': 'holds (statics only)',
     '4.2-lowest-vertex': 'holds (statics only)',
@@ -236,6 +236,23 @@ def test_report_numbers_match_independent_references(report):
     assert report.claim('4.1-256-vertices').values['paper']['images'] == 2 ** 8
     assert report.claim('4.2-16-vertices').values['paper']['images'] == 2 ** 5
     assert report.claim('4.2-16-vertices').values['statics']['images'] == 2 ** 4
+    # The +-0.4 parallelepiped is no cuboid: one pair of face normals meets at about 21.5 deg.
+    for form in ('paper', 'statics'):
+        angles = report.claim('4.1-cuboidal').values[form]['face_normal_angles_deg']
+        for phi in ('-0.4', '0.4'):
+            assert len(angles[phi]) == 3 and angles[phi][0] == pytest.approx(21.54, abs=0.05)
+            assert all(80.0 < a < 89.0 for a in angles[phi][1:])
+
+
+def test_report_states_its_modelling_choices_and_prints_no_round_off(report):
+    text = render_markdown(report)
+    assert 'Case 4 (some sliders active, others locked) is assembled chain by chain' in text
+    assert 'positive tensions' in text and 'rcdpr_ros/core/wrench.py' in text
+    assert 'face normals meet at 21.5, 87.2, 87.3 deg' in report.claim('4.1-cuboidal').reason
+    assert '32 are vertices of the polytope' in report.claim('4.1-256-vertices').reason
+    # Margins of 1e-17 are round-off: printed as 0, so the committed text does not depend on the platform.
+    assert 'e-17' not in text and 'e-16' not in text
+    assert '(margins +0.4 / -0.4: 0 / 0)' in report.claim('4.2-asymmetry').reason
 
 
 def test_committed_reproduction_report_is_what_the_command_writes(tmp_path, capsys):

@@ -21,6 +21,8 @@ from ..core.workspace import compare_workspaces, sweep_workspace, workspace_grid
 HOLDS, FAILS = 'holds', 'fails'
 HOLDS_PAPER, HOLDS_STATICS = 'holds (paper model only)', 'holds (statics only)'
 INCONSISTENT = 'inconsistent text'
+#: 4.1 "truly cuboidal": six facet orientations, but the face normals are not perpendicular.
+HOLDS_PARALLELEPIPED = 'holds (as a parallelepiped)'
 #: Platform position of every claim (m): the frame centre.
 CENTRE = (0.0, 0.0)
 #: Tolerance (rad) on the paper's "extreme orientation" of 0.4 rad.
@@ -44,7 +46,8 @@ class Claim:
     paper, statics : str
         The computed result in each formulation, as printed.
     verdict : str
-        ``holds``, ``fails``, ``holds (paper model only)``, ``holds (statics only)`` or
+        ``holds``, ``fails``, ``holds (paper model only)``, ``holds (statics only)``,
+        ``holds (as a parallelepiped)``, ``holds as a combination count (<n> hull vertices)`` or
         ``inconsistent text``.
     reason : str
         One line: why it does not hold (or the nuance).
@@ -102,9 +105,11 @@ def _mirror_error(vertices: np.ndarray) -> list:
     return out
 
 
-def _facet_orientations(poly: Polytope, angle_deg: float = 1.0, min_area_share: float = 0.005) -> int:
-    """Distinct facet orientations: normals within ``angle_deg`` count once, facets smaller than
-    ``min_area_share`` of the boundary area (slivers) are ignored. A parallelepiped has 6."""
+def _facet_normals(poly: Polytope, angle_deg: float = 1.0, min_area_share: float = 0.005) -> list:
+    """Outward unit normals of the distinct facet orientations, each ``(3,)`` (units of the wrench space).
+
+    Normals within ``angle_deg`` count once; facets smaller than ``min_area_share`` of the boundary
+    area (slivers) are ignored. A parallelepiped has 6 (3 opposite pairs)."""
     from .figures import facet_polygons
     areas, normals = [], []
     for f in facet_polygons(poly):
@@ -119,7 +124,30 @@ def _facet_orientations(poly: Polytope, angle_deg: float = 1.0, min_area_share: 
     for a, n in zip(areas, normals):
         if a >= min_area_share * total and not any(float(n @ r) >= cos_tol for r in reps):
             reps.append(n)
-    return len(reps)
+    return reps
+
+
+def _facet_orientations(poly: Polytope) -> int:
+    """Number of distinct facet orientations (see :func:`_facet_normals`)."""
+    return len(_facet_normals(poly))
+
+
+def _face_normal_angles(poly: Polytope) -> list:
+    """Angles (deg, in [0, 90]) between the face-normal lines of a 6-facet polytope, sorted; ``[]``
+    otherwise. A cuboid has ``[90, 90, 90]``; another parallelepiped has smaller angles.
+
+    The wrench axes mix N and N m, so the angles hold in these coordinates (N and N m at unit scale)."""
+    normals = _facet_normals(poly)
+    if len(normals) != 6:
+        return []
+    lines: list = []
+    for n in normals:
+        if not any(abs(float(n @ m)) >= np.cos(np.radians(1.0)) for m in lines):
+            lines.append(n)
+    if len(lines) != 3:
+        return []
+    return sorted(float(np.degrees(np.arccos(min(1.0, abs(float(a @ b))))))
+                  for a, b in ((lines[0], lines[1]), (lines[0], lines[2]), (lines[1], lines[2])))
 
 
 def _min_generator_angle(poly: Polytope) -> float:
@@ -128,6 +156,12 @@ def _min_generator_angle(poly: Polytope) -> float:
     c = np.abs(w.T @ w)
     np.fill_diagonal(c, 0.0)
     return float(np.degrees(np.arccos(np.clip(c.max(), -1.0, 1.0))))
+
+
+def _mirror_text(v: dict) -> str:
+    """Largest mirror error (N, N m); below 1e-9 of the polytope size it is round-off and prints as a bound."""
+    err = max(v['mirror_error'])
+    return '0 (round-off, < 1e-9 x size)' if err <= 1e-9 * v['size'] else f'{err:.1e}'
 
 
 def _f(x: float, digits: int = 4) -> str:
@@ -151,9 +185,23 @@ def _asymmetry_reason(vals: dict) -> str:
             why.append(f'at -0.4 it still reaches m_z = {v["min_mz_minus"]:.3g} < 0')
         if v['max_mz_plus'] <= 1e-6:
             why.append('at +0.4 it does not pass m_z = 0 (the slider adds no moment)')
-        parts.append(f'{f}: ' + ' and '.join(why) + f' (margins +0.4 / -0.4: {v["margin_plus"]:.3g} / '
-                     f'{v["margin_minus"]:.3g})')
+        parts.append(f'{f}: ' + ' and '.join(why) + f' (margins +0.4 / -0.4: {_g(v["margin_plus"])} / '
+                     f'{_g(v["margin_minus"])})')
     return '; '.join(parts)
+
+
+def _combination_count_verdict(images: int, hull_vertices: int, claimed: int) -> str:
+    """Verdict of a vertex-count claim that counts extreme actuator combinations."""
+    if images != claimed:
+        return FAILS
+    if hull_vertices == claimed:
+        return HOLDS
+    return f'holds as a combination count ({hull_vertices} hull vertices)'
+
+
+def _g(x: float) -> str:
+    """A margin to 3 significant digits; round-off below 1e-12 prints as 0 (no platform-dependent noise)."""
+    return '0' if abs(float(x)) < 1e-12 else f'{float(x):.3g}'
 
 
 def _margin_at(robot: Robot, phi: float, formulation: str) -> float:
@@ -244,7 +292,7 @@ def _fig3_claims() -> list:
     claims.append(Claim(
         key='4.1-symmetry', section='4.1', statement='the polytope at phi = 0 is symmetric along all three axes',
         quantity='largest distance of a mirrored hull vertex (f_x, f_y, m_z mirror) to the nearest vertex',
-        paper=f'{max(vals["paper"]["mirror_error"]):.1e}', statics=f'{max(vals["statics"]["mirror_error"]):.1e}',
+        paper=_mirror_text(vals['paper']), statics=_mirror_text(vals['statics']),
         verdict=HOLDS if ok else FAILS, reason='' if ok else 'vertex set is not mirror-symmetric', values=vals))
 
     # 14 external + 2 coincident internal vertices (all at max / all at min, zero wrench).
@@ -340,22 +388,31 @@ def _fig3_claims() -> list:
     for f in ('paper', 'statics'):
         vals[f] = {'facet_orientations': {str(p): _facet_orientations(polys[f, p]) for p in (0.0, -0.4, 0.4)},
                    'min_generator_angle_deg': {str(p): _min_generator_angle(polys[f, p]) for p in (0.0, -0.4, 0.4)},
+                   'face_normal_angles_deg': {str(p): _face_normal_angles(polys[f, p]) for p in (-0.4, 0.4)},
                    'hull_vertices': {str(p): polys[f, p].n_hull_vertices for p in (0.0, -0.4, 0.4)}}
-    ok = all(v['facet_orientations']['-0.4'] == 6 and v['facet_orientations']['0.4'] == 6 for v in vals.values())
+    six = all(v['facet_orientations']['-0.4'] == 6 and v['facet_orientations']['0.4'] == 6 for v in vals.values())
+    # A cuboid: the three face-normal lines are mutually perpendicular (within 1 deg).
+    cuboid = six and all(min(a) >= 89.0 for v in vals.values() for a in v['face_normal_angles_deg'].values())
 
     def fmt4(v: dict) -> str:
         return (f'facet orientations: {v["facet_orientations"]["0.0"]} at 0, '
                 f'{v["facet_orientations"]["-0.4"]} / {v["facet_orientations"]["0.4"]} at -/+0.4; smallest angle '
                 f'between cable columns {v["min_generator_angle_deg"]["-0.4"]:.2f} deg at -0.4 '
                 f'({v["min_generator_angle_deg"]["0.0"]:.1f} deg at 0)')
+    angles = vals['statics']['face_normal_angles_deg']['-0.4']
     claims.append(Claim(
         key='4.1-cuboidal', section='4.1', statement='the polytopes become truly cuboidal at phi = +-0.4',
         quantity='distinct facet orientations within 1 deg, slivers under 0.5 % of the boundary ignored '
-                 '(a parallelepiped has 6), and the smallest angle between generators',
-        paper=fmt4(vals['paper']), statics=fmt4(vals['statics']), verdict=HOLDS if ok else FAILS,
-        reason=('two cable columns become (anti)parallel, so the zonotope degenerates to a parallelepiped '
-                f'(qhull still lists {vals["statics"]["hull_vertices"]["-0.4"]} vertices: sliver facets)')
-        if ok else 'the polytope keeps more than 6 facet orientations', values=vals))
+                 '(a parallelepiped has 6), the angles between its face normals (a cuboid: 90 deg), and the '
+                 'smallest angle between generators',
+        paper=fmt4(vals['paper']), statics=fmt4(vals['statics']),
+        verdict=HOLDS if cuboid else (HOLDS_PARALLELEPIPED if six else FAILS),
+        reason=('two cable columns become (anti)parallel, so the zonotope degenerates to a parallelepiped, not a '
+                f'cuboid: its face normals meet at {", ".join(f"{a:.1f}" for a in angles)} deg (f_x, f_y in N and '
+                f'm_z in N m at unit scale; a cuboid: 90, 90, 90); qhull still lists '
+                f'{vals["statics"]["hull_vertices"]["-0.4"]} vertices (sliver facets)')
+        if six and not cuboid else ('' if cuboid else 'the polytope keeps more than 6 facet orientations'),
+        values=vals))
     return claims
 
 
@@ -374,10 +431,11 @@ def _r_cdpr_claims() -> list:
         quantity='extreme-combination images of paper_4prpr at the centre, phi = 0',
         paper=f'{vals["paper"]["images"]} images ({vals["paper"]["hull_vertices"]} on the hull)',
         statics=f'{vals["statics"]["images"]} images ({vals["statics"]["hull_vertices"]} on the hull)',
-        verdict=HOLDS if ok_p and ok_s else (HOLDS_PAPER if ok_p else FAILS),
-        reason=('statics: slider forces add no platform wrench, so only the 4 cable columns generate the AWS '
-                f'(2^4 images); paper model: only {vals["paper"]["hull_vertices"]} of the 256 are hull vertices')
-        if not ok_s else '', values=vals))
+        verdict=_combination_count_verdict(vals['paper']['images'], vals['paper']['hull_vertices'], 256),
+        reason=(f'2^8 = 256 counts the extreme combinations of the 8 actuators: the paper model maps them to 256 '
+                f'images, of which only {vals["paper"]["hull_vertices"]} are vertices of the polytope (the rest lie '
+                'inside it)' + ('' if ok_s else '; statics: slider forces add no platform wrench, so only the 4 '
+                                'cable columns generate the AWS (2^4 images)')), values=vals))
 
     # 16 (2^5) for the 3-RPR + 1-PRPR.
     vals = {f: {'images': _aws(r5, 0.0, f).n_images, 'hull_vertices': _aws(r5, 0.0, f).n_hull_vertices,
@@ -532,6 +590,16 @@ def build_report(workspace_grid_size: Sequence[int] = (21, 21),
     return Report(claims=claims, extension=ext, settings=settings)
 
 
+#: The modelling choices behind the paper-model column (see :mod:`rcdpr_ros.core.wrench`).
+MODEL_NOTE = ('The paper-model column is this project\'s reading of the printed model, not the paper\'s own '
+              'numbers: Case 4 (some sliders active, others locked) is assembled chain by chain (a locked chain '
+              'keeps the Case-2 cable column, an active chain adds its slider column w_l1 and the Case-3 cable '
+              'column w_l3), and every cable column is oriented so that the cable pulls (a non-negative force '
+              'component along the cable, the paper\'s "positive tensions"); see `rcdpr_ros/core/wrench.py`. '
+              'A **fails** or **holds (statics only)** verdict on a wrench-set claim therefore says the claim does not follow from '
+              'these columns, not that the paper reports a different result.')
+
+
 def _cell(text: str) -> str:
     return text.replace('|', '\\|').replace('\n', ' ')
 
@@ -545,7 +613,7 @@ def render_markdown(report: Report, figures: Sequence[str] = ('figures/fig3_pape
              'non-reciprocal wrenches as printed) and **statics** (two-force-member cables, slider '
              'equilibrium; the project default). Unless a row says otherwise, the platform is at the frame '
              'centre with the sliders at home (the frame corners), wrenches in the platform frame '
-             '(N, N, N m).', '']
+             '(N, N, N m).', '', MODEL_NOTE, '']
     counts: dict = {}
     for c in report.claims:
         counts[c.verdict] = counts.get(c.verdict, 0) + 1
