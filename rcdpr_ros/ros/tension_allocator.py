@@ -239,7 +239,12 @@ class TensionAllocatorNode(Node):
             except ConfigError as exc:  # pragma: no cover - the parameter validators catch this first
                 self.get_logger().error(f'parameters not applied: {exc}')
                 return
-            new.estimator.last, new.targets, new.reference = loop.estimator.last, loop.targets, loop.reference
+            # the new loop goes on where the old one was: estimate, slider targets and their motion
+            # (a parameter change during a slider move keeps the move's feed-forward), last safe command
+            new.estimator.last = loop.estimator.last
+            for name in ('targets', 'target_velocities', 'target_times', 'reference', 'reference_velocity',
+                         '_last_time', 'last_safe', 'last_output'):
+                setattr(new, name, getattr(loop, name))
             if loop.estimate is not None:
                 new._build_jacobian(loop.estimate)
             self.loop = new
