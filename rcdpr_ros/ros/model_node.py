@@ -49,7 +49,7 @@ from rcdpr_ros.core.wrench import wrench_jacobian
 from rcdpr_ros.ros import conversions, hot_path, qos
 from rcdpr_ros.ros.callback_guard import CallbackGuard
 from rcdpr_ros.ros.node_main import run_node
-from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
+from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, frame_id_ok, one_of
 from rcdpr_ros.ros.robot_parameters import (PendingRobot, formulation_spec, required_wrench_box_spec,
                                             required_wrench_set, robot_spec, slider_status_spec)
 
@@ -72,11 +72,12 @@ def parameter_specs(robot) -> list:
         ParameterSpec('fk_tolerance', 1e-9, 'Forward kinematics stops when the pose step is below this (m, rad).',
                       range=(1e-14, 1e-3)),
         ParameterSpec('frame_id', 'world', 'Frame of platform_pose_estimate and platform_twist_estimate.',
-                      read_only=True),
+                      read_only=True, validator=frame_id_ok),
         ParameterSpec('aws_frame', 'platform', 'Frame of the wrench_jacobian rows and of the available wrench '
                       'set (platform or world).', validator=one_of('platform', 'world')),
         ParameterSpec('marker_frame', 'world', 'frame_id of the aws_polytope marker; it is drawn around the '
-                      'platform position (world) or at the origin of this frame (any other frame).'),
+                      'platform position (world) or at the origin of this frame (any other frame).',
+                      validator=frame_id_ok),
         ParameterSpec('marker_scale', [0.005, 0.005, 0.1], 'Marker axes per wrench unit: m per N (f_x, f_y) '
                       'and m per N m (m_z).', range=(1e-9, 1e3),
                       validator=lambda v: None if len(v) == 3 else f'expected 3 values, got {len(v)}'),

@@ -42,7 +42,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rcdpr_ros.core.errors import ConfigError
 
 __all__ = ['ParameterSpec', 'ParameterTable', 'ParameterSnapshot', 'DeclaredParameters',
-           'declare_parameters', 'one_of', 'TYPES']
+           'declare_parameters', 'one_of', 'frame_id_ok', 'TYPES']
 
 #: Parameter type names accepted by :class:`ParameterSpec` and their rcl_interfaces codes.
 TYPES = {
@@ -68,6 +68,15 @@ def one_of(*allowed: Any) -> Validator:
         bad = [v for v in values if v not in allowed]
         return None if not bad else f'{bad[0]!r} is not one of {list(allowed)}'
     return check
+
+
+def frame_id_ok(value: Any) -> str | None:
+    """Validator of a tf frame id: non-empty, no whitespace, no leading '/' (tf2 rejects those)."""
+    if not value:
+        return 'a frame id must not be empty'
+    if any(c.isspace() for c in value) or value.startswith('/'):
+        return f'{value!r} is not a valid frame id (no whitespace, no leading /)'
+    return None
 
 
 def _infer_type(default: Any) -> str:

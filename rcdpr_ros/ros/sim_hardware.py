@@ -39,7 +39,7 @@ from rcdpr_ros.core.sim import RigSimulator, SimParameters
 from rcdpr_ros.ros import conversions, qos
 from rcdpr_ros.ros.callback_guard import CallbackGuard
 from rcdpr_ros.ros.node_main import run_node
-from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters
+from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, frame_id_ok
 
 NODE_NAME = 'sim_hardware'
 #: Largest wall-clock gap (s) one cycle catches up; a longer stall is dropped, not simulated.
@@ -93,7 +93,7 @@ def parameter_specs(robot: Robot) -> list:
                       f'({", ".join(robot.slider_names)}): one of {list(STATUSES)}. Changing it switches the '
                       'model (and the command order, see actuator_names) on the next cycle.',
                       type='string_array', validator=status_ok),
-        ParameterSpec('frame_id', 'world', 'Frame of platform_pose.', read_only=True),
+        ParameterSpec('frame_id', 'world', 'Frame of platform_pose.', read_only=True, validator=frame_id_ok),
         ParameterSpec('diagnostics_period_s', 1.0, 'Period (s) of /diagnostics (also sent on watchdog changes).',
                       range=(0.05, 60.0)),
     ]
