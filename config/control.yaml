@@ -41,7 +41,8 @@
     slider_max_speed: 0.2           # hold reference speed towards a new target (m/s)
     state_timeout_s: 0.2            # no usable joint_states for this long: stop commanding
     hold_tension: -1.0              # safe hold tension (N); negative: T_min + 10 %
-    stamp_tolerance_s: 1.0          # report joint_states stamps further than this from the clock (s)
+    stamp_tolerance_s: 1.0          # joint_states stamps further than this from the clock (s) are stale
+    stale_stamps: reject            # reject (stale samples not used) | report (used, with a warning)
     command_layout: actuator_names  # actuator_names (cables + active sliders) | all_sliders
     fk_tolerance: 1.0e-9
     diagnostics_period_s: 0.5       # 2 Hz aggregated status, solve-time percentiles

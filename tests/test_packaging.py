@@ -44,3 +44,25 @@ def test_setup_py_installs_the_data_files_and_requires_what_the_code_imports():
     assert {'numpy', 'scipy', 'PyYAML', 'matplotlib', 'qpsolvers', 'daqp', 'osqp', 'quadprog'} <= names
     version = ET.parse(ROOT / 'package.xml').getroot().findtext('version')
     assert re.fullmatch(r'\d+\.\d+\.\d+', version)
+
+
+def test_control_yaml_lists_declared_parameters_with_their_built_in_defaults():
+    import importlib
+    import math
+    from rcdpr_ros.core.robot import load_robot
+    robot = load_robot('lab_4prpr')
+    data = yaml.safe_load((ROOT / 'config' / 'control.yaml').read_text())
+    for node in ('model_node', 'tension_allocator', 'pose_controller'):
+        specs = {s.name: s for s in importlib.import_module(f'rcdpr_ros.ros.{node}').parameter_specs(robot)}
+        values = {**data['/**']['ros__parameters'], **data[f'/**/{node}']['ros__parameters']}
+        shared = set(data['/**']['ros__parameters'])
+        for name, value in values.items():
+            if name not in specs:
+                assert name in shared, (node, name)   # shared values a node does not declare are ignored
+                continue
+            default = specs[name].default
+            if isinstance(default, float):
+                assert math.isclose(value, default), (node, name, value, default)
+            else:
+                assert (list(value) if isinstance(value, list) else value) == \
+                    (list(default) if isinstance(default, (list, tuple)) else default), (node, name)

@@ -139,8 +139,8 @@ class ModelNode(Node):
                                                   self.guard.wrap(self._on_joint_state, 'joint_states'),
                                                   qos.sensor_data(), qos_overriding_options=overrides,
                                                   event_callbacks=quiet_sub)
-        self.aws_timer = self.create_timer(1.0 / p.aws_rate_hz, self.guard.wrap(self._on_aws_timer, 'aws timer'))
-        self.diag_timer = self.create_timer(0.1, self.guard.wrap(self._on_diag_timer, 'diag timer'))
+        self.aws_timer = self.create_timer(1.0 / p.aws_rate_hz, self.guard.wrap(self._on_aws_timer, 'aws_timer'))
+        self.diag_timer = self.create_timer(0.1, self.guard.wrap(self._on_diag_timer, 'diagnostics_timer'))
         self.get_logger().info(f'modelling {base.name} ({p.formulation}), sliders {list(p.slider_status)}; '
                                f'AWS at {p.aws_rate_hz:g} Hz')
 

@@ -199,7 +199,7 @@ class TensionAllocatorNode(Node):
         self.target_sub = self.create_subscription(JointState, 'slider_targets',
                                                    guarded(self._on_targets, 'slider_targets'),
                                                    qos.commands(), qos_overriding_options=overrides)
-        self.diag_timer = self.create_timer(0.05, guarded(self._on_diag_timer, 'diagnostics timer'))
+        self.diag_timer = self.create_timer(0.05, guarded(self._on_diag_timer, 'diagnostics_timer'))
         self.get_logger().info(f'allocating for {base.name} ({p.formulation}, {p.solver}); command order '
                                f'{list(self._layout_names(self.model.robot))}')
 
