@@ -2,16 +2,19 @@
 import csv
 import itertools
 import json
+import re
+import struct
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rcdpr_ros.analysis.figures import (PAPER_FIGURES, closure_curve, facet_polygons, paper_figure_data,
+from rcdpr_ros.analysis.figures import (PAPER_DPI, PAPER_FIGURES, closure_curve, facet_polygons, paper_figure_data,
                                         render_closure_figure, render_paper_figure, render_workspace_maps)
 from rcdpr_ros.analysis.report import EXTENSION_REQUIRED, build_report, render_markdown
 from rcdpr_ros.cli import main
 from rcdpr_ros.core.aws import available_wrench_set, closure_intervals
+from rcdpr_ros.core.errors import InputError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.workspace import compare_workspaces, sweep_workspace, workspace_grid
 
@@ -103,6 +106,52 @@ def test_paper_figure_files_exist_and_plotted_vertices_match_the_core(fig3):
                 assert np.all(v >= d['limits'][:, 0]) and np.all(v <= d['limits'][:, 1])
         # At phi = 0 the two coincident internal images sit at the origin (drawn as one ring).
         np.testing.assert_allclose(d['r0c0_internal_points'], [[0.0, 0.0, 0.0]], atol=1e-12)
+
+
+def png_size(path):
+    """(width, height) in pixels from the PNG header."""
+    return struct.unpack('>II', path.read_bytes()[16:24])
+
+
+def test_paper_figure_is_readable_legend_ticks_dpi_and_volume_unit(fig3):
+    data, (png, svg, npz) = fig3
+    assert PAPER_DPI == 150
+    width, height = png_size(png)
+    assert width == round(4.4 * 3 * PAPER_DPI) and height == round((4.2 * 2 + 1.0) * PAPER_DPI)
+    text = svg.read_text()
+    for label in ('AWS (available wrench set)', 'cable1 at its maximum', 'cable1 at its minimum', 'hull vertices',
+                  'internal images (extreme combinations inside the hull)', 'axis limits shared by all panels'):
+        assert label in text, label
+    # Tick labels (numbers) are at least 8 pt (SVG px at 72 dpi are points).
+    ticks = re.findall(r'<text style="font-size: ([0-9.]+)px[^>]*>([\u2212\-0-9.]+)\s*<', text)
+    assert len(ticks) > 50 and min(float(size) for size, _ in ticks) >= 8.0
+    # Volume unit in the titles: N^3 m (mathtext superscript: the "3" is its own text element).
+    assert text.count('V = 0.843 N') == 2 and text.count('V = 0.736 N') == 4
+
+
+def test_squashed_statics_row_gets_its_own_axis_limits(tmp_path):
+    name, phis = PAPER_FIGURES['fig4_paper_3rpr_1prpr']
+    data = paper_figure_data(name, phis)
+    assert not data.rows_share_limits
+    np.testing.assert_array_equal(data.limits_of_row(0), data.limits)        # the paper row spans the figure
+    own = data.limits_of_row(1)
+    assert (own[2, 1] - own[2, 0]) < 0.5 * (data.limits[2, 1] - data.limits[2, 0])   # m_z range of statics
+    for r, row in enumerate(data.panels):
+        lim = data.limits_of_row(r)
+        for panel in row:
+            v = panel.polytope.images
+            assert np.all(v >= lim[:, 0]) and np.all(v <= lim[:, 1])
+    shared = paper_figure_data(name, phis, row_limits='shared')
+    assert shared.rows_share_limits
+    paths = render_paper_figure(data, tmp_path, 'fig4', formats=('svg',))
+    assert 'axis limits per row' in paths[0].read_text()
+    with np.load(paths[1]) as d:
+        np.testing.assert_array_equal(d['row_limits'][1], own)
+    # Figure 3: both rows are the plain 4-RPR, so 'auto' keeps one set of limits.
+    name, phis = PAPER_FIGURES['fig3_paper_4rpr']
+    assert paper_figure_data(name, phis).rows_share_limits
+    with pytest.raises(InputError, match='row_limits'):
+        paper_figure_data(name, phis, row_limits='tight')
 
 
 def test_facet_polygons_are_the_hull_facets(fig3):

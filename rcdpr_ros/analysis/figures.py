@@ -13,8 +13,10 @@ AWS in ``(f_x [N], f_y [N], m_z [N m])`` (platform frame) as a translucent hull,
 with cable 1 at its maximum tension (red) and at its minimum (green)
 (:meth:`~rcdpr_ros.core.aws.Polytope.with_actuator_fixed`), the hull vertices (dots) and the
 images of extreme actuator combinations that are not hull vertices (rings, the paper's "internal
-vertices"). One row per formulation (``paper``, ``statics``); all panels of a figure share axis
-limits, so the rows compare directly.
+vertices"); a legend under the panels says so. One row per formulation (``paper``, ``statics``); the
+panels of a row share axis limits, and so do the rows unless one of them would be squashed (it spans
+less than :data:`ROW_LIMIT_SHARE` of the figure's range along some axis, as the statics row of Figure
+4 does): that row then gets its own limits, and the figure title says so.
 """
 from __future__ import annotations
 
@@ -41,6 +43,14 @@ AXIS_LABELS = ('$f_x$ [N]', '$f_y$ [N]', '$m_z$ [N m]')
 _COLORS = {'aws': '#4c72b0', 'max': '#d62728', 'min': '#2ca02c'}
 #: Orientation panels drawn per row of a workspace heatmap (evenly spaced) by default.
 MAX_SLICES = 6
+#: Default PNG resolution of the paper figures (dpi).
+PAPER_DPI = 150
+#: With ``row_limits='auto'`` a row of a paper figure gets its own axis limits when it spans less than
+#: this share of the whole figure's range along some axis.
+ROW_LIMIT_SHARE = 0.5
+ROW_LIMIT_MODES = ('auto', 'shared', 'per_row')
+#: Wrench-space volume unit (f_x [N] x f_y [N] x m_z [N m]).
+VOLUME_UNIT = 'N$^3$ m'
 
 
 def _figure(width: float, height: float) -> Any:
@@ -168,12 +178,29 @@ class PaperFigureData:
     orientations: tuple
     formulations: tuple
     panels: list
-    limits: np.ndarray  # (3, 2) shared axis limits (N, N, N m)
+    limits: np.ndarray  # (3, 2) axis limits covering every panel (N, N, N m)
+    row_limits: np.ndarray | None = None  # (rows, 3, 2) axis limits of each row; None: ``limits`` everywhere
+
+    def limits_of_row(self, row: int) -> np.ndarray:
+        """Axis limits ``(3, 2)`` of the panels of ``row`` (N, N, N m)."""
+        return self.limits if self.row_limits is None else self.row_limits[row]
+
+    @property
+    def rows_share_limits(self) -> bool:
+        """Every row uses the figure's limits."""
+        return self.row_limits is None or all(np.array_equal(r, self.limits) for r in self.row_limits)
+
+
+def _padded_limits(points: np.ndarray) -> np.ndarray:
+    """Axis limits ``(3, 2)`` around ``points (N, 3)`` with a 6 % margin."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    pad = 0.06 * np.maximum(hi - lo, 1e-9)
+    return np.column_stack([lo - pad, hi + pad])
 
 
 def paper_figure_data(robot: Robot | str, orientations: Sequence[float], formulations: Sequence[str] = FORMULATIONS,
                       position: Sequence[float] = (0.0, 0.0), sliders: Any = None,
-                      actuator: str = 'cable1') -> PaperFigureData:
+                      actuator: str = 'cable1', row_limits: str = 'auto') -> PaperFigureData:
     """AWS polytopes of the paper figure panels (platform frame), computed with the core.
 
     Parameters
@@ -189,7 +216,13 @@ def paper_figure_data(robot: Robot | str, orientations: Sequence[float], formula
         Slider coordinates (m); home by default.
     actuator : str
         Actuator held at its maximum (red) and minimum (green) in the sub-polytopes.
+    row_limits : {'auto', 'shared', 'per_row'}
+        Axis limits: one set for the whole figure (``shared``), one per row (``per_row``), or shared
+        except for rows that span less than :data:`ROW_LIMIT_SHARE` of the figure's range along some
+        axis (``auto``).
     """
+    if row_limits not in ROW_LIMIT_MODES:
+        raise InputError(f'row_limits: {row_limits!r} is not one of {ROW_LIMIT_MODES}')
     robot = load_robot(robot) if isinstance(robot, str) else robot
     s = robot.home_sliders() if sliders is None else np.asarray(sliders, dtype=float)
     if actuator not in robot.actuator_names:
@@ -205,12 +238,16 @@ def paper_figure_data(robot: Robot | str, orientations: Sequence[float], formula
                                   at_min=polytope_view(poly.with_actuator_fixed(actuator, 'min'), f'{actuator}_min'),
                                   polytope=poly))
         panels.append(row)
-    pts = np.vstack([p.polytope.images for row in panels for p in row])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    pad = 0.06 * np.maximum(hi - lo, 1e-9)
+    shared = _padded_limits(np.vstack([p.polytope.images for row in panels for p in row]))
+    span = shared[:, 1] - shared[:, 0]
+    per_row = []
+    for row in panels:
+        own = _padded_limits(np.vstack([p.polytope.images for p in row]))
+        squashed = bool(np.any(own[:, 1] - own[:, 0] < ROW_LIMIT_SHARE * span))
+        per_row.append(own if row_limits == 'per_row' or (row_limits == 'auto' and squashed) else shared)
     return PaperFigureData(robot=robot.name, actuator=actuator, position=np.asarray(position, float), sliders=s,
                            orientations=tuple(float(p) for p in orientations), formulations=tuple(formulations),
-                           panels=panels, limits=np.column_stack([lo - pad, hi + pad]))
+                           panels=panels, limits=shared, row_limits=np.array(per_row).reshape(len(panels), 3, 2))
 
 
 def _draw_view(ax: Any, view: PolytopeView, color: str, alpha: float, edge: str, lw: float) -> None:
@@ -220,21 +257,38 @@ def _draw_view(ax: Any, view: PolytopeView, color: str, alpha: float, edge: str,
                                              edgecolors=edge, linewidths=lw))
 
 
+def _paper_legend(fig: Any, actuator: str) -> None:
+    """Figure legend of the paper figures (proxy artists: 3-D collections have no legend handles)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    handles = [Patch(facecolor=_COLORS['aws'], alpha=0.35, edgecolor='#2b3f66', label='AWS (available wrench set)'),
+               Patch(facecolor=_COLORS['max'], alpha=0.6, edgecolor='#7f1010', label=f'{actuator} at its maximum'),
+               Patch(facecolor=_COLORS['min'], alpha=0.6, edgecolor='#145214', label=f'{actuator} at its minimum'),
+               Line2D([], [], ls='', marker='o', ms=4, color='k', label='hull vertices'),
+               Line2D([], [], ls='', marker='o', ms=7, mfc='none', mec='k',
+                      label='internal images (extreme combinations inside the hull)')]
+    fig.legend(handles=handles, loc='lower center', ncol=len(handles), fontsize=9, frameon=False,
+               bbox_to_anchor=(0.5, 0.0))
+
+
 def render_paper_figure(data: PaperFigureData, out_dir: str | Path, stem: str,
-                        formats: Sequence[str] = IMAGE_FORMATS, dpi: int = 90) -> list:
+                        formats: Sequence[str] = IMAGE_FORMATS, dpi: int = PAPER_DPI) -> list:
     """Draw a paper figure; writes ``<stem>.<fmt>`` and ``<stem>_data.npz``; returns the paths.
 
     The NPZ holds, per panel ``r<row>c<col>``, the arrays that were drawn: ``..._aws_vertices``,
     ``..._max_vertices``, ``..._min_vertices``, ``..._internal_points``, plus ``orientations``,
-    ``formulations``, ``limits``.
+    ``formulations``, ``limits`` (3, 2: covering every panel) and ``row_limits`` (rows, 3, 2: the
+    limits each row is drawn with).
     """
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3-D projection)
+    from matplotlib.ticker import MaxNLocator
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     n_rows, n_cols = len(data.panels), len(data.orientations)
-    fig = _figure(4.3 * n_cols, 4.1 * n_rows + 0.6)
+    fig = _figure(4.4 * n_cols, 4.2 * n_rows + 1.0)
+    row_limits = np.array([data.limits_of_row(r) for r in range(n_rows)]).reshape(n_rows, 3, 2)
     arrays = {'orientations': np.array(data.orientations), 'formulations': np.array(data.formulations),
-              'limits': data.limits, 'position': data.position, 'sliders': data.sliders}
+              'limits': data.limits, 'row_limits': row_limits, 'position': data.position, 'sliders': data.sliders}
     for r, row in enumerate(data.panels):
         for c, panel in enumerate(row):
             ax = fig.add_subplot(n_rows, n_cols, r * n_cols + c + 1, projection='3d')
@@ -243,31 +297,35 @@ def render_paper_figure(data: PaperFigureData, out_dir: str | Path, stem: str,
             _draw_view(ax, panel.at_min, _COLORS['min'], 0.38, '#145214', 0.4)
             v = panel.aws.vertices
             if len(v):
-                ax.scatter(v[:, 0], v[:, 1], v[:, 2], s=6, c='k', depthshade=False)
+                ax.scatter(v[:, 0], v[:, 1], v[:, 2], s=7, c='k', depthshade=False)
             ip = panel.aws.internal_points
             if len(ip):
-                ax.scatter(ip[:, 0], ip[:, 1], ip[:, 2], s=28, facecolors='none', edgecolors='k',
+                ax.scatter(ip[:, 0], ip[:, 1], ip[:, 2], s=30, facecolors='none', edgecolors='k',
                            linewidths=0.8, depthshade=False)
             for k, setter in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
-                setter(*data.limits[k])
-            ax.set_xlabel(AXIS_LABELS[0], fontsize=8, labelpad=1)
-            ax.set_ylabel(AXIS_LABELS[1], fontsize=8, labelpad=1)
-            ax.set_zlabel(AXIS_LABELS[2], fontsize=8, labelpad=1)
-            ax.tick_params(labelsize=6, pad=0)
+                setter(*row_limits[r, k])
+            ax.set_xlabel(AXIS_LABELS[0], fontsize=9, labelpad=4)
+            ax.set_ylabel(AXIS_LABELS[1], fontsize=9, labelpad=4)
+            ax.set_zlabel(AXIS_LABELS[2], fontsize=9, labelpad=4)
+            ax.tick_params(labelsize=8, pad=1)
+            for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+                axis.set_major_locator(MaxNLocator(nbins=5))  # 8-pt labels on the receding axis must not touch
             ax.view_init(elev=18, azim=-58)
             poly = panel.polytope
             ax.set_title(f'{panel.formulation}, $\\phi$ = {panel.pose[2]:+.2f} rad\n'
                          f'{poly.n_images} images, {poly.n_hull_vertices} hull vertices, '
-                         f'V = {poly.volume:.3g}', fontsize=8)
+                         f'V = {poly.volume:.3g} {VOLUME_UNIT}', fontsize=9)
             key = f'r{r}c{c}'
             arrays[f'{key}_aws_vertices'] = panel.aws.vertices
             arrays[f'{key}_max_vertices'] = panel.at_max.vertices
             arrays[f'{key}_min_vertices'] = panel.at_min.vertices
             arrays[f'{key}_internal_points'] = panel.aws.internal_points
+    limits_note = ('axis limits shared by all panels' if data.rows_share_limits
+                   else 'axis limits per row (compare the rows by their tick labels)')
     fig.suptitle(f'AWS of {data.robot} at ({data.position[0]:g}, {data.position[1]:g}) m, sliders at '
-                 f'{np.round(data.sliders, 3).tolist()} m; red: {data.actuator} at max, green: at min; '
-                 f'rings: internal images', fontsize=9)
-    fig.subplots_adjust(left=0.02, right=0.97, bottom=0.03, top=0.9, wspace=0.12, hspace=0.18)
+                 f'{np.round(data.sliders, 3).tolist()} m; {limits_note}', fontsize=10)
+    _paper_legend(fig, data.actuator)
+    fig.subplots_adjust(left=0.02, right=0.96, bottom=0.07, top=0.91, wspace=0.14, hspace=0.2)
     paths = _save(fig, out, stem, formats, dpi)
     npz = out / f'{stem}_data.npz'
     np.savez_compressed(npz, **arrays)
@@ -275,11 +333,12 @@ def render_paper_figure(data: PaperFigureData, out_dir: str | Path, stem: str,
 
 
 def paper_figures(out_dir: str | Path, formats: Sequence[str] = IMAGE_FORMATS, actuator: str = 'cable1',
-                  position: Sequence[float] = (0.0, 0.0), dpi: int = 90) -> dict:
+                  position: Sequence[float] = (0.0, 0.0), dpi: int = PAPER_DPI, row_limits: str = 'auto') -> dict:
     """Regenerate the paper's Figures 3 and 4 (both formulations); returns ``{stem: [paths]}``."""
     out = {}
     for stem, (name, phis) in PAPER_FIGURES.items():
-        data = paper_figure_data(name, phis, FORMULATIONS, position=position, actuator=actuator)
+        data = paper_figure_data(name, phis, FORMULATIONS, position=position, actuator=actuator,
+                                 row_limits=row_limits)
         out[stem] = render_paper_figure(data, out_dir, stem, formats, dpi)
     return out
 

@@ -626,7 +626,8 @@ def render_markdown(report: Report, figures: Sequence[str] = ('figures/fig3_pape
     if figures:
         lines += ['', '## Figures', '',
                   'Regenerated with `rcdpr figure paper --out docs/figures` (top row: paper model, bottom row: '
-                  'statics; red: cable 1 at its maximum tension, green: at its minimum).', '']
+                  'statics; red: cable 1 at its maximum tension, green: at its minimum; volumes in N^3 m; the rows '
+                  'share axis limits unless the figure title says they are per row).', '']
         lines += [f'![{f}]({f})' for f in figures]
     if report.extension:
         lines += ['', '## Beyond the paper: what reconfiguration buys (statics)', '',

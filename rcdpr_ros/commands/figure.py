@@ -9,6 +9,9 @@ from __future__ import annotations
 import argparse
 import json
 
+from ..analysis.figures import PAPER_DPI, ROW_LIMIT_MODES
+from ..core.errors import InputError
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser('figure', help="figures: the paper's AWS polytopes, closure vs slider position",
@@ -20,14 +23,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     paper = sub.add_parser('paper', help="the paper's Figures 3 (paper_4rpr) and 4 (paper_3rpr_1prpr)",
                            description='AWS polytopes in (f_x, f_y, m_z) at the frame centre, one row per '
                                        'formulation (paper, statics), with the sub-polytopes of one actuator at its '
-                                       'maximum (red) and minimum (green).')
+                                       'maximum (red) and minimum (green), and a legend. The rows share axis limits '
+                                       'unless one would be squashed (--row-limits).')
     paper.add_argument('--out', default='.', metavar='DIR', help='output folder (default: current folder)')
     paper.add_argument('--formats', nargs='+', choices=('png', 'svg'), default=['png', 'svg'],
                        help='image formats (default png svg)')
     paper.add_argument('--actuator', default='cable1', help='actuator of the red/green sub-polytopes (default cable1)')
     paper.add_argument('--position', nargs=2, type=float, default=(0.0, 0.0), metavar=('X', 'Y'),
                        help='platform position (m, default the frame centre)')
-    paper.add_argument('--dpi', type=int, default=90, help='PNG resolution (default 90)')
+    paper.add_argument('--dpi', type=int, default=PAPER_DPI, help=f'PNG resolution (default {PAPER_DPI})')
+    paper.add_argument('--row-limits', choices=ROW_LIMIT_MODES, default='auto',
+                       help='axis limits: auto (shared, except a row spanning under half the range on some axis '
+                            'gets its own), shared, or per_row (default auto)')
     paper.add_argument('--json', action='store_true', help='print the written files as JSON')
     paper.set_defaults(func=run_paper)
 
@@ -50,7 +57,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_paper(args: argparse.Namespace) -> int:
     from ..analysis.figures import paper_figures
-    out = paper_figures(args.out, formats=args.formats, actuator=args.actuator, position=args.position, dpi=args.dpi)
+    if not 10 <= args.dpi <= 1200:
+        raise InputError(f'--dpi: must be in [10, 1200], got {args.dpi}')
+    out = paper_figures(args.out, formats=args.formats, actuator=args.actuator, position=args.position, dpi=args.dpi,
+                        row_limits=args.row_limits)
     files = {stem: [str(p) for p in paths] for stem, paths in out.items()}
     if args.json:
         print(json.dumps(files))
