@@ -1,6 +1,8 @@
 """Tension distribution on the bundled robots: statics and paper formulations, frames, slider rows."""
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -45,8 +47,9 @@ def feasible_actuation(robot, jac, rng, slider_accel=None, margin=0.1):
 @pytest.mark.parametrize('name', ROBOTS)
 def test_feasible_wrenches_on_robots_are_met_exactly(name, formulation, frame):
     robot = load_robot(name)
-    rng = np.random.default_rng(abs(hash((name, formulation, frame))) % 2**32)
-    solved = 0
+    # zlib.crc32 of the text: stable across processes (hash() of a str is randomised per process)
+    rng = np.random.default_rng(zlib.crc32(f'{name}/{formulation}/{frame}'.encode()))
+    solved = closed_form_used = 0
     for _ in range(12):
         pose, sliders = sample_configuration(robot, rng)
         jac = wrench_jacobian(robot, pose, sliders, formulation=formulation, frame=frame)
@@ -64,12 +67,24 @@ def test_feasible_wrenches_on_robots_are_met_exactly(name, formulation, frame):
         ref = allocate(problem, 'quadprog')
         scale = max(1.0, float(np.max(np.abs(jac.upper))))
         np.testing.assert_allclose(res.x, ref.x, atol=1e-8 * scale)
+        osqp = allocate(problem, 'osqp')
+        assert osqp.status == STATUS_OPTIMAL and osqp.solver == 'osqp', (osqp.solver, osqp.message)
+        np.testing.assert_allclose(osqp.x, res.x, atol=1e-7 * scale)
+        heuristic = allocate(problem, 'closed_form')
+        if heuristic.solver == 'closed_form':   # otherwise it found no feasible point and fell back to DAQP
+            assert heuristic.status == STATUS_OPTIMAL
+            assert heuristic.residual.wrench <= 1e-9 * max(1.0, np.max(np.abs(wrench)))
+            assert heuristic.residual.equality <= 1e-9 * max(1.0, np.max(np.abs(wrench)))
+            assert np.all(heuristic.x >= jac.lower) and np.all(heuristic.x <= jac.upper)
+            assert heuristic.objective >= res.objective - 1e-9 * max(1.0, abs(res.objective))
+            closed_form_used += 1
         if problem.n_actuators - problem.constraint_matrix().shape[0] == 1:
             exact = allocate(problem, 'nullspace')
             assert exact.solver == 'nullspace'
             np.testing.assert_allclose(exact.x, res.x, atol=1e-8 * scale)
         solved += 1
     assert solved >= 6
+    assert closed_form_used >= 1      # the heuristic was compared on at least one pose
 
 
 def test_paper_4prpr_statics_slider_forces_balance_the_cable_pull():

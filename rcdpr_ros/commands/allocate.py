@@ -1,15 +1,29 @@
 """``rcdpr allocate``: cable tensions and slider forces for one pose and desired wrench.
 
 Exit code 0 when the wrench is met (status ``optimal``), 1 when only the least-violation answer
-exists (status ``infeasible_least_violation``), 2 for invalid input (one-line error).
+exists (status ``infeasible_least_violation``), 2 for invalid input (one-line error). A configuration
+outside the robot's limits (slider travel, frame, cable lengths) is still solved: the JSON says
+``within_limits`` and lists ``limit_problems``, and a warning goes to stderr.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import sys
+from typing import Any
 
 from ..core.allocation import SOLVERS, AllocationSettings, TensionAllocator, allocation_problem
-from ..core.robot import load_robot
+from ..core.kinematics import limit_problems
+from ..core.robot import Robot, load_robot
+
+
+def limit_fields(command: str, robot: Robot, pose: Any, sliders: Any) -> dict:
+    """``within_limits`` and ``limit_problems`` of one configuration for the JSON output; prints one
+    ``rcdpr <command>: warning: ...`` line per problem on stderr (shared by jacobian, aws, allocate)."""
+    problems = limit_problems(robot, pose, sliders)
+    for problem in problems:
+        print(f'rcdpr {command}: warning: {problem}', file=sys.stderr)
+    return {'within_limits': not problems, 'limit_problems': problems}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -26,7 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--sliders', nargs='+', type=float, metavar='S',
                         help='slider coordinates (m), one per slider; default: the robot home')
     parser.add_argument('--slider-accel', nargs='+', type=float, metavar='A',
-                        help='desired slider accelerations (m/s^2), one per slider; default 0')
+                        help='desired slider accelerations (m/s^2), one per slider; default 0. Only active '
+                             'sliders (statics) can be accelerated: a nonzero value for another is an error')
     parser.add_argument('--formulation', choices=('statics', 'paper'), default='statics',
                         help='wrench model (default: statics)')
     parser.add_argument('--frame', choices=('platform', 'world'), default='platform',
@@ -47,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
     result = TensionAllocator(args.solver, settings).solve(problem)
     out = result.as_dict()
     out.update({'robot': robot.name, 'pose': list(args.pose), 'wrench': list(args.wrench),
-                'frame': args.frame, 'formulation': args.formulation})
+                'frame': args.frame, 'formulation': args.formulation,
+                **limit_fields('allocate', robot, args.pose, args.sliders)})
     if args.json:
         print(json.dumps(out))
     else:

@@ -3,6 +3,8 @@
 Prints the capacity margin for a required wrench set (the zero wrench unless ``--required`` or
 ``--required-box`` is given), wrench closure, and the polytope numbers (images, hull vertices, internal
 vertices, facets, volume). With ``--json`` one object; a non-finite margin (empty AWS) is ``null``.
+A configuration outside the robot's limits is still evaluated: ``within_limits`` is false,
+``limit_problems`` says why, and a warning goes to stderr.
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ from ..core.aws import RequiredWrenchSet, available_wrench_set, aws_summary
 from ..core.errors import InputError
 from ..core.robot import load_robot
 from ..core.wrench import FRAMES
+from .allocate import limit_fields
 from .jacobian import add_configuration_options
 
 
@@ -30,7 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--frame', choices=FRAMES, default='platform',
                         help='frame of the wrench space and of the required set (default: platform)')
     parser.add_argument('--slider-accel', nargs='+', type=float, metavar='A',
-                        help='desired slider accelerations (m/s^2), statics only; default 0')
+                        help='desired slider accelerations (m/s^2), one per slider; default 0. Only active '
+                             'sliders (statics) can be accelerated: a nonzero value for another is an error')
     req = parser.add_mutually_exclusive_group()
     req.add_argument('--required', nargs=3, type=float, metavar=('FX', 'FY', 'MZ'),
                      help='required wrench (N, N, N m); default: the zero wrench')
@@ -74,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
                 'actuators': list(poly.names), 'lower': json_numbers(poly.lower), 'upper': json_numbers(poly.upper),
                 'centroid': None if poly.empty else poly.centroid().tolist(), 'degenerate': poly.degenerate,
                 'empty': poly.empty,
-                'internal_distinct_points': int(poly.internal_points.shape[0])})
+                'internal_distinct_points': int(poly.internal_points.shape[0]),
+                **limit_fields('aws', robot, args.pose, args.sliders)})
     if args.vertices:
         out.update({'vertices': poly.vertices.tolist(), 'facet_normals': poly.A.tolist(),
                     'facet_offsets': poly.b.tolist()})

@@ -11,7 +11,6 @@ import json
 import numpy as np
 
 from ..core.aws import closure_intervals
-from ..core.errors import InputError
 from ..core.robot import load_robot
 from ..core.wrench import FORMULATIONS
 
@@ -38,11 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     lo, hi = args.phi_range
-    if not lo < hi:
-        raise InputError(f'--phi-range: lower {lo} must be below upper {hi}')
-    if args.samples < 2:
-        raise InputError(f'--samples: need at least 2, got {args.samples}')
     robot = load_robot(args.robot)
+    # (the core validates the position, sliders, phi_range and samples, naming the field)
     intervals = closure_intervals(robot, args.position, args.sliders, args.formulation, phi_range=(lo, hi),
                                   samples=args.samples)
     sliders = robot.home_sliders() if args.sliders is None else args.sliders

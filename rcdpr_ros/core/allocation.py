@@ -90,6 +90,8 @@ SOLVERS = ('daqp', 'quadprog', 'osqp', 'nullspace', 'closed_form')
 DAQP_PRIMAL_TOL = 1e-12
 #: OSQP absolute and relative tolerances of the persistent solver (polishing on).
 OSQP_EPS = 1e-10
+#: OSQP iterations between step-size (rho) updates (deterministic, instead of OSQP's timing-based default).
+OSQP_RHO_INTERVAL = 25
 _DAQP_OK = (1, 2)
 _DAQP_INFEASIBLE = -1
 _EQUALITY_SENSE = 5
@@ -361,20 +363,31 @@ class AllocationProblem:
         wrench : array_like, (3,)
             Desired wrench in ``jacobian.frame`` (N, N, N m).
         slider_accel : array_like, (n_sliders,), optional
-            Desired acceleration of every slider of the robot (m/s^2), zero by default; only the active
-            sliders' entries matter (``rhs = equality_mass * a``).
+            Desired acceleration of every slider of the robot (m/s^2), zero by default
+            (``rhs = equality_mass * a``). Only an active slider of the ``statics`` formulation can be
+            accelerated: a nonzero entry for a locked or passive slider, or any nonzero entry with the
+            ``paper`` formulation, raises :class:`~rcdpr_ros.core.errors.InputError`.
         x_prev : array_like, (m,), optional
         """
+        from .wrench import check_drivable_slider_accel
+
         rhs = None
-        if slider_accel is not None and len(jacobian.equality_names):
+        if slider_accel is not None:
             acc = _as_float_array(slider_accel, 'slider_accel', 1)
-            need = int(np.max(jacobian.equality_sliders)) + 1
-            if acc.shape[0] < need:
-                raise InputError(f'slider_accel: expected one value per slider (at least {need}), '
-                                 f'got shape {acc.shape}')
-            rhs = jacobian.equality_rhs(acc)
-        elif slider_accel is not None:
-            _as_float_array(slider_accel, 'slider_accel', 1)
+            rows = tuple(jacobian.equality_sliders)
+            if rows:
+                need = int(np.max(jacobian.equality_sliders)) + 1
+                if acc.shape[0] < need:
+                    raise InputError(f'slider_accel: expected one value per slider (at least {need}), '
+                                     f'got shape {acc.shape}')
+            # slider j's status from its equilibrium row ('active:<name>' / 'passive:<name>'); a slider
+            # without a row is locked
+            status = ['locked'] * acc.shape[0]
+            for j, name in zip(rows, jacobian.equality_names):
+                status[int(j)] = str(name).split(':', 1)[0]
+            check_drivable_slider_accel(acc, jacobian.formulation, status)
+            if rows:
+                rhs = jacobian.equality_rhs(acc)
         n_cables = _count_cables(jacobian)
         return cls(matrix=jacobian.matrix, wrench=wrench, lower=jacobian.lower, upper=jacobian.upper,
                    n_cables=n_cables, equality_matrix=jacobian.equality_matrix, equality_rhs=rhs,
@@ -404,7 +417,9 @@ def allocation_problem(robot: Any, pose: Any, sliders: Any, wrench: Any, frame: 
     frame : {'platform', 'world'}
     formulation : {'statics', 'paper'}
     slider_accel : array_like (k,), optional
-        Desired slider accelerations (m/s^2), one per slider of the robot; zero by default.
+        Desired slider accelerations (m/s^2), one per slider of the robot; zero by default. Nonzero
+        entries are allowed only for active sliders in the ``statics`` formulation (InputError
+        otherwise, see :meth:`AllocationProblem.from_jacobian`).
     x_prev : array_like (m,), optional
     """
     from .wrench import wrench_jacobian  # wrench imports kinematics; keep this module importable alone
@@ -540,7 +555,7 @@ def nullspace_solution(A: Any, b: Any, lower: Any, upper: Any, weights: Any, tar
     h = vt[-1]
     xp = vt[:rank].T @ ((u[:, :rank].T @ b) / s[:rank])
     scale = max(1.0, float(np.max(np.abs(b)))) if b.size else 1.0
-    if np.linalg.norm(A @ xp - b) > 1e-9 * scale:
+    if not np.linalg.norm(A @ xp - b) <= 1e-9 * scale:     # (NaN-safe)
         return None
     tol = 1e-12 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
     moving = np.abs(h) > 1e-14
@@ -589,7 +604,7 @@ def closed_form_solution(A: Any, b: Any, lower: Any, upper: Any, weights: Any = 
         sq = 1.0 / np.sqrt(w[free])
         z = np.linalg.lstsq(af * sq, rhs, rcond=None)[0]
         x[free] = t[free] + sq * z
-        if np.linalg.norm(A @ x - b) > tol * scale:
+        if not np.linalg.norm(A @ x - b) <= tol * scale:     # (NaN-safe)
             return None
         viol = np.maximum(lo - x, x - hi)
         viol = np.where(free & (viol > bound_tol), viol / span, 0.0)
@@ -667,7 +682,7 @@ def _least_squares_with_equalities(J: np.ndarray, w: np.ndarray, E: np.ndarray, 
     if flag not in _DAQP_OK or not np.all(np.isfinite(x)):
         return None
     x = np.minimum(np.maximum(np.asarray(x, dtype=float), lo), hi)
-    if np.linalg.norm(E @ x - e) > 1e-9 * (1.0 + np.linalg.norm(e) + np.abs(E).max() * np.abs(x).max()):
+    if not np.linalg.norm(E @ x - e) <= 1e-9 * (1.0 + np.linalg.norm(e) + np.abs(E).max() * np.abs(x).max()):
         return None
     return x
 
@@ -715,7 +730,7 @@ class _Workspace:
             self.ref[:n] = ref
         self.lower, self.upper = np.zeros(m), np.zeros(m)   # actuator bounds (not rate-limited)
         self._lower_bytes = self._upper_bytes = b''
-        self.bounds_consistent = True
+        self.bounds_consistent = True       # finite and lower <= upper (see load)
         self._actuator_bounds_loaded = False
         self.active_tol = np.zeros(m)
         self.hdiag = self.weights.copy()        # effective weights w (+ w_rate)
@@ -742,7 +757,10 @@ class _Workspace:
         bu[m:m + d] = wrench
         if self.r:
             A[d:] = eq_matrix
-            bu[m + d:] = eq_rhs
+            if eq_rhs is None:     # like AllocationProblem: no right-hand side means zeros (not NaN)
+                bu[m + d:] = 0.0
+            else:
+                bu[m + d:] = eq_rhs
         self.bl[m:] = bu[m:]
         changed = 0
         lb, ub = lower.tobytes(), upper.tobytes()
@@ -751,7 +769,9 @@ class _Workspace:
             self.lower[:] = lower
             self.upper[:] = upper
             self._lower_bytes, self._upper_bytes = self.lower.tobytes(), self.upper.tobytes()
-            self.bounds_consistent = not bool(np.any(self.lower > self.upper))
+            # finite and lower <= upper (NaN fails both); checked only when the bound values change
+            self.bounds_consistent = bool(np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))
+                                          and np.all(self.lower <= self.upper))
             self.active_tol = 1e-9 * (1.0 + np.maximum(np.abs(self.lower), np.abs(self.upper)))
             if self.ref_from_bounds:
                 n = self.n
@@ -847,9 +867,13 @@ def _osqp_solve(ws: _Workspace, b: np.ndarray, changed: int) -> tuple:
             a_mat = sp.csc_matrix((ax, indices, indptr), shape=(p + m, m))
             P = sp.csc_matrix(sp.diags(2.0 * ws.hdiag))
             solver = osqp.OSQP()
+            # adaptive_rho_interval: a fixed step-size update cadence. The default (0) times the
+            # updates by the setup time, which here left some 8-variable robot problems stalled at
+            # max_iter (primal residual 6e-2) and made the iterations machine-dependent.
             solver.setup(P, ws.f.copy(), a_mat, lo, hi, eps_abs=OSQP_EPS, eps_rel=OSQP_EPS,
                          eps_prim_inf=1e-9, eps_dual_inf=1e-9, polishing=True, polish_refine_iter=10,
-                         max_iter=50000, warm_starting=True, verbose=False)
+                         max_iter=50000, adaptive_rho_interval=OSQP_RHO_INTERVAL, warm_starting=True,
+                         verbose=False)
             ws.osqp = solver
         else:
             kwargs = {'q': ws.f.copy(), 'l': lo, 'u': hi, 'Ax': ax}
@@ -973,9 +997,11 @@ class TensionAllocator:
 
         Parameters are those of :class:`AllocationProblem` (``matrix`` (d, m), ``wrench`` (d,), ``lower``
         and ``upper`` (m,), ``equality_matrix`` (r, m), ``equality_rhs`` (r,)); the previous command is
-        the allocator's own. Inputs are checked cheaply: shapes by the buffer copies, NaN/inf lazily
-        (only when the solver does not return a clean optimum are they validated in full, raising
-        InputError like :class:`AllocationProblem`).
+        the allocator's own; ``equality_rhs=None`` means zeros. Inputs are checked cheaply: shapes by
+        the buffer copies, the bounds (finite, ``lower <= upper``) whenever their values change (a byte
+        comparison otherwise), other NaN/inf lazily (only when the solver does not return a clean
+        optimum are they validated in full). Invalid input raises InputError like
+        :class:`AllocationProblem`, naming the field.
 
         Returns
         -------
@@ -993,7 +1019,7 @@ class TensionAllocator:
                 ws = self._workspace(d, r, m, n_cables)
             changed = ws.load(matrix, wrench, lower, upper, equality_matrix, equality_rhs, ws.x_prev)
             if not ws.bounds_consistent:   # a warm DAQP model would still answer: refuse
-                raise ValueError('lower > upper')
+                raise ValueError('bounds not finite or lower > upper')
         except RcdprError:      # e.g. ConfigError: a per-column setting does not fit this problem
             raise
         except (ValueError, TypeError, AttributeError, IndexError) as exc:
@@ -1146,7 +1172,7 @@ class TensionAllocator:
         if x is None or x.shape != (ws.m,) or not np.all(np.isfinite(x)):
             return False
         tol = self._tolerance(b)
-        if np.linalg.norm(ws.A @ x - b) > tol:
+        if not np.linalg.norm(ws.A @ x - b) <= tol:     # NaN-safe: a NaN residual is not accepted
             return False
         band = tol * (1.0 + np.maximum(np.abs(ws.lo), np.abs(ws.hi)))
         return bool(np.all(x >= ws.lo - band) and np.all(x <= ws.hi + band))
@@ -1233,7 +1259,7 @@ class TensionAllocator:
             residual = ws.A @ x - ws.b
             r2 = float(np.dot(residual, residual))
             tol = self._settings.feasibility_tolerance
-            if r2 > tol * tol and math.sqrt(r2) > self._tolerance(ws.b):   # safety net of the full path
+            if not (r2 <= tol * tol or math.sqrt(r2) <= self._tolerance(ws.b)):   # safety net (NaN-safe)
                 self._daqp_flag = None
                 x, status = self._solve_general(ws, changed)
                 residual = ws.A @ x - ws.b

@@ -150,6 +150,56 @@ def _exit_points_fast(robot: Robot, s: np.ndarray) -> np.ndarray:
     return robot.rail_origins + coord[..., None, :] * robot.rail_directions
 
 
+def limit_problems(robot: Robot, pose: Any, sliders: Any = None, tol: float = 1e-9) -> list:
+    """What puts one configuration outside the robot's mechanical limits (empty when it is within).
+
+    Checks every slider against its rail travel, every platform corner against the frame rectangle
+    and every cable length against its ``[l_min, l_max]``. It only reports: the core evaluates such
+    configurations anyway (workspace sweeps and planners rely on it); the CLI warns about them.
+
+    Parameters
+    ----------
+    pose : array_like, (3,)
+        ``(x, y, phi)`` (m, m, rad, world frame).
+    sliders : array_like, (k,), optional
+        Slider coordinates (m); home when omitted.
+    tol : float
+        Slack (m) before a value counts as outside.
+
+    Returns
+    -------
+    list of str
+        One line per problem, naming the field (``sliders[j]``, ``pose``, ``cable length``) and the value.
+
+    Raises
+    ------
+    InputError
+        Malformed pose or sliders (one configuration only).
+    """
+    pose = as_array(pose, 'pose', (3,))
+    s = sliders_or_home(robot, sliders)
+    if pose.shape != (3,) or s.shape != (robot.n_sliders,):
+        raise InputError(f'pose/sliders: limit_problems takes one configuration, got shapes {pose.shape}, {s.shape}')
+    problems = []
+    for j, (name, v) in enumerate(zip(robot.slider_names, s)):
+        lo, hi = robot.slider_travel_min[j], robot.slider_travel_max[j]
+        if not lo - tol <= v <= hi + tol:
+            problems.append(f'sliders[{j}] ({name}) = {v:.6g} m is outside its travel [{lo:.6g}, {hi:.6g}] m')
+    fw, fh = robot.frame_half
+    hw, hh = 0.5 * robot.platform.width, 0.5 * robot.platform.height
+    corners = rotation(pose[2]) @ np.array([[hw, -hw, -hw, hw], [hh, hh, -hh, -hh]]) + pose[:2, None]
+    out = (np.abs(corners[0]) > fw + tol) | (np.abs(corners[1]) > fh + tol)
+    if np.any(out):
+        where = ', '.join(f'({cx:.6g}, {cy:.6g})' for cx, cy in corners.T[out])
+        problems.append(f'pose = {pose.tolist()}: platform corner(s) {where} m outside the '
+                        f'{2 * fw:.6g} x {2 * fh:.6g} m frame')
+    lengths = cable_geometry(robot, pose, s, check=False).lengths
+    for name, v, lo, hi in zip(robot.cable_names, lengths, robot.length_min, robot.length_max):
+        if not lo - tol <= v <= hi + tol:
+            problems.append(f'cable length {name} = {v:.6g} m is outside its limits [{lo:.6g}, {hi:.6g}] m')
+    return problems
+
+
 def cable_lengths(robot: Robot, pose: Any, sliders: Any = None) -> np.ndarray:
     """Cable lengths (m), shape ``(..., n)`` (inverse kinematics of the cables)."""
     return cable_geometry(robot, pose, sliders).lengths

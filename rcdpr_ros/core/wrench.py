@@ -158,6 +158,40 @@ def slider_accelerations(robot: Robot, slider_accel: Any, batch_shape: tuple = (
         raise InputError(f'slider_accel: shape {acc.shape} does not match the batch {tuple(batch_shape)}') from exc
 
 
+def check_drivable_slider_accel(slider_accel: np.ndarray, formulation: str, slider_status: Any) -> None:
+    """Refuse a nonzero acceleration asked of a slider the model cannot accelerate.
+
+    Only an active slider in the ``statics`` formulation has an equilibrium row that carries its
+    acceleration (``F_j - c_i T_i = m_j a_j``). A locked slider is braked, a passive one has no actuator
+    force, and the ``paper`` formulation has no slider rows at all: a nonzero request there used to be
+    ignored silently.
+
+    Parameters
+    ----------
+    slider_accel : ndarray, (..., k)
+        Validated slider accelerations (m/s^2), any batch shape.
+    formulation : {'statics', 'paper'}
+    slider_status : sequence of str, (k,)
+        Status of each slider (``'active'``, ``'passive'``, ``'locked'``).
+
+    Raises
+    ------
+    InputError
+        Naming ``slider_accel[j]``, its value and why it cannot be honoured.
+    """
+    acc = np.asarray(slider_accel, dtype=float)
+    for j, status in enumerate(slider_status):
+        if formulation == 'statics' and status == ACTIVE:
+            continue
+        nonzero = acc[..., j][acc[..., j] != 0.0]
+        if nonzero.size:
+            why = ("the 'paper' formulation has no slider-equilibrium rows, so no slider acceleration is "
+                   "modelled (use formulation 'statics')" if formulation == 'paper' else
+                   'that slider is locked (braked): it cannot move' if status == LOCKED else
+                   'that slider is passive (no actuator force): it cannot be driven')
+            raise InputError(f'slider_accel[{j}] = {float(nonzero.ravel()[0])} m/s^2: {why}')
+
+
 def paper_case(robot: Robot) -> str:
     """Which of the paper's assemblies applies: ``'case2'`` (no active slider), ``'case3'`` (all active)
     or ``'case4'`` (mixed)."""
