@@ -201,6 +201,32 @@ def test_figure_closure_cli_json(tmp_path, capsys):
     assert main(['figure', 'closure', 'paper_4rpr', '--slider', 'slider9', '--out', str(tmp_path)]) == 2
 
 
+def test_workspace_heatmap_explains_grey_cells_the_boundary_and_the_margin_units(tmp_path, capsys):
+    robot = load_robot('paper_4rpr')
+    g = workspace_grid(robot, 6, 6, [-0.4, -0.2, 0.0, 0.2, 0.4])
+    boxed = sweep_workspace(robot, g, required=EXTENSION_REQUIRED['paper_4rpr'])
+    (svg,) = render_workspace_maps([boxed], tmp_path, 'box', formats=('svg',), max_slices=2)
+    text = svg.read_text()
+    assert 'excluded, not evaluated: platform outside the frame or a cable outside its length limits' in text
+    assert 'margin = 0: boundary of the wrench-feasible poses' in text
+    assert 'capacity margin: a distance in wrench space' in text and 'forces in N and moment in N m, mixed' in text
+    assert text.count('fixed sliders, ') == 3                    # 2 orientation panels + the union
+    closure = sweep_workspace(robot, g)                           # default: zero wrench, wrench closure
+    (svg,) = render_workspace_maps([closure], tmp_path, 'closure', formats=('svg',))
+    text = svg.read_text()
+    assert 'boundary of wrench closure (feasible side: margin &gt; 0)' in text and 'feasible = wrench closure' in text
+    assert text.count('fixed sliders, ') == 6
+    with pytest.raises(InputError, match='max_slices'):
+        render_workspace_maps([closure], tmp_path, 'bad', max_slices=0)
+    # The CLI passes --max-slices on.
+    assert main(['workspace', 'paper_4rpr', '--grid', '4', '4', '--phi-range', '-0.4', '0.4', '5', '--max-slices', '2',
+                 '--formats', 'svg', '--quiet', '--out', str(tmp_path / 'cli')]) == 0
+    assert (tmp_path / 'cli' / 'workspace_paper_4rpr_fixed.svg').read_text().count('fixed sliders, ') == 3
+    assert main(['workspace', 'paper_4rpr', '--grid', '4', '4', '--max-slices', '0', '--quiet',
+                 '--out', str(tmp_path / 'cli')]) == 2
+    capsys.readouterr()
+
+
 def test_workspace_heatmap_is_written(tmp_path):
     robot = load_robot('paper_4rpr')
     g = workspace_grid(robot, 5, 5, [0.0, 0.2])

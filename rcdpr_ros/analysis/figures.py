@@ -41,6 +41,7 @@ FORMULATIONS = ('paper', 'statics')
 IMAGE_FORMATS = ('png', 'svg')
 AXIS_LABELS = ('$f_x$ [N]', '$f_y$ [N]', '$m_z$ [N m]')
 _COLORS = {'aws': '#4c72b0', 'max': '#d62728', 'min': '#2ca02c'}
+_EXCLUDED = '#bbbbbb'  # heatmap cells of excluded poses
 #: Orientation panels drawn per row of a workspace heatmap (evenly spaced) by default.
 MAX_SLICES = 6
 #: Default PNG resolution of the paper figures (dpi).
@@ -455,61 +456,98 @@ def render_closure_figure(curves: Sequence[ClosureCurve], out_dir: str | Path, s
 # Workspace heatmaps
 # ======================================================================================================
 
+def _workspace_legend(fig: Any, closure: bool) -> None:
+    """Figure legend of the heatmaps: grey cells and the black boundary line."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    boundary = ('boundary of wrench closure (feasible side: margin > 0)' if closure
+                else 'margin = 0: boundary of the wrench-feasible poses')
+    handles = [Patch(facecolor='#d6604d', edgecolor='none', label='margin < 0: required set not available'),
+               Patch(facecolor=_EXCLUDED, edgecolor='none',
+                     label='excluded, not evaluated: platform outside the frame or a cable outside its length limits'),
+               Patch(facecolor='#4393c3', edgecolor='none', label='margin > 0 (white: 0, round-off included)'),
+               Line2D([], [], color='k', lw=1.0, label=boundary)]
+    fig.legend(handles=handles, loc='lower center', ncol=2, fontsize=8, frameon=False, bbox_to_anchor=(0.47, 0.0))
+
+
 def render_workspace_maps(maps: Sequence[WorkspaceMap], out_dir: str | Path, stem: str,
                           formats: Sequence[str] = ('png',), dpi: int = 100, max_slices: int = MAX_SLICES) -> list:
     """Heatmaps of capacity margin: one row per map, a panel per orientation slice and a union panel.
 
     The union panel shows the largest margin over the orientations (a position is feasible if some
-    orientation is). Red: infeasible (margin < 0), blue: feasible, grey: excluded poses. The black
-    contour is the feasibility boundary. With more than ``max_slices`` orientations, evenly spaced
-    slices are drawn (the union always uses all of them).
+    orientation is). Colours: red where the margin is negative (the required set is not available),
+    blue where it is positive, white around 0; grey cells are excluded poses (platform outside the
+    frame, or a cable outside its length limits), which are not evaluated. The black line is the
+    feasibility boundary, the margin at :attr:`~rcdpr_ros.core.workspace.WorkspaceMap.threshold`:
+    ``margin = 0`` (within round-off) for a required box, the edge of wrench closure for the default
+    zero wrench. A legend under the panels says so; the colour bar is labelled as a wrench-space
+    distance (it mixes N and N m). With more than ``max_slices`` orientations, evenly spaced slices
+    are drawn (the union always uses all of them).
     """
     from matplotlib import colormaps
-    from matplotlib.colors import Normalize, TwoSlopeNorm
+    from matplotlib.colors import ListedColormap, Normalize, TwoSlopeNorm
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if not maps:
         raise InputError('maps: nothing to draw')
+    if not isinstance(max_slices, (int, np.integer)) or max_slices < 1:
+        raise InputError(f'max_slices: must be an integer >= 1, got {max_slices!r}')
     nphi = maps[0].grid.phi.size
     show = np.unique(np.linspace(0, nphi - 1, min(nphi, max_slices)).round().astype(int))
     n_cols = show.size + 1
-    fig = _figure(2.7 * n_cols + 0.8, 2.6 * len(maps) + 0.5)
-    finite = np.concatenate([np.where(m.evaluated & np.isfinite(m.margin), m.margin, np.nan).ravel() for m in maps])
+    fig = _figure(2.8 * n_cols + 1.2, 2.7 * len(maps) + 0.9)
+    # Round-off (|margin| below the feasibility tolerance) is drawn as 0: with T_min = 0 and the zero
+    # wrench, poses without closure have margins of +-1e-17 that would otherwise set the colour range.
+    shown = [np.where(np.abs(m.margin) <= abs(m.threshold), 0.0, m.margin) for m in maps]
+    finite = np.concatenate([np.where(m.evaluated & np.isfinite(v), v, np.nan).ravel() for m, v in zip(maps, shown)])
     finite = finite[np.isfinite(finite)]
     vmin = float(finite.min()) if finite.size else -1.0
     vmax = float(finite.max()) if finite.size else 1.0
-    norm = TwoSlopeNorm(vmin=vmin, vcenter=0.0, vmax=vmax) if vmin < 0 < vmax else Normalize(vmin, vmax)
-    cmap = colormaps['RdBu'].with_extremes(bad='#bbbbbb')
+    base = colormaps['RdBu']
+    if vmin < 0 < vmax:  # white at 0, red below, blue above
+        norm, cmap = TwoSlopeNorm(vmin=vmin, vcenter=0.0, vmax=vmax), base
+    elif vmin >= 0:      # nothing negative: the blue half, white at 0
+        norm, cmap = Normalize(0.0, max(vmax, 1e-300)), ListedColormap(base(np.linspace(0.5, 1.0, 128)))
+    else:                # nothing positive: the red half, white at 0
+        norm, cmap = Normalize(vmin, 0.0), ListedColormap(base(np.linspace(0.0, 0.5, 128)))
+    cmap = cmap.with_extremes(bad=_EXCLUDED)
     im = None
-    for r, wmap in enumerate(maps):
+    for r, (wmap, margin) in enumerate(zip(maps, shown)):
         g = wmap.grid
+        level = wmap.threshold
         extent = (g.x[0] - g.cell[0] / 2, g.x[-1] + g.cell[0] / 2, g.y[0] - g.cell[1] / 2, g.y[-1] + g.cell[1] / 2)
-        panels = [(wmap.margin[:, :, k], wmap.evaluated[:, :, k], f'$\\phi$ = {g.phi[k]:+.2f} rad', wmap.feasible_area()[k])
+        panels = [(margin[:, :, k], wmap.evaluated[:, :, k], f'$\\phi$ = {g.phi[k]:+.2f} rad', wmap.feasible_area()[k])
                   for k in show]
-        panels.append((wmap.margin_max, wmap.evaluated.any(axis=2), 'union over $\\phi$ (max margin)',
-                       wmap.union_area()))
+        panels.append((np.where(wmap.evaluated, margin, -np.inf).max(axis=2), wmap.evaluated.any(axis=2),
+                       'union over $\\phi$ (max margin)', wmap.union_area()))
         for c, (m, ev, title, area) in enumerate(panels):
             ax = fig.add_subplot(len(maps), n_cols, r * n_cols + c + 1)
             data = np.where(ev, np.maximum(m, vmin), np.nan)
             im = ax.imshow(np.ma.masked_invalid(data).T, origin='lower', extent=extent, cmap=cmap, norm=norm,
                            interpolation='nearest', aspect='equal')
             vals = data[np.isfinite(data)]
-            if vals.size and vals.min() < 0 < vals.max() and min(g.x.size, g.y.size) > 1:
-                ax.contour(g.x, g.y, np.ma.masked_invalid(data).T, levels=[0.0], colors='k', linewidths=0.7)
-            ax.set_title(f'{wmap.slider_mode} sliders, {title}\nfeasible {area:.3g} m$^2$', fontsize=7)
-            ax.tick_params(labelsize=6)
+            if vals.size and vals.min() < level < vals.max() and min(g.x.size, g.y.size) > 1:
+                ax.contour(g.x, g.y, np.ma.masked_invalid(data).T, levels=[level], colors='k', linewidths=0.8,
+                           linestyles='solid')
+            ax.set_title(f'{wmap.slider_mode} sliders, {title}\nfeasible {area:.3g} m$^2$', fontsize=8)
+            ax.tick_params(labelsize=7)
             if r == len(maps) - 1:
-                ax.set_xlabel('x [m]', fontsize=7)
+                ax.set_xlabel('x [m]', fontsize=8)
             if c == 0:
-                ax.set_ylabel('y [m]', fontsize=7)
+                ax.set_ylabel('y [m]', fontsize=8)
     m0 = maps[0]
     req = m0.required
-    fig.suptitle(f'{m0.robot} ({m0.formulation}): capacity margin, required box '
-                 f'[{", ".join(f"{v:g}" for v in req.center - req.half_widths)}] .. '
-                 f'[{", ".join(f"{v:g}" for v in req.center + req.half_widths)}] (N, N, N m)', fontsize=8)
-    fig.subplots_adjust(left=0.05, right=0.9, bottom=0.1, top=0.84, wspace=0.25, hspace=0.45)
-    cax = fig.add_axes([0.92, 0.15, 0.012, 0.65])
+    closure = m0.threshold > 0
+    what = ('required wrench: zero (feasible = wrench closure)' if closure else
+            f'required box [{", ".join(f"{v:g}" for v in req.center - req.half_widths)}] .. '
+            f'[{", ".join(f"{v:g}" for v in req.center + req.half_widths)}] (N, N, N m)')
+    fig.suptitle(f'{m0.robot} ({m0.formulation}): capacity margin, {what}', fontsize=9)
+    height = fig.get_figheight()
+    fig.subplots_adjust(left=0.05, right=0.88, bottom=0.1 + 0.5 / height, top=1.0 - 0.75 / height, wspace=0.25,
+                        hspace=0.45)
+    _workspace_legend(fig, closure)
+    cax = fig.add_axes([0.905, 0.18, 0.012, 0.62])
     cb = fig.colorbar(im, cax=cax)
-    cb.set_label('capacity margin (N, N m)', fontsize=7)
-    cb.ax.tick_params(labelsize=6)
+    cb.set_label('capacity margin: a distance in wrench space\n(forces in N and moment in N m, mixed)', fontsize=7)
+    cb.ax.tick_params(labelsize=7)
     return _save(fig, out, stem, formats, dpi)
