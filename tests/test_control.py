@@ -263,6 +263,22 @@ def test_goals_outside_the_frame_or_infeasible_are_rejected_with_a_reason():
     assert not locked.active                                             # nothing started
 
 
+def test_a_goal_without_wrench_closure_is_rejected_although_its_margin_is_zero():
+    """paper_3rpr_1prpr (T_min = 0): at phi = 1.0 the zero wrench is available (slack cables), margin ~0,
+    but there is no wrench closure: the platform cannot be held. The goal used to be accepted with a
+    planned margin of ~3e-17 because the test was margin >= 0."""
+    from rcdpr_ros.core.aws import robot_wrench_closure
+    paper = load_robot('paper_3rpr_1prpr')
+    goal = np.array([0.0, 0.0, 1.0])
+    assert not robot_wrench_closure(paper, goal, paper.home_sliders())
+    ctl = C.PoseControlLoop(paper, SETTINGS)
+    d = ctl.set_goal(goal, np.zeros(3), paper.home_sliders(), 0.0)
+    assert not d.accepted and 'not wrench-feasible' in d.reason, d
+    assert not ctl.active
+    ok = ctl.set_goal([0.0, 0.0, 0.1], np.zeros(3), paper.home_sliders(), 0.0)
+    assert ok.accepted and ok.margin_planned > 0, ok
+
+
 def test_a_goal_outside_the_home_closure_interval_is_planned_with_a_slider_move():
     lo, hi = aws.closure_intervals(ROBOT, (0.0, 0.0), HOME)[0]
     phi = 0.4

@@ -1126,7 +1126,7 @@ class PoseControlLoop:
 
         A rejected goal leaves the running move (or hold) unchanged.
         """
-        from .reconfiguration import plan_sliders
+        from .reconfiguration import plan_sliders, robot_feasibility_threshold
         st, r = self.settings, self.robot
         g = _vector(goal, 'goal', 3).copy()
         p0 = _vector(pose, 'pose', 3)
@@ -1144,12 +1144,15 @@ class PoseControlLoop:
                                 min_gap=st.min_gap)
             if plan.margin > margin_now:
                 s_goal, margin_goal, reconfigure = np.asarray(plan.sliders, dtype=float), float(plan.margin), True
-        if not margin_goal >= 0.0:
+        # wrench closure for the default zero required wrench (a margin of 0 there only says that slack
+        # cables give the zero wrench); margin >= -tol for a required box
+        threshold = robot_feasibility_threshold(r, st.required)
+        if not margin_goal >= threshold:
             what = ('with the current sliders' if not active
                     else f'for any placement of {", ".join(active)} the planner found')
             return GoalDecision(False, f'goal ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) is not wrench-feasible {what}: '
-                                f'capacity margin {margin_goal:.3g} < 0 (current sliders {margin_now:.3g})', g,
-                                margin_current=margin_now, margin_planned=margin_goal)
+                                f'capacity margin {margin_goal:.3g} < {threshold:.3g} (current sliders '
+                                f'{margin_now:.3g})', g, margin_current=margin_now, margin_planned=margin_goal)
         # The angle moves the short way round.
         g_cont = g.copy()
         g_cont[2] = p0[2] + float(wrap_angle(g[2] - p0[2]))
