@@ -15,8 +15,15 @@ For 4, 5, 8 and 12 actuators (bundled robots along a smooth path, a random 8-cab
 
 and reports p50 / p99 / max (us), the speed-up of ``fast`` over the baseline, the largest equality
 residual ``|A x - b|_inf`` and the number of bound violations (no tolerance). Goals: p99 <= 25 us,
->= 15x faster than the baseline, residual <= 1e-9, zero violations. Fixed iteration counts keep the
-run well under a minute. BLAS is pinned to one thread; the garbage collector is off inside timed
+>= 15x faster than the baseline, residual <= 1e-9, zero violations.
+
+Two fallback cases (no goals; ``fallback_cases`` in the JSON) time the paths a control loop takes
+when the wrench cannot be met exactly: an infeasible wrench on paper_4prpr (the two-stage least
+violation every solve) and a rate-limited lab_4prpr loop (``max_step`` and ``rate_weight`` on, a
+wrench path with steps the limit cannot follow at once). They report the status counts, the largest
+slider-equilibrium residual ``|E x - e|_inf`` (kept exact on every path), the median wrench error,
+bound violations against the actuator limits and the largest step ``|x - x_prev|_inf``. Fixed
+iteration counts keep the run well under a minute. BLAS is pinned to one thread; the garbage collector is off inside timed
 loops (as a real-time loop would run). ``--json`` prints one JSON object; ``--check`` exits 1 when a
 goal is missed.
 """
@@ -42,8 +49,8 @@ try:  # optional: also pins BLAS libraries loaded before the environment took ef
 except ImportError:  # pragma: no cover - not a dependency
     threadpool_limits = None
 
-from rcdpr_ros.core.allocation import (STATUS_OPTIMAL, AllocationProblem, TensionAllocator,  # noqa: E402
-                                       allocation_problem)
+from rcdpr_ros.core.allocation import (STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationProblem,  # noqa: E402
+                                       AllocationSettings, TensionAllocator, allocation_problem)
 from rcdpr_ros.core.robot import load_robot  # noqa: E402
 from rcdpr_ros.core.wrench import effective_tension_bounds, wrench_jacobian  # noqa: E402
 
@@ -108,6 +115,40 @@ def cases(steps: int) -> list:
     ]
 
 
+#: Rate limit of the rate-limited fallback case (N per solve) and its rate weight.
+RATE_CASE_SETTINGS = AllocationSettings(max_step=2.0, rate_weight=0.1)
+
+
+def infeasible_case(steps: int) -> list:
+    """paper_4prpr statics along the feasible path, plus a 2 N force turning in the plane: every request
+    is beyond what the 1 N cables and 0.1 N sliders can produce (least-violation path each solve)."""
+    problems = []
+    for k, p in enumerate(robot_case('paper_4prpr', 'statics', steps)):
+        t = 0.01 * k
+        problems.append(p.replace(wrench=p.wrench + 2.0 * np.array([np.cos(t), np.sin(t), 0.0])))
+    return problems
+
+
+def rate_limited_case(steps: int) -> list:
+    """lab_4prpr statics along a smooth path with a wrench that steps by 40 N every 100 solves: with
+    ``RATE_CASE_SETTINGS`` the tensions follow a step over several solves (rate-limited, least
+    violation), then the loop is exact again."""
+    robot = load_robot('lab_4prpr')
+    problems = []
+    for k in range(steps):
+        t = 0.01 * k
+        pose = np.array([0.1 * np.sin(1.3 * t), 0.05 * np.sin(0.7 * t + 0.4), 0.05 * np.sin(0.9 * t)])
+        step = 40.0 if (k // 100) % 2 else 0.0
+        wrench = np.array([3.0 * np.cos(2.0 * t) + step, 2.0 + 0.25 * step, 0.1 * np.sin(t)])
+        problems.append(allocation_problem(robot, pose, None, wrench))
+    return problems
+
+
+def fallback_cases(steps: int) -> list:
+    return [('paper_4prpr statics, infeasible wrench', 8, infeasible_case(steps), None),
+            ('lab_4prpr statics, rate-limited', 8, rate_limited_case(steps), RATE_CASE_SETTINGS)]
+
+
 def percentiles(times: list) -> dict:
     us = np.asarray(times) * 1e6
     return {'p50_us': float(np.percentile(us, 50)), 'p99_us': float(np.percentile(us, 99)),
@@ -125,15 +166,39 @@ def accuracy(problems: list, xs: list) -> dict:
     return {'equality_residual_max': worst, 'bound_violations': violations, 'bound_violation_max': viol_max}
 
 
-def _timed_passes(solve, inputs: list, passes: int) -> tuple:
+def fallback_accuracy(problems: list, xs: list, statuses: list, settings: AllocationSettings | None) -> dict:
+    """Status counts, slider-row residual, wrench error, bound violations and the largest step."""
+    eq, werr, violations, step = 0.0, [], 0, 0.0
+    prev = None
+    for p, x in zip(problems, xs):
+        x = np.asarray(x, dtype=float)
+        if p.equality_matrix.shape[0]:
+            eq = max(eq, float(np.max(np.abs(p.equality_matrix @ x - p.equality_rhs))))
+        werr.append(float(np.linalg.norm(p.matrix @ x - p.wrench)))
+        violations += int(np.sum(x < p.lower) + np.sum(x > p.upper))
+        if prev is not None:
+            step = max(step, float(np.max(np.abs(x - prev))))
+        prev = x
+    out = {'optimal': statuses.count(STATUS_OPTIMAL), 'least_violation': statuses.count(STATUS_INFEASIBLE),
+           'slider_residual_max': eq, 'wrench_error_p50': float(np.median(werr)),
+           'wrench_error_max': float(np.max(werr)), 'bound_violations': violations, 'step_max': step}
+    if settings is not None and settings.max_step is not None:
+        out['max_step'] = settings.max_step
+    return out
+
+
+def _timed_passes(solve, inputs: list, passes: int, statuses: list | None = None) -> tuple:
     """Time ``solve(item)`` per item over ``passes`` passes of the whole sequence (state reset between
-    passes by the caller's ``solve`` factory). Returns all times, per-pass p99, last pass answers."""
+    passes by the caller's ``solve`` factory). Returns all times, per-pass p99, last pass answers; the
+    last pass's statuses are appended to ``statuses`` when given."""
     clock = time.perf_counter
     times, pass_p99 = [], []
     xs, optimal = [], 0
     for _ in range(passes):
         step = solve()
         block, xs, optimal = [], [], 0
+        if statuses is not None:
+            statuses.clear()
         gc.collect()
         gc.disable()
         try:
@@ -143,6 +208,8 @@ def _timed_passes(solve, inputs: list, passes: int) -> tuple:
                 block.append(clock() - t0)
                 xs.append(x)
                 optimal += status == STATUS_OPTIMAL
+                if statuses is not None:
+                    statuses.append(status)
         finally:
             gc.enable()
         times += block
@@ -150,24 +217,26 @@ def _timed_passes(solve, inputs: list, passes: int) -> tuple:
     return times, pass_p99, xs, optimal
 
 
-def time_fast(problems: list, passes: int) -> tuple:
+def time_fast(problems: list, passes: int, settings: AllocationSettings | None = None,
+              statuses: list | None = None) -> tuple:
     args = [(p.matrix, p.wrench, p.lower, p.upper, p.n_cables,
              p.equality_matrix if p.equality_matrix.shape[0] else None,
              p.equality_rhs if p.equality_matrix.shape[0] else None) for p in problems]
 
     def factory():
-        allocator = TensionAllocator()
+        allocator = TensionAllocator(settings=settings)
         for a in args[:200]:                   # warm-up: imports, workspace, branch caches
             allocator.solve_fast(*a)
         allocator.reset()
         return lambda a: allocator.solve_fast(*a)
 
-    return _timed_passes(factory, args, passes)
+    return _timed_passes(factory, args, passes, statuses)
 
 
-def time_full(problems: list, passes: int) -> tuple:
+def time_full(problems: list, passes: int, settings: AllocationSettings | None = None,
+              statuses: list | None = None) -> tuple:
     def factory():
-        allocator = TensionAllocator()
+        allocator = TensionAllocator(settings=settings)
         for p in problems[:200]:
             allocator.solve(p)
         allocator.reset()
@@ -177,7 +246,7 @@ def time_full(problems: list, passes: int) -> tuple:
             return res.x, res.status
         return step
 
-    return _timed_passes(factory, problems, passes)
+    return _timed_passes(factory, problems, passes, statuses)
 
 
 def time_allocator(problems: list, solver: str) -> tuple:
@@ -338,6 +407,16 @@ def run(iterations: int, baseline_iterations: int, passes: int) -> dict:
                             'residual': f['equality_residual_max'] <= RESIDUAL_GOAL,
                             'bounds': f['bound_violations'] == 0}
         out['cases'].append(row)
+    out['fallback_cases'] = []
+    for name, m, problems, settings in fallback_cases(iterations):
+        row = {'case': name, 'n_actuators': m, 'rows': int(problems[0].constraint_matrix().shape[0])}
+        for label, timer in (('fast', time_fast), ('full', time_full)):
+            statuses = []
+            times, pass_p99, xs, _ = timer(problems, passes, settings, statuses)
+            row[label] = {**percentiles(times), 'p99_us_quietest_pass': min(pass_p99),
+                          **fallback_accuracy(problems, xs, statuses, settings), 'solves': len(problems),
+                          'passes': passes}
+        out['fallback_cases'].append(row)
     out['runtime_s'] = time.perf_counter() - started
     return out
 
@@ -364,6 +443,19 @@ def print_table(out: dict) -> None:
               f" goals: {goals}")
     print("p99q: p99 of the quietest of the passes over the sequence (the machine's other load shows up in "
           "p99 and max)")
+    print()
+    print('fallback paths (no goals): least violation and rate limit')
+    head = (f"{'case':<40} {'path':<5} {'p50 us':>8} {'p99 us':>8} {'p99q us':>8} {'max us':>9} "
+            f"{'|Ex-e|max':>10} {'|Jx-w| p50':>10} {'viol':>5} {'step max':>9} {'optimal':>8} {'least-viol':>10}")
+    print(head)
+    print('-' * len(head))
+    for row in out['fallback_cases']:
+        for label in ('fast', 'full'):
+            r = row[label]
+            print(f"{row['case'] if label == 'fast' else '':<40} {label:<5} {r['p50_us']:8.1f} {r['p99_us']:8.1f} "
+                  f"{r['p99_us_quietest_pass']:8.1f} {r['max_us']:9.1f} {r['slider_residual_max']:10.1e} "
+                  f"{r['wrench_error_p50']:10.3g} {r['bound_violations']:5d} {r['step_max']:9.3g} "
+                  f"{r['optimal']:>8} {r['least_violation']:>10}")
     print(f"runtime {out['runtime_s']:.1f} s")
 
 

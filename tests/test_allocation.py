@@ -458,6 +458,27 @@ def test_persistent_warm_started_solves_match_cold_solves(shape, solver):
     assert len(active_seen) > 1      # the active set changed along the way
 
 
+@pytest.mark.parametrize('shape', [(5, 4, 3, 1), (12, 8, 3, 4)], ids=lambda s: f'm{s[0]}')
+def test_warm_model_kept_through_infeasible_cycles_matches_cold_allocators(shape):
+    """The persistent DAQP model survives an infeasible cycle (it also runs the least-violation stage 2):
+    mixing feasible and infeasible wrenches, every answer equals a fresh allocator's."""
+    rng = np.random.default_rng(15)
+    persistent = TensionAllocator()
+    statuses = set()
+    for k, problem in enumerate(_trajectory(rng, *shape, steps=90)):
+        if k % 3:    # two of three requests far outside the available set
+            problem = problem.replace(wrench=problem.wrench + 40.0 * rng.normal(size=problem.wrench.shape))
+        warm = persistent.solve(problem)
+        cold = allocate(problem)
+        assert warm.status == cold.status
+        np.testing.assert_allclose(warm.x, cold.x, atol=1e-9)
+        statuses.add(warm.status)
+        if warm.status == STATUS_INFEASIBLE:
+            assert warm.solver.startswith('two_stage:') and warm.solver.endswith('+daqp'), warm.solver
+            assert warm.residual.equality <= 1e-9
+    assert statuses == {STATUS_OPTIMAL, STATUS_INFEASIBLE}
+
+
 def test_solve_fast_and_solve_share_state_and_agree():
     rng = np.random.default_rng(13)
     settings = AllocationSettings(max_step=0.05, rate_weight=0.5)

@@ -43,8 +43,10 @@ Failure semantics (the contract)
   replaced by ``A x*``; if stage 2 fails, the stage-1 ``x*`` is returned.
 * Fallback order: the chosen solver -> the other exact active-set solvers (DAQP, quadprog, cold) ->
   two-stage least violation (stage 1 by DAQP with proximal regularisation, then
-  ``scipy.optimize.lsq_linear`` BVLS, then TRF; stage 2 by DAQP then quadprog) -> hold the previous
-  command clipped to the bounds (or the reference when there is none).
+  ``scipy.optimize.lsq_linear`` BVLS, then TRF; stage 2 by the cycle's persistent DAQP model with
+  only the targets replaced, then a fresh DAQP, then quadprog) -> hold the previous command clipped
+  to the bounds (or the reference when there is none). An infeasible cycle keeps the persistent DAQP
+  model warm (its answers equal a fresh model's).
 * ``status`` is ``'optimal'`` when an exact solver met ``A x = b`` (within
   ``feasibility_tolerance * max(1, |b|_inf)``) and minimised the objective;
   ``'infeasible_least_violation'`` otherwise.
@@ -667,22 +669,35 @@ def _bounded_lsq_daqp(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarr
 
 def _least_squares_with_equalities(J: np.ndarray, w: np.ndarray, E: np.ndarray, e: np.ndarray,
                                    lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
-    """``argmin ||J x - w||^2`` s.t. ``E x = e``, ``lo <= x <= hi`` (DAQP, proximal); ``None`` if infeasible."""
-    m = J.shape[1]
-    H = 2.0 * (J.T @ J)
-    f = -2.0 * (J.T @ w)
-    eps = 1e-3 * max(float(np.max(np.diag(H))), 1e-12)
-    sense = np.concatenate([np.zeros(m, dtype=np.int32), np.full(E.shape[0], _EQUALITY_SENSE, dtype=np.int32)])
+    """``argmin ||J x - w||^2`` s.t. ``E x = e``, ``lo <= x <= hi`` (DAQP, proximal); ``None`` if infeasible.
+
+    Runs every least-violation cycle, so the numpy calls are kept few (methods and dot products instead
+    of ``np.linalg.norm`` / ``np.all(np.isfinite(...))``, which cost microseconds each at this size).
+    """
+    m, r = J.shape[1], E.shape[0]
+    H = J.T @ J
+    H *= 2.0
+    f = J.T @ w
+    f *= -2.0
+    eps = 1e-3 * max(float(H.diagonal().max()), 1e-12)
+    sense = np.full(m + r, _EQUALITY_SENSE, dtype=np.int32)
+    sense[:m] = 0
     try:
         x, _, flag, _ = daqp.solve(H, f, np.ascontiguousarray(E), np.concatenate([hi, e]),
                                    np.concatenate([lo, e]), sense, eps_prox=eps, primal_tol=DAQP_PRIMAL_TOL,
                                    iter_limit=5000)
     except Exception:  # noqa: BLE001 - fall back to the weighted problem
         return None
-    if flag not in _DAQP_OK or not np.all(np.isfinite(x)):
+    if flag not in _DAQP_OK:
         return None
-    x = np.minimum(np.maximum(np.asarray(x, dtype=float), lo), hi)
-    if not np.linalg.norm(E @ x - e) <= 1e-9 * (1.0 + np.linalg.norm(e) + np.abs(E).max() * np.abs(x).max()):
+    x = np.array(x, dtype=float)
+    if not np.isfinite(x).all():
+        return None
+    np.maximum(x, lo, out=x)
+    np.minimum(x, hi, out=x)
+    res = E @ x - e
+    scale = 1.0 + math.sqrt(float(np.dot(e, e))) + max(float(E.max()), -float(E.min())) * float(np.abs(x).max())
+    if not math.sqrt(float(np.dot(res, res))) <= 1e-9 * scale:     # (NaN-safe)
         return None
     return x
 
@@ -733,6 +748,8 @@ class _Workspace:
         self.bounds_consistent = True       # finite and lower <= upper (see load)
         self._actuator_bounds_loaded = False
         self.active_tol = np.zeros(m)
+        self.bound_mag = np.zeros(m)            # max(|lower|, |upper|) of the actuator bounds
+        self.stage2_bu, self.stage2_bl = np.zeros(m + p), np.zeros(m + p)   # least-violation stage 2
         self.hdiag = self.weights.copy()        # effective weights w (+ w_rate)
         self.H = np.diag(2.0 * self.hdiag)
         self.f = -2.0 * self.weights * self.ref
@@ -772,7 +789,8 @@ class _Workspace:
             # finite and lower <= upper (NaN fails both); checked only when the bound values change
             self.bounds_consistent = bool(np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))
                                           and np.all(self.lower <= self.upper))
-            self.active_tol = 1e-9 * (1.0 + np.maximum(np.abs(self.lower), np.abs(self.upper)))
+            self.bound_mag = np.maximum(np.abs(self.lower), np.abs(self.upper))
+            self.active_tol = 1e-9 * (1.0 + self.bound_mag)
             if self.ref_from_bounds:
                 n = self.n
                 self.ref[:n] = 0.5 * (self.lower[:n] + self.upper[:n])
@@ -831,6 +849,31 @@ def _daqp_fresh(ws: _Workspace, b: np.ndarray) -> tuple:
     if flag in _DAQP_OK:
         return x, _OK, int(info['iterations'])
     return None, (_INFEASIBLE if flag == _DAQP_INFEASIBLE else _FAILED), int(info['iterations'])
+
+
+def _daqp_warm(ws: _Workspace, b: np.ndarray) -> tuple:
+    """The persistent DAQP model with only the constraint targets replaced by ``b`` (least-violation
+    stage 2: same ``H``, ``f``, ``A`` and bounds as the cycle's QP, warm active set). Drops the model on
+    any failure; ``(None, _FAILED, None)`` when there is none."""
+    model = ws.daqp_model
+    if model is None:
+        return None, _FAILED, None
+    m = ws.m
+    bu, bl = ws.stage2_bu, ws.stage2_bl     # workspace-owned, like the buffers of the hot path
+    bu[:m] = ws.hi
+    bu[m:] = b
+    bl[:m] = ws.lo
+    bl[m:] = b
+    try:
+        model.update(bupper=bu, blower=bl)
+        x, _, flag, info = model.solve()
+    except Exception:  # noqa: BLE001
+        ws.daqp_model = None
+        return None, _FAILED, None
+    if flag in _DAQP_OK:
+        return x, _OK, int(info['iterations'])
+    ws.daqp_model = None
+    return None, _FAILED, None
 
 
 def _quadprog_solve(ws: _Workspace, b: np.ndarray) -> tuple:
@@ -1074,7 +1117,11 @@ class TensionAllocator:
             self._daqp_flag = None
             return None
         if flag not in _DAQP_OK:
-            ws.daqp_model = None   # the next solve starts from a clean workspace
+            # An infeasible problem leaves the model usable (same answers as a fresh model, tested):
+            # keep it warm for the least-violation stage 2 and the next cycle. Any other failure
+            # starts the next solve from a clean workspace.
+            if flag != _DAQP_INFEASIBLE:
+                ws.daqp_model = None
             self._daqp_flag = flag
             return None
         np.maximum(x, ws.lo, out=x)
@@ -1156,7 +1203,7 @@ class TensionAllocator:
         x = np.array(x, dtype=float)
         np.maximum(x, ws.lo, out=x)
         np.minimum(x, ws.hi, out=x)
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             x, status, name = self._hold(ws), STATUS_INFEASIBLE, 'hold'
             notes.append('non-finite answer: previous command held')
         self.last_iterations = it
@@ -1165,7 +1212,7 @@ class TensionAllocator:
         return x, status
 
     def _tolerance(self, b: np.ndarray) -> float:
-        scale = max(1.0, float(np.max(np.abs(b)))) if b.size else 1.0
+        scale = max(1.0, float(np.abs(b).max())) if b.size else 1.0
         return self._settings.feasibility_tolerance * scale
 
     def _acceptable(self, ws: _Workspace, x: np.ndarray | None, b: np.ndarray) -> bool:
@@ -1184,13 +1231,15 @@ class TensionAllocator:
         # bounds (e.g. a slider acceleration beyond its force limit) are they weighted instead.
         x1, method = None, 'failed'
         # A wrench far beyond anything the actuators can produce is solved in its direction only:
-        # scaled to ABSURD_WRENCH_RATIO times the largest producible wrench norm, so the solvers keep
-        # their accuracy (an absurd 1e20 N request must not break the slider rows).
+        # scaled to ABSURD_WRENCH_RATIO times the largest producible wrench norm (actuator bounds), so
+        # the solvers keep their accuracy (an absurd 1e20 N request must not break the slider rows).
+        d = ws.d
         b = b.copy()
-        reach = float(np.sum(np.linalg.norm(ws.A[:ws.d], axis=0) * np.maximum(np.abs(ws.lo), np.abs(ws.hi))))
-        wnorm = float(np.linalg.norm(b[:ws.d]))
+        J = ws.A[:d]
+        reach = float(np.dot(np.sqrt(np.einsum('ij,ij->j', J, J)), ws.bound_mag))
+        wnorm = math.sqrt(float(np.dot(b[:d], b[:d])))
         if wnorm > ABSURD_WRENCH_RATIO * max(reach, 1e-300):
-            b[:ws.d] *= ABSURD_WRENCH_RATIO * reach / wnorm
+            b[:d] *= ABSURD_WRENCH_RATIO * reach / wnorm
         if ws.r:
             x1 = _least_squares_with_equalities(ws.A[:ws.d], b[:ws.d], ws.A[ws.d:], b[ws.d:], ws.lo, ws.hi)
             method = 'daqp_eq'
@@ -1204,16 +1253,19 @@ class TensionAllocator:
         if x1 is None:
             return self._hold(ws), STATUS_INFEASIBLE, 'hold', None, 'least squares failed: previous command held'
         b2 = ws.A @ x1
-        r1 = float(np.linalg.norm(b2 - b))
+        res = b2 - b
+        r1 = math.sqrt(float(np.dot(res, res)))
         tol = self._tolerance(b)
-        for stage2 in (_daqp_fresh, _quadprog_solve):
+        # stage 2: the warm DAQP model of this cycle first (only the targets change), then cold solvers
+        for stage2 in (_daqp_warm, _daqp_fresh, _quadprog_solve):
             x2, code, it = stage2(ws, b2)
-            if code != _OK or not np.all(np.isfinite(x2)):
+            if code != _OK:
                 continue
             x2 = np.minimum(np.maximum(x2, ws.lo), ws.hi)
-            if np.linalg.norm(ws.A @ x2 - b) <= r1 + tol:
+            res = ws.A @ x2 - b
+            if math.sqrt(float(np.dot(res, res))) <= r1 + tol:      # (False for NaN)
                 status = STATUS_OPTIMAL if r1 <= tol else STATUS_INFEASIBLE
-                name = 'daqp' if stage2 is _daqp_fresh else 'quadprog'
+                name = 'quadprog' if stage2 is _quadprog_solve else 'daqp'
                 return x2, status, f'two_stage:{method}+{name}', it, f'least violation {r1:.3g}'
         return x1, STATUS_INFEASIBLE, f'least_squares:{method}', None, \
             f'least violation {r1:.3g}; stage 2 failed, stage-1 answer'
