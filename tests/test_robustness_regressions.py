@@ -186,7 +186,8 @@ def test_configurations_outside_the_limits_are_reported_not_refused(capsys):
                          'sliders[0]'),
                         (['aws', 'paper_4prpr', '--pose', '2', '0', '0'], 'platform corner'),
                         (['allocate', 'paper_4prpr', '--pose', '2', '0', '0', '--wrench', '0', '0', '0'],
-                         'platform corner')):
+                         'platform corner'),
+                        (['jacobian', 'paper_4prpr', '--pose', '2', '0', '0'], 'platform corner')):
         code = rcdpr_main(argv + ['--json'])
         captured = capsys.readouterr()
         out = json.loads(captured.out)

@@ -11,6 +11,7 @@ from typing import Sequence
 
 from ..core.robot import load_robot
 from ..core.wrench import FORMULATIONS, FRAMES, wrench_jacobian
+from .allocate import limit_fields
 
 
 def add_configuration_options(parser: argparse.ArgumentParser) -> None:
@@ -50,7 +51,8 @@ def run(args: argparse.Namespace) -> int:
     jac = wrench_jacobian(robot, args.pose, args.sliders, formulation=args.formulation, frame=args.frame)
     sliders = robot.home_sliders() if args.sliders is None else args.sliders
     out = jac.as_dict()
-    out.update({'robot': robot.name, 'pose': list(args.pose), 'sliders': [float(s) for s in sliders]})
+    out.update({'robot': robot.name, 'pose': list(args.pose), 'sliders': [float(s) for s in sliders],
+                **limit_fields('jacobian', robot, args.pose, args.sliders)})
     if args.json:
         print(json.dumps(out))
         return 0
