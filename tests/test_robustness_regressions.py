@@ -235,3 +235,17 @@ def test_least_violation_keeps_slider_equilibrium_for_absurd_wrenches(magnitude)
                                                lower=jac.lower, upper=jac.upper, n_cables=4,
                                                equality_matrix=jac.equality_matrix)
     assert result.residual.equality < 1e-9, (result.solver, result.residual)
+
+
+def test_aws_summary_feasible_means_closure_for_the_zero_required_wrench():
+    """`rcdpr aws paper_4rpr --pose 0 0 0.5`: margin -2.8e-17 (round-off around 0: slack cables give the
+    zero wrench) reported "feasible": true although there is no wrench closure. Expected: feasible is
+    false there, true inside the closure interval, and a required box keeps margin >= -tol."""
+    from rcdpr_ros.core.aws import aws_summary
+    robot = load_robot('paper_4rpr')
+    outside = aws_summary(robot, np.array([0.0, 0.0, 0.5]))
+    assert not outside.wrench_closure and not outside.feasible and abs(outside.capacity_margin) < 1e-12
+    inside = aws_summary(robot, np.array([0.0, 0.0, 0.2]))
+    assert inside.wrench_closure and inside.feasible
+    box = np.array([[-0.01, -0.01, -0.001], [0.01, 0.01, 0.001]])
+    assert aws_summary(robot, np.array([0.0, 0.0, 0.2]), required=box).feasible

@@ -865,7 +865,12 @@ def available_wrench_set(robot: Robot, pose: Any, sliders: Any = None, formulati
 
 @dataclass(frozen=True)
 class AwsSummary:
-    """Numbers the model node publishes about the AWS at the current configuration."""
+    """Numbers the model node publishes about the AWS at the current configuration.
+
+    ``feasible``: the required wrench set lies in the AWS. For the default required set, the zero
+    wrench, that means wrench closure (margin above a small positive tolerance): with ``T_min = 0``
+    the zero wrench is always available by slackening every cable, which holds nothing.
+    """
 
     capacity_margin: float
     feasible: bool
@@ -889,7 +894,9 @@ def aws_summary(robot: Robot, pose: Any, sliders: Any = None, formulation: str =
     margin = float(capacity_margin(mats, lo, hi, required))
     closure = bool(wrench_closure(mats, lo, hi))
     poly = polytope(mats, lo, hi, names) if polytope_result is None else polytope_result
-    return AwsSummary(capacity_margin=margin, feasible=bool(margin >= -1e-12), wrench_closure=closure,
+    from .reconfiguration import robot_feasibility_threshold   # (reconfiguration imports this module)
+    feasible = bool(margin >= robot_feasibility_threshold(robot, required))
+    return AwsSummary(capacity_margin=margin, feasible=feasible, wrench_closure=closure,
                       volume=poly.volume, images=poly.n_images, hull_vertices=poly.n_hull_vertices,
                       internal_vertices=poly.n_internal_vertices, facets=int(poly.A.shape[0]),
                       formulation=formulation)
