@@ -123,7 +123,8 @@ def test_paper_figure_is_readable_legend_ticks_dpi_and_volume_unit(fig3):
                   'internal images (extreme combinations inside the hull)', 'axis limits shared by all panels'):
         assert label in text, label
     # Tick labels (numbers) are at least 8 pt (SVG px at 72 dpi are points).
-    ticks = re.findall(r'<text style="font-size: ([0-9.]+)px[^>]*>([\u2212\-0-9.]+)\s*<', text)
+    # (matplotlib >= 3.7 writes "font-size: 8px", 3.6 "font: 8px 'DejaVu Sans', ...")
+    ticks = re.findall(r'<text style="font(?:-size)?: ([0-9.]+)px[^>]*>([\u2212\-0-9.]+)\s*<', text)
     assert len(ticks) > 50 and min(float(size) for size, _ in ticks) >= 8.0
     # Volume unit in the titles: N^3 m (mathtext superscript: the "3" is its own text element).
     assert text.count('V = 0.843 N') == 2 and text.count('V = 0.736 N') == 4
