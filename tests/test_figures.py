@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from rcdpr_ros.analysis.figures import (PAPER_DPI, PAPER_FIGURES, closure_curve, facet_polygons, paper_figure_data,
-                                        render_closure_figure, render_paper_figure, render_workspace_maps)
+                                        paper_figure_stem, paper_figures, render_closure_figure, render_paper_figure,
+                                        render_workspace_maps)
 from rcdpr_ros.analysis.report import EXTENSION_REQUIRED, build_report, render_markdown
 from rcdpr_ros.cli import main
 from rcdpr_ros.core.aws import available_wrench_set, closure_intervals
@@ -168,6 +169,105 @@ def test_facet_polygons_are_the_hull_facets(fig3):
     # A sub-polytope of the 5-actuator robot in the paper model is still full-dimensional (4 generators).
     sub = paper_figure_data('paper_3rpr_1prpr', [0.4], ['paper']).panels[0][0].at_max
     assert len(sub.facets) >= 6 and sub.volume > 0
+
+
+# paper_3rpr_1prpr, chain 1 by hand: exit point A_1 = slider1 at home (0.5, 0.5) on the top rail (direction
+# +x), attachment b_1 = (0.195, 0.08) in the platform frame; slider force -0.1..0.1 N, tension 0..1 N.
+A1, B1, SLIDER1_FORCE = np.array([0.5, 0.5]), np.array([0.195, 0.08]), 0.1
+SLIDER_STEM = 'fig4_paper_3rpr_1prpr_slider1'
+
+
+def slider1_statics_cap(phi):
+    """statics: |c_1 T_1| <= 0.1 N with c_1 the rail (x) component of cable 1's unit direction (N)."""
+    c, s = np.cos(phi), np.sin(phi)
+    u = A1 - np.array([c * B1[0] - s * B1[1], s * B1[0] + c * B1[1]])
+    return SLIDER1_FORCE / abs(u[0] / np.linalg.norm(u))
+
+
+def distance_to(points, targets):
+    """Distance of each row of ``points (V, 3)`` to the nearest row of ``targets (T, 3)``."""
+    return np.linalg.norm(points[:, None, :] - targets[None, :, :], axis=2).min(axis=1)
+
+
+def test_slider_coloured_figure4_fixes_slider1_at_its_limits_in_the_paper_row():
+    """The committed slider1 variant of Figure 4: red/green are slider1 at +-0.1 N, statics has none."""
+    assert paper_figure_stem(4, 'slider1') == SLIDER_STEM and paper_figure_stem(4) == 'fig4_paper_3rpr_1prpr'
+    robot = load_robot('paper_3rpr_1prpr')
+    cables = np.array(list(itertools.product((0.0, 1.0), repeat=4)))       # the 16 cable combinations
+    name, phis = PAPER_FIGURES['fig4_paper_3rpr_1prpr']
+    data = paper_figure_data(name, phis, actuator='slider1')
+    with np.load(REPO / 'docs' / 'figures' / f'{SLIDER_STEM}_data.npz') as d:
+        assert str(d['actuator']) == 'slider1' and list(d['formulations']) == ['paper', 'statics']
+        for c, phi in enumerate(phis):
+            w = available_wrench_set(robot, [0.0, 0.0, phi], None, 'paper').generators   # (3, 5), slider1 last
+            at = {'max': cables @ w[:, :4].T + SLIDER1_FORCE * w[:, 4],
+                  'min': cables @ w[:, :4].T - SLIDER1_FORCE * w[:, 4]}
+            red, green = d[f'r0c{c}_max_vertices'], d[f'r0c{c}_min_vertices']
+            assert len(red) == len(green) == 14
+            # Every red vertex is a combination with slider1 at +0.1 N, none with it at -0.1 N; green the reverse.
+            assert distance_to(red, at['max']).max() < 1e-9 and distance_to(red, at['min']).min() > 1e-3
+            assert distance_to(green, at['min']).max() < 1e-9 and distance_to(green, at['max']).min() > 1e-3
+            # So red is green moved by (0.1 - (-0.1)) N times slider1's column.
+            np.testing.assert_allclose(sorted_rows(red), sorted_rows(green + 2 * SLIDER1_FORCE * w[:, 4]), atol=1e-9)
+            assert d[f'r0c{c}_aws_vertices'].shape == (22, 3)
+            # The statics row: no sub-polytopes, and the note gives cable 1's cap 0.1 N / |c_1|.
+            assert d[f'r1c{c}_max_vertices'].shape == d[f'r1c{c}_min_vertices'].shape == (0, 3)
+            cap = slider1_statics_cap(phi)
+            assert str(d['notes'][1, c]) == f'statics: slider1 is not a generator; it caps cable1 at {cap:.3f} N'
+            assert str(d['notes'][0, c]) == ''
+            statics = data.panels[1][c]
+            assert statics.at_max is None and statics.at_min is None
+            assert statics.polytope.upper[0] == pytest.approx(cap, rel=1e-12)
+            # The committed file is what the code draws today.
+            for r, row in enumerate(data.panels):
+                np.testing.assert_allclose(d[f'r{r}c{c}_aws_vertices'], row[c].aws.vertices, atol=1e-12)
+            np.testing.assert_allclose(red, data.panels[0][c].at_max.vertices, atol=1e-12)
+    # slider1's column at phi = 0 (paper model): (-d_y, d_x, l + b . d), d the unit attachment-to-exit direction.
+    u = A1 - B1
+    length = np.linalg.norm(u)
+    col = np.array([-u[1], u[0], length ** 2 + B1 @ u]) / length
+    np.testing.assert_allclose(available_wrench_set(robot, [0, 0, 0], None, 'paper').generators[:, 4], col, atol=1e-12)
+    assert [round(slider1_statics_cap(p), 3) for p in phis] == [0.170, 0.200, 0.141]
+    # The red and green parts: 73 % of the AWS at phi = 0, each.
+    p0 = data.panels[0][0]
+    assert p0.at_max.volume == pytest.approx(p0.at_min.volume, rel=1e-9)
+    assert p0.at_max.volume / p0.aws.volume == pytest.approx(0.7294, abs=1e-4)
+
+
+def test_figure_paper_cli_draws_chosen_figures_and_names_non_default_actuator_files(tmp_path, capsys):
+    out = tmp_path / 'slider'
+    assert main(['figure', 'paper', '--figures', '4', '--actuator', 'slider1', '--formats', 'svg', '--out', str(out),
+                 '--json']) == 0
+    files = json.loads(capsys.readouterr().out)
+    assert list(files) == [SLIDER_STEM]
+    assert sorted(p.name for p in out.iterdir()) == [f'{SLIDER_STEM}.svg', f'{SLIDER_STEM}_data.npz']
+    text = (out / f'{SLIDER_STEM}.svg').read_text()
+    for label in ('slider1 at its maximum (+0.1 N, paper row)', 'slider1 at its minimum (-0.1 N, paper row)',
+                  'statics: slider1 is not a generator; it caps cable1 at 0.170 N'):
+        assert label in text, label
+    with np.load(out / f'{SLIDER_STEM}_data.npz') as d:
+        assert d['r1c2_max_vertices'].shape == (0, 3) and d['r0c2_max_vertices'].shape == (14, 3)
+    # --figures 3: Figure 3 only, the default stem and no notes.
+    out3 = tmp_path / 'fig3'
+    assert main(['figure', 'paper', '--figures', '3', '--formats', 'svg', '--out', str(out3)]) == 0
+    assert sorted(p.name for p in out3.iterdir()) == ['fig3_paper_4rpr.svg', 'fig3_paper_4rpr_data.npz']
+    with np.load(out3 / 'fig3_paper_4rpr_data.npz') as d:
+        assert 'notes' not in d.files and 'actuator' not in d.files
+    assert 'paper row' not in (out3 / 'fig3_paper_4rpr.svg').read_text()
+    capsys.readouterr()
+    # Bad input: exit code 2, a message naming the field, nothing written.
+    bad = tmp_path / 'bad'
+    for argv, message in ((['--figures', '5'], 'figures: 5 is not one of [3, 4]'),
+                          (['--actuator', 'slider1'], "actuator: 'slider1' is not an actuator of Figure 3"),
+                          (['--figures', '4', '--actuator', 'slider9'], "actuator: 'slider9' is not an actuator of "
+                                                                          'Figure 4')):
+        assert main(['figure', 'paper', *argv, '--out', str(bad)]) == 2
+        assert message in capsys.readouterr().err, argv
+    assert not bad.exists()
+    with pytest.raises(InputError, match='figures: nothing to draw'):
+        paper_figures(bad, figures=[])
+    with pytest.raises(InputError, match="figures: '4' is not one of"):
+        paper_figures(bad, figures=['4'])
 
 
 def test_closure_curve_at_home_equals_closure_intervals_at_home(tmp_path):

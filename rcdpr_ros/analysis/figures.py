@@ -17,6 +17,13 @@ vertices"); a legend under the panels says so. One row per formulation (``paper`
 panels of a row share axis limits, and so do the rows unless one of them would be squashed (it spans
 less than :data:`ROW_LIMIT_SHARE` of the figure's range along some axis, as the statics row of Figure
 4 does): that row then gets its own limits, and the figure title says so.
+
+Another actuator can colour the sub-polytopes (``actuator='slider1'`` for Figure 4, whose text says
+red/green are the slider force at its maximum/minimum). A formulation in which that actuator is no
+generator of the AWS (``statics`` for a slider: its force balances the cable along the rail, so it
+only bounds that cable's tension) draws its row without sub-polytopes, and the panel titles say so
+and give the cable's bounds. Files of a non-default actuator get its name in the stem
+(:func:`paper_figure_stem`), so the default figures are not overwritten.
 """
 from __future__ import annotations
 
@@ -37,6 +44,10 @@ PAPER_FIGURES = {
     'fig3_paper_4rpr': ('paper_4rpr', (0.0, -0.35, 0.35)),
     'fig4_paper_3rpr_1prpr': ('paper_3rpr_1prpr', (0.0, -0.4, 0.4)),
 }
+#: Figure number -> stem of :data:`PAPER_FIGURES`.
+PAPER_FIGURE_NUMBERS = {3: 'fig3_paper_4rpr', 4: 'fig4_paper_3rpr_1prpr'}
+#: Actuator of the red/green sub-polytopes by default (the stems of its files carry no actuator name).
+DEFAULT_ACTUATOR = 'cable1'
 FORMULATIONS = ('paper', 'statics')
 IMAGE_FORMATS = ('png', 'svg')
 AXIS_LABELS = ('$f_x$ [N]', '$f_y$ [N]', '$m_z$ [N m]')
@@ -158,14 +169,19 @@ def polytope_view(poly: Polytope, label: str) -> PolytopeView:
 
 @dataclass(frozen=True)
 class PaperPanel:
-    """One panel: the AWS of one formulation at one orientation, with the fixed-actuator sub-polytopes."""
+    """One panel: the AWS of one formulation at one orientation, with the fixed-actuator sub-polytopes.
+
+    ``at_max`` / ``at_min`` are ``None`` when the figure's actuator is no generator of this AWS
+    (a slider in the ``statics`` formulation); ``note`` then says why (empty otherwise).
+    """
 
     formulation: str
     pose: np.ndarray
     aws: PolytopeView
-    at_max: PolytopeView
-    at_min: PolytopeView
+    at_max: PolytopeView | None
+    at_min: PolytopeView | None
     polytope: Polytope
+    note: str = ''
 
 
 @dataclass(frozen=True)
@@ -190,6 +206,31 @@ class PaperFigureData:
     def rows_share_limits(self) -> bool:
         """Every row uses the figure's limits."""
         return self.row_limits is None or all(np.array_equal(r, self.limits) for r in self.row_limits)
+
+    @property
+    def notes(self) -> list:
+        """``notes[row][col]``: why a panel has no sub-polytopes ('' where it has them)."""
+        return [[p.note for p in row] for row in self.panels]
+
+
+def _not_a_generator_note(robot: Robot, formulation: str, actuator: str, poly: Polytope) -> str:
+    """Why ``actuator`` colours no sub-polytope of ``poly`` (and, for a slider, what it does instead).
+
+    In the ``statics`` formulation an active slider's force balances its cable along the rail
+    (:func:`~rcdpr_ros.core.wrench.effective_tension_bounds`): it only narrows that cable's tension
+    interval, which is reported (N).
+    """
+    if actuator in robot.slider_names and poly.lower.shape == (len(robot.cable_names),):
+        i = robot.slider_chains[robot.slider_names.index(actuator)]
+        cable, lo, hi = robot.cable_names[i], float(poly.lower[i]), float(poly.upper[i])
+        if lo == float(robot.tension_min[i]) and hi == float(robot.tension_max[i]):
+            effect = f'it leaves {cable} at [{lo:.3f}, {hi:.3f}] N'
+        elif lo == float(robot.tension_min[i]):
+            effect = f'it caps {cable} at {hi:.3f} N'
+        else:
+            effect = f'it bounds {cable} to [{lo:.3f}, {hi:.3f}] N'
+        return f'{formulation}: {actuator} is not a generator; {effect}'
+    return f'{formulation}: {actuator} is not a generator of this AWS'
 
 
 def _padded_limits(points: np.ndarray) -> np.ndarray:
@@ -216,7 +257,9 @@ def paper_figure_data(robot: Robot | str, orientations: Sequence[float], formula
     sliders : (k,), optional
         Slider coordinates (m); home by default.
     actuator : str
-        Actuator held at its maximum (red) and minimum (green) in the sub-polytopes.
+        Actuator held at its maximum (red) and minimum (green) in the sub-polytopes: one of the
+        robot's actuators (``robot.actuator_names``). A row of a formulation in which it is no
+        generator (a slider in ``statics``) gets no sub-polytopes and a :attr:`PaperPanel.note`.
     row_limits : {'auto', 'shared', 'per_row'}
         Axis limits: one set for the whole figure (``shared``), one per row (``per_row``), or shared
         except for rows that span less than :data:`ROW_LIMIT_SHARE` of the figure's range along some
@@ -234,10 +277,15 @@ def paper_figure_data(robot: Robot | str, orientations: Sequence[float], formula
         for phi in orientations:
             pose = np.array([position[0], position[1], float(phi)])
             poly = available_wrench_set(robot, pose, s, form)
-            row.append(PaperPanel(formulation=form, pose=pose, aws=polytope_view(poly, 'aws'),
-                                  at_max=polytope_view(poly.with_actuator_fixed(actuator, 'max'), f'{actuator}_max'),
-                                  at_min=polytope_view(poly.with_actuator_fixed(actuator, 'min'), f'{actuator}_min'),
-                                  polytope=poly))
+            if actuator in poly.names:
+                at_max = polytope_view(poly.with_actuator_fixed(actuator, 'max'), f'{actuator}_max')
+                at_min = polytope_view(poly.with_actuator_fixed(actuator, 'min'), f'{actuator}_min')
+                note = ''
+            else:
+                at_max = at_min = None
+                note = _not_a_generator_note(robot, form, actuator, poly)
+            row.append(PaperPanel(formulation=form, pose=pose, aws=polytope_view(poly, 'aws'), at_max=at_max,
+                                  at_min=at_min, polytope=poly, note=note))
         panels.append(row)
     shared = _padded_limits(np.vstack([p.polytope.images for row in panels for p in row]))
     span = shared[:, 1] - shared[:, 0]
@@ -251,24 +299,48 @@ def paper_figure_data(robot: Robot | str, orientations: Sequence[float], formula
                            panels=panels, limits=shared, row_limits=np.array(per_row).reshape(len(panels), 3, 2))
 
 
-def _draw_view(ax: Any, view: PolytopeView, color: str, alpha: float, edge: str, lw: float) -> None:
+def _draw_view(ax: Any, view: PolytopeView | None, color: str, alpha: float, edge: str, lw: float) -> None:
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-    if view.facets:
+    if view is not None and view.facets:
         ax.add_collection3d(Poly3DCollection([f.tolist() for f in view.facets], facecolors=color, alpha=alpha,
                                              edgecolors=edge, linewidths=lw))
 
 
-def _paper_legend(fig: Any, actuator: str) -> None:
+def _fixed_value_suffixes(data: PaperFigureData) -> tuple:
+    """Legend suffixes ``(at max, at min)`` when some row has no sub-polytopes, else ``('', '')``.
+
+    They give the actuator's bounds (N) and the rows it colours, e.g. ``' (+0.1 N, paper row)'``.
+    """
+    rows = [r for r, row in enumerate(data.panels) if any(p.at_max is not None for p in row)]
+    if len(rows) == len(data.panels):
+        return '', ''
+    if not rows:
+        return ' (not a generator in any row)', ' (not a generator in any row)'
+    polys = [p.polytope for r in rows for p in data.panels[r] if p.at_max is not None]
+    k = [p.names.index(data.actuator) for p in polys]
+    his = {float(p.upper[j]) for p, j in zip(polys, k)}
+    los = {float(p.lower[j]) for p, j in zip(polys, k)}
+    where = '/'.join(data.formulations[r] for r in rows) + (' row' if len(rows) == 1 else ' rows')
+    hi = f'{his.pop():+g} N, ' if len(his) == 1 else ''
+    lo = f'{los.pop():+g} N, ' if len(los) == 1 else ''
+    return f' ({hi}{where})', f' ({lo}{where})'
+
+
+def _paper_legend(fig: Any, actuator: str, suffixes: tuple = ('', '')) -> None:
     """Figure legend of the paper figures (proxy artists: 3-D collections have no legend handles)."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
     handles = [Patch(facecolor=_COLORS['aws'], alpha=0.35, edgecolor='#2b3f66', label='AWS (available wrench set)'),
-               Patch(facecolor=_COLORS['max'], alpha=0.6, edgecolor='#7f1010', label=f'{actuator} at its maximum'),
-               Patch(facecolor=_COLORS['min'], alpha=0.6, edgecolor='#145214', label=f'{actuator} at its minimum'),
+               Patch(facecolor=_COLORS['max'], alpha=0.6, edgecolor='#7f1010',
+                     label=f'{actuator} at its maximum{suffixes[0]}'),
+               Patch(facecolor=_COLORS['min'], alpha=0.6, edgecolor='#145214',
+                     label=f'{actuator} at its minimum{suffixes[1]}'),
                Line2D([], [], ls='', marker='o', ms=4, color='k', label='hull vertices'),
                Line2D([], [], ls='', marker='o', ms=7, mfc='none', mec='k',
                       label='internal images (extreme combinations inside the hull)')]
-    fig.legend(handles=handles, loc='lower center', ncol=len(handles), fontsize=9, frameon=False,
+    # Longer labels (with the fixed values) take two lines: one would be wider than the figure.
+    ncol = len(handles) if suffixes == ('', '') else 3
+    fig.legend(handles=handles, loc='lower center', ncol=ncol, fontsize=9, frameon=False,
                bbox_to_anchor=(0.5, 0.0))
 
 
@@ -277,9 +349,10 @@ def render_paper_figure(data: PaperFigureData, out_dir: str | Path, stem: str,
     """Draw a paper figure; writes ``<stem>.<fmt>`` and ``<stem>_data.npz``; returns the paths.
 
     The NPZ holds, per panel ``r<row>c<col>``, the arrays that were drawn: ``..._aws_vertices``,
-    ``..._max_vertices``, ``..._min_vertices``, ``..._internal_points``, plus ``orientations``,
-    ``formulations``, ``limits`` (3, 2: covering every panel) and ``row_limits`` (rows, 3, 2: the
-    limits each row is drawn with).
+    ``..._max_vertices``, ``..._min_vertices`` (``(0, 3)`` in a row without sub-polytopes),
+    ``..._internal_points``, plus ``orientations``, ``formulations``, ``limits`` (3, 2: covering every
+    panel) and ``row_limits`` (rows, 3, 2: the limits each row is drawn with). When some row has no
+    sub-polytopes, ``actuator`` and ``notes`` (rows, cols: the panel notes, '' elsewhere) too.
     """
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3-D projection)
     from matplotlib.ticker import MaxNLocator
@@ -313,33 +386,97 @@ def render_paper_figure(data: PaperFigureData, out_dir: str | Path, stem: str,
                 axis.set_major_locator(MaxNLocator(nbins=5))  # 8-pt labels on the receding axis must not touch
             ax.view_init(elev=18, azim=-58)
             poly = panel.polytope
+            note = f'\n{panel.note}' if panel.note else ''
             ax.set_title(f'{panel.formulation}, $\\phi$ = {panel.pose[2]:+.2f} rad\n'
                          f'{poly.n_images} images, {poly.n_hull_vertices} hull vertices, '
-                         f'V = {poly.volume:.3g} {VOLUME_UNIT}', fontsize=9)
+                         f'V = {poly.volume:.3g} {VOLUME_UNIT}{note}', fontsize=9)
             key = f'r{r}c{c}'
             arrays[f'{key}_aws_vertices'] = panel.aws.vertices
-            arrays[f'{key}_max_vertices'] = panel.at_max.vertices
-            arrays[f'{key}_min_vertices'] = panel.at_min.vertices
+            for at, view in (('max', panel.at_max), ('min', panel.at_min)):
+                arrays[f'{key}_{at}_vertices'] = np.zeros((0, 3)) if view is None else view.vertices
             arrays[f'{key}_internal_points'] = panel.aws.internal_points
     limits_note = ('axis limits shared by all panels' if data.rows_share_limits
                    else 'axis limits per row (compare the rows by their tick labels)')
     fig.suptitle(f'AWS of {data.robot} at ({data.position[0]:g}, {data.position[1]:g}) m, sliders at '
                  f'{np.round(data.sliders, 3).tolist()} m; {limits_note}', fontsize=10)
-    _paper_legend(fig, data.actuator)
-    fig.subplots_adjust(left=0.02, right=0.96, bottom=0.07, top=0.91, wspace=0.14, hspace=0.2)
+    if any(p.note for row in data.panels for p in row):
+        arrays['actuator'] = np.array(data.actuator)
+        arrays['notes'] = np.array(data.notes)
+    suffixes = _fixed_value_suffixes(data)
+    _paper_legend(fig, data.actuator, suffixes)
+    fig.subplots_adjust(left=0.02, right=0.96, bottom=0.07 if suffixes == ('', '') else 0.09, top=0.91,
+                        wspace=0.14, hspace=0.2)
     paths = _save(fig, out, stem, formats, dpi)
     npz = out / f'{stem}_data.npz'
     np.savez_compressed(npz, **arrays)
     return paths + [npz]
 
 
-def paper_figures(out_dir: str | Path, formats: Sequence[str] = IMAGE_FORMATS, actuator: str = 'cable1',
-                  position: Sequence[float] = (0.0, 0.0), dpi: int = PAPER_DPI, row_limits: str = 'auto') -> dict:
-    """Regenerate the paper's Figures 3 and 4 (both formulations); returns ``{stem: [paths]}``."""
+def paper_figure_stem(number: int, actuator: str = DEFAULT_ACTUATOR) -> str:
+    """File stem of paper figure ``number``: ``fig4_paper_3rpr_1prpr``, ``fig4_paper_3rpr_1prpr_slider1``, ...
+
+    The default actuator keeps the plain stem; any other appends ``_<actuator>``.
+
+    Raises
+    ------
+    InputError
+        ``number`` is not 3 or 4 (naming ``figures``).
+    """
+    stem = PAPER_FIGURE_NUMBERS[_paper_figure_numbers([number])[0]]
+    return stem if actuator == DEFAULT_ACTUATOR else f'{stem}_{actuator}'
+
+
+def _paper_figure_numbers(figures: Sequence[int]) -> list:
+    """Validated figure numbers, duplicates dropped, order kept."""
+    valid = sorted(PAPER_FIGURE_NUMBERS)
+    if isinstance(figures, (str, bytes)) or not hasattr(figures, '__iter__'):
+        raise InputError(f'figures: expected a sequence of figure numbers from {valid}, got {figures!r}')
+    out = []
+    for n in figures:
+        if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or int(n) not in valid:
+            raise InputError(f'figures: {n!r} is not one of {valid}')
+        if int(n) not in out:
+            out.append(int(n))
+    if not out:
+        raise InputError(f'figures: nothing to draw (choose from {valid})')
+    return out
+
+
+def paper_figures(out_dir: str | Path, formats: Sequence[str] = IMAGE_FORMATS, actuator: str = DEFAULT_ACTUATOR,
+                  position: Sequence[float] = (0.0, 0.0), dpi: int = PAPER_DPI, row_limits: str = 'auto',
+                  figures: Sequence[int] = (3, 4)) -> dict:
+    """Regenerate the paper's Figures 3 and/or 4 (both formulations); returns ``{stem: [paths]}``.
+
+    Parameters
+    ----------
+    figures : sequence of {3, 4}
+        Figures to draw (default both).
+    actuator : str
+        Actuator of the red/green sub-polytopes; it must be an actuator of every chosen figure's
+        robot (``slider1`` is one of Figure 4's robot only). Checked for all figures before any is
+        drawn. Files of a non-default actuator are named by :func:`paper_figure_stem`.
+
+    Raises
+    ------
+    InputError
+        A figure number outside {3, 4} (naming ``figures``), or an actuator that some chosen figure's
+        robot lacks (naming ``actuator``, the figure and the figures that have it).
+    """
+    numbers = _paper_figure_numbers(figures)
+    robots = {n: load_robot(PAPER_FIGURES[PAPER_FIGURE_NUMBERS[n]][0]) for n in PAPER_FIGURE_NUMBERS}
+    for n in numbers:
+        names = robots[n].actuator_names
+        if actuator not in names:
+            having = [k for k in sorted(robots) if actuator in robots[k].actuator_names]
+            hint = f'; figures with it: {having}' if having else ''
+            raise InputError(f'actuator: {actuator!r} is not an actuator of Figure {n} ({robots[n].name}: '
+                             f'{list(names)}){hint}')
     out = {}
-    for stem, (name, phis) in PAPER_FIGURES.items():
-        data = paper_figure_data(name, phis, FORMULATIONS, position=position, actuator=actuator,
+    for n in numbers:
+        phis = PAPER_FIGURES[PAPER_FIGURE_NUMBERS[n]][1]
+        data = paper_figure_data(robots[n], phis, FORMULATIONS, position=position, actuator=actuator,
                                  row_limits=row_limits)
+        stem = paper_figure_stem(n, actuator)
         out[stem] = render_paper_figure(data, out_dir, stem, formats, dpi)
     return out
 

@@ -1,6 +1,7 @@
 """``rcdpr figure``: the paper's AWS figures and the closure-vs-slider plot.
 
-``rcdpr figure paper`` regenerates Figures 3 and 4 (both formulations); ``rcdpr figure closure
+``rcdpr figure paper`` regenerates Figures 3 and 4 (both formulations; ``--figures 4`` for one of
+them, ``--actuator slider1`` to colour Figure 4 by the slider force); ``rcdpr figure closure
 ROBOT --slider NAME`` plots the orientation interval with wrench closure against one slider's
 coordinate. Images go to ``--out`` with a data file of the plotted arrays next to them.
 """
@@ -9,7 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..analysis.figures import PAPER_DPI, ROW_LIMIT_MODES
+from ..analysis.figures import DEFAULT_ACTUATOR, PAPER_DPI, PAPER_FIGURE_NUMBERS, ROW_LIMIT_MODES
 from ..core.errors import InputError
 
 
@@ -28,7 +29,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     paper.add_argument('--out', default='.', metavar='DIR', help='output folder (default: current folder)')
     paper.add_argument('--formats', nargs='+', choices=('png', 'svg'), default=['png', 'svg'],
                        help='image formats (default png svg)')
-    paper.add_argument('--actuator', default='cable1', help='actuator of the red/green sub-polytopes (default cable1)')
+    paper.add_argument('--figures', nargs='+', type=int, default=sorted(PAPER_FIGURE_NUMBERS), metavar='N',
+                       help='figure numbers to draw, from ' + ', '.join(map(str, sorted(PAPER_FIGURE_NUMBERS)))
+                            + ' (default all)')
+    paper.add_argument('--actuator', default=DEFAULT_ACTUATOR,
+                       help=f'actuator of the red/green sub-polytopes (default {DEFAULT_ACTUATOR}); e.g. slider1 '
+                            'with --figures 4 (the paper\'s Figure 4 text); a row in which it is no generator '
+                            '(statics for a slider) is drawn without them and its titles say why. Files of '
+                            'another actuator are named <stem>_<actuator>')
     paper.add_argument('--position', nargs=2, type=float, default=(0.0, 0.0), metavar=('X', 'Y'),
                        help='platform position (m, default the frame centre)')
     paper.add_argument('--dpi', type=int, default=PAPER_DPI, help=f'PNG resolution (default {PAPER_DPI})')
@@ -60,7 +68,7 @@ def run_paper(args: argparse.Namespace) -> int:
     if not 10 <= args.dpi <= 1200:
         raise InputError(f'--dpi: must be in [10, 1200], got {args.dpi}')
     out = paper_figures(args.out, formats=args.formats, actuator=args.actuator, position=args.position, dpi=args.dpi,
-                        row_limits=args.row_limits)
+                        row_limits=args.row_limits, figures=args.figures)
     files = {stem: [str(p) for p in paths] for stem, paths in out.items()}
     if args.json:
         print(json.dumps(files))
