@@ -188,6 +188,9 @@ def test_capacity_margin_agrees_with_allocation_feasibility(config, formulation,
     m = mats.shape[-1]
     spread = data.draw(st.floats(0.0, 2.5))
     centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    # An AWS empty by a round-off amount (e.g. slider force limits [6e-195, 6e-195] N leaving no tension
+    # but 0) is feasible to every solver tolerance: either verdict is right there.
+    assume(not np.any((lo > hi) & (lo - hi <= 1e-9)))
     if np.any(lo > hi):   # empty AWS (slider limits leave no tension): request anything
         w = data.draw(st.lists(st.floats(-10.0, 10.0), min_size=3, max_size=3).map(np.array))
     else:
