@@ -249,3 +249,54 @@ def test_aws_summary_feasible_means_closure_for_the_zero_required_wrench():
     assert inside.wrench_closure and inside.feasible
     box = np.array([[-0.01, -0.01, -0.001], [0.01, 0.01, 0.001]])
     assert aws_summary(robot, np.array([0.0, 0.0, 0.2]), required=box).feasible
+
+
+# --- degenerate bounds ---------------------------------------------------------------------------------
+
+def _degenerate_robot():
+    """Six chains found by the property tests: two cables and the sliders' forces with zero-width limits
+    (tension [0, 0], slider force [0, 0]), passive and active sliders on one rail."""
+    from rcdpr_ros.core.robot import robot_from_dict
+    top = {'origin': [0.0, 1.96875], 'travel': [-1.640625, 1.640625]}
+    def chain(i, attach, tension, anchor=None, slider=None):
+        cable = {'name': f'cable{i}', 'type': 'P', 'status': 'active', 'tension': tension, 'length': [1e-3, 70.0]}
+        contact = {'name': f'contact{i}', 'type': 'R', 'status': 'passive', 'attachment': attach}
+        if slider is None:
+            joints = [{'name': f'pivot{i}', 'type': 'R', 'status': 'passive', 'anchor': anchor}, cable, contact]
+        else:
+            status, direction, home = slider
+            s = {'name': f'slider{i}', 'type': 'P', 'status': status, 'force': [0.0, 0.0], 'mass': 1.0, 'damping': 0.0,
+                 'rail': {'origin': top['origin'], 'direction': direction, 'travel': top['travel'], 'home': home}}
+            joints = [s, {'name': f'pivot{i}', 'type': 'R', 'status': 'passive'}, cable, contact]
+        return {'name': f'chain{i}', 'joints': joints}
+    raw = {'name': 'degenerate', 'frame': {'width': 3.28125, 'height': 3.9375},
+           'platform': {'width': 0.8203125, 'height': 0.39990234375, 'mass': 1.0}, 'gravity': [0.0, 0.0],
+           'chains': [chain(0, [0.0, 0.16246033], [0.0, 1.0], anchor=[0.0, -1.96875]),
+                      chain(1, [0.0, 0.05857944], [0.0, 1.0], anchor=[-1.640625, 0.0]),
+                      chain(2, [0.41015625, 0.0], [0.0, 0.0], slider=('passive', [1.0, 0.0], 1.4765625)),
+                      chain(3, [0.30761719, 0.0], [0.0, 0.0], slider=('active', [1.0, 0.0], 0.73828125)),
+                      chain(4, [0.20507812, 0.09997559], [0.0, 14.0], slider=('active', [-1.0, 0.0], 1.4765625)),
+                      chain(5, [0.0, 0.0], [0.0, 1.0], slider=('passive', [1.0, 0.0], 0.0))]}
+    return robot_from_dict(raw)
+
+
+def test_feasible_requests_with_zero_width_bounds_are_solved_exactly():
+    """Feasible requests x_true -> (J x_true, E x_true) on the degenerate robot at pose (0, 0.531, 0.297):
+    78 of 800 solves came back 'infeasible_least_violation' (DAQP called the degenerate QP infeasible and
+    the least-squares stage left 5e-7). Expected: optimal, residual ~0, inside the bounds."""
+    robot = _degenerate_robot()
+    pose, sliders = np.array([0.0, 0.53063965, 0.296875]), np.array([0.0, 0.0, 0.0, -1.43554688])
+    rng = np.random.default_rng(7)
+    for frame in ('platform', 'world'):
+        jac = wrench.wrench_jacobian(robot, pose, sliders, frame=frame)
+        for _ in range(60):
+            x_true = jac.lower + rng.random(jac.matrix.shape[1]) * (jac.upper - jac.lower)
+            allocator = TensionAllocator()
+            for attempt in range(2):
+                result = allocator.solve_safe(matrix=jac.matrix, wrench=jac.matrix @ x_true, lower=jac.lower,
+                                              upper=jac.upper, n_cables=robot.n_cables,
+                                              equality_matrix=jac.equality_matrix,
+                                              equality_rhs=jac.equality_matrix @ x_true)
+                assert result.status == STATUS_OPTIMAL, (frame, attempt, result.message)
+                assert result.residual.wrench < 1e-9 and result.residual.equality < 1e-9
+                assert np.all(result.x >= jac.lower) and np.all(result.x <= jac.upper)

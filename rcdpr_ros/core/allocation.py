@@ -893,6 +893,43 @@ def _quadprog_solve(ws: _Workspace, b: np.ndarray) -> tuple:
     return np.asarray(res[0], dtype=float), _OK, int(res[3][0])
 
 
+def _reduced_solve(ws: _Workspace, b: np.ndarray) -> tuple:
+    """Stage 2 of a degenerate problem: the QP with fixed entries (``lo == hi``) substituted and linearly
+    dependent equality rows dropped (rank-revealing QR), solved by DAQP.
+
+    Zero-width bounds make the equality rows of the full QP dependent (e.g. a passive slider with zero
+    force limits and a cable fixed at 0 N); DAQP and quadprog can then refuse a problem whose target
+    ``b`` (``A x1`` of stage 1) is consistent by construction. ``(x, code, iterations)`` like the others.
+    """
+    import scipy.linalg
+    free = ws.hi > ws.lo
+    x = ws.lo.copy()
+    if not np.any(free):
+        return x, _OK, 0
+    a_free = ws.A[:, free]
+    rhs = b - ws.A[:, ~free] @ ws.lo[~free]
+    keep = np.zeros(0, dtype=int)
+    if a_free.shape[0]:
+        _, r, piv = scipy.linalg.qr(a_free.T, mode='economic', pivoting=True)
+        diag = np.abs(np.diag(r))
+        rank = int(np.sum(diag > 1e-12 * max(1.0, float(diag.max(initial=0.0)))))
+        keep = np.sort(piv[:rank])
+    k = int(np.sum(free))
+    sense = np.zeros(k + keep.size, dtype=np.int32)
+    sense[k:] = _EQUALITY_SENSE
+    try:   # (DAQP: the first k bounds are simple bounds, then the rows of A)
+        xf, _, flag, info = daqp.solve(ws.H[np.ix_(free, free)], ws.f[free], np.ascontiguousarray(a_free[keep]),
+                                       np.concatenate([ws.hi[free], rhs[keep]]),
+                                       np.concatenate([ws.lo[free], rhs[keep]]), sense,
+                                       primal_tol=DAQP_PRIMAL_TOL)
+    except Exception:  # noqa: BLE001
+        return None, _FAILED, None
+    if flag not in _DAQP_OK:
+        return None, _FAILED, int(info['iterations'])
+    x[free] = xf
+    return x, _OK, int(info['iterations'])
+
+
 def _osqp_solve(ws: _Workspace, b: np.ndarray, changed: int) -> tuple:
     import osqp
     import scipy.sparse as sp
@@ -1195,6 +1232,13 @@ class TensionAllocator:
                     if code == _OK:
                         notes.append(f'fallback to {alt}')
                     break
+        if code != _OK and np.any(ws.hi <= ws.lo):
+            # zero-width bounds make the equality rows dependent and the full QP degenerate: DAQP and
+            # quadprog may call a feasible problem infeasible; solve it with the fixed entries substituted
+            xr, code_r, it_r = _reduced_solve(ws, b)
+            if code_r == _OK and self._acceptable(ws, xr, b):
+                x, code, it, name = xr, _OK, it_r, 'daqp_reduced'
+                notes.append('fixed entries substituted (degenerate bounds)')
         if code == _OK:
             status = STATUS_OPTIMAL
         else:
@@ -1257,7 +1301,7 @@ class TensionAllocator:
         r1 = math.sqrt(float(np.dot(res, res)))
         tol = self._tolerance(b)
         # stage 2: the warm DAQP model of this cycle first (only the targets change), then cold solvers
-        for stage2 in (_daqp_warm, _daqp_fresh, _quadprog_solve):
+        for stage2 in (_daqp_warm, _daqp_fresh, _quadprog_solve, _reduced_solve):
             x2, code, it = stage2(ws, b2)
             if code != _OK:
                 continue
@@ -1265,7 +1309,7 @@ class TensionAllocator:
             res = ws.A @ x2 - b
             if math.sqrt(float(np.dot(res, res))) <= r1 + tol:      # (False for NaN)
                 status = STATUS_OPTIMAL if r1 <= tol else STATUS_INFEASIBLE
-                name = 'quadprog' if stage2 is _quadprog_solve else 'daqp'
+                name = {_quadprog_solve: 'quadprog', _reduced_solve: 'daqp_reduced'}.get(stage2, 'daqp')
                 return x2, status, f'two_stage:{method}+{name}', it, f'least violation {r1:.3g}'
         return x1, STATUS_INFEASIBLE, f'least_squares:{method}', None, \
             f'least violation {r1:.3g}; stage 2 failed, stage-1 answer'
