@@ -28,8 +28,9 @@ log_level=None) -> list``
 ``enter_private_network_namespace() -> (bool, str)``
     Move the calling (main) thread into a new network namespace with only ``lo`` up (root only), so
     the processes started afterwards cannot reach any real network; used by ``rcdpr demo``.
-``default_params_files() -> list``
-    The package parameter files of the suite (``config/control.yaml``, then ``config/sim.yaml``) that exist.
+``default_params_files(user_files=None) -> list``
+    The parameter files of the suite: ``config/control.yaml``, then ``user_files`` (``config/sim.yaml``
+    by default).
 """
 from __future__ import annotations
 
@@ -365,15 +366,19 @@ class ProcessGroup:
         self.stop_all()
 
 
-def default_params_files() -> list:
-    """Paths of :data:`PARAMS_FILES` that exist (installed share directory or source tree)."""
+def default_params_files(user_files: Sequence[str] | None = None) -> list:
+    """Parameter files of every node, in the order they apply (later files win).
+
+    The package ``config/control.yaml`` first, then ``user_files`` (the package ``config/sim.yaml``
+    when ``None``), as ``launch/sim.launch.py`` does. Package files that are not installed are left out.
+    """
     out = []
-    for rel in PARAMS_FILES:
+    for rel in PARAMS_FILES if user_files is None else PARAMS_FILES[:1]:
         try:
             out.append(str(share_path(rel)))
         except FileNotFoundError:
             pass
-    return out
+    return out + list(user_files or [])
 
 
 _CLONE_NEWNET = 0x40000000

@@ -113,10 +113,10 @@ def test_rcdpr_sim_stops_its_nodes_when_interrupted():
 
 
 def test_rcdpr_sim_loads_the_parameter_files_in_the_launch_file_order():
-    default = [Path(f) for f in sim_command.params_files_for(None)]
+    default = [Path(f) for f in launcher.default_params_files(None)]
     assert [(p.parent.name, p.name) for p in default] == [('config', 'control.yaml'), ('config', 'sim.yaml')]
     assert [str(p) for p in default] == launcher.default_params_files()
-    mine = sim_command.params_files_for(['mine.yaml', 'other.yaml'])
+    mine = launcher.default_params_files(['mine.yaml', 'other.yaml'])
     assert Path(mine[0]).name == 'control.yaml' and mine[1:] == ['mine.yaml', 'other.yaml']
 
 

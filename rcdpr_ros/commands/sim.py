@@ -28,24 +28,7 @@ from .. import launcher
 from ..core.errors import ConfigError
 from ..core.robot import resolve_robot_path
 
-DEFAULT_PARAMS = 'config/sim.yaml'
-#: Loaded before the parameter files, as in ``launch/sim.launch.py`` (the control nodes' parameters).
-CONTROL_PARAMS = 'config/control.yaml'
-
-
-def params_files_for(user_files: Sequence[str] | None) -> list:
-    """Parameter files of every node, in the order they apply (later files win).
-
-    The package ``config/control.yaml`` first, then ``user_files`` (the package ``config/sim.yaml`` when
-    ``None``), as ``launch/sim.launch.py`` does. Package files that are not installed are left out.
-    """
-    out = []
-    for rel in [CONTROL_PARAMS] + ([DEFAULT_PARAMS] if user_files is None else []):
-        try:
-            out.append(str(launcher.share_path(rel)))
-        except FileNotFoundError:
-            pass
-    return out + list(user_files or [])
+DEFAULT_PARAMS, CONTROL_PARAMS = launcher.PARAMS_FILES[1], launcher.PARAMS_FILES[0]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -94,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f'--duration: must be > 0, got {args.duration}')
     if args.domain_id is not None and not 0 <= args.domain_id <= launcher.MAX_DOMAIN_ID:
         raise ConfigError(f'--domain-id: must be in 0..{launcher.MAX_DOMAIN_ID}, got {args.domain_id}')
-    params_files = params_files_for(args.params_file)
+    params_files = launcher.default_params_files(args.params_file)
     try:
         env = launcher.localhost_env(args.domain_id) if args.localhost else None
     except FileNotFoundError as exc:
