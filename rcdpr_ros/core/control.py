@@ -32,6 +32,7 @@ import numpy as np
 
 # (.allocation, which loads scipy.optimize, is imported by AllocationLoop only: model_node and
 # pose_controller start faster without it)
+from .aws import robot_feasibility_threshold
 from .errors import ConfigError, InputError, KinematicsError, RcdprError
 from .kinematics import cable_geometry, forward_kinematics, wrap_angle
 from .robot import ACTIVE, Robot
@@ -704,6 +705,17 @@ class AllocationLoop:
     def names(self) -> tuple:
         return self.robot.actuator_names
 
+    def carry_state_from(self, other: 'AllocationLoop') -> None:
+        """Go on where ``other`` (same robot, other settings) was: its estimate and Jacobian, slider
+        targets with their motion (a settings change during a slider move keeps the move's
+        feed-forward), and the last safe command and output."""
+        self.estimator.last = other.estimator.last
+        for name in ('targets', 'target_velocities', 'target_times', 'reference', 'reference_velocity'):
+            setattr(self, name, getattr(other, name).copy())
+        self._last_time, self.last_safe, self.last_output = other._last_time, other.last_safe, other.last_output
+        if other.estimate is not None:
+            self._build_jacobian(other.estimate)
+
     def set_robot(self, robot: Robot) -> None:
         """New slider statuses from the next command on (same rig).
 
@@ -1126,7 +1138,7 @@ class PoseControlLoop:
 
         A rejected goal leaves the running move (or hold) unchanged.
         """
-        from .reconfiguration import plan_sliders, robot_feasibility_threshold
+        from .reconfiguration import plan_sliders
         st, r = self.settings, self.robot
         g = _vector(goal, 'goal', 3).copy()
         p0 = _vector(pose, 'pose', 3)

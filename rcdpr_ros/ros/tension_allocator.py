@@ -57,6 +57,7 @@ from rcdpr_ros.core.allocation import SOLVERS, STATUS_INFEASIBLE, STATUS_OPTIMAL
 from rcdpr_ros.core.control import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAFE, AllocationLoop,
                                     SliderHoldGains, command_in_layout)
 from rcdpr_ros.core.errors import ConfigError, RcdprError
+from rcdpr_ros.core.kinematics import cable_length_problems
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.ros import conversions, hot_path, qos
 from rcdpr_ros.ros.callback_guard import CallbackGuard
@@ -166,11 +167,7 @@ class TensionAllocatorNode(Node):
         self.last_fallback = ''
         self.last_target_problem = ''
         self.length_problem = ''
-        self.stamp_problem = ''
-        self.stamp_age = math.nan
-        self.stamp_backwards = 0
-        self._last_stamp: float | None = None
-        self._stamp_problem_time = -math.inf
+        self.stamps = conversions.StampWatch()
         self._pending_state = None
         self.extra_joints = conversions.ExtraJointWatch()
         self.stale = True
@@ -239,14 +236,7 @@ class TensionAllocatorNode(Node):
             except ConfigError as exc:  # pragma: no cover - the parameter validators catch this first
                 self.get_logger().error(f'parameters not applied: {exc}')
                 return
-            # the new loop goes on where the old one was: estimate, slider targets and their motion
-            # (a parameter change during a slider move keeps the move's feed-forward), last safe command
-            new.estimator.last = loop.estimator.last
-            for name in ('targets', 'target_velocities', 'target_times', 'reference', 'reference_velocity',
-                         '_last_time', 'last_safe', 'last_output'):
-                setattr(new, name, getattr(loop, name))
-            if loop.estimate is not None:
-                new._build_jacobian(loop.estimate)
+            new.carry_state_from(loop)
             self.loop = new
 
     def _layout_names(self, robot) -> tuple:
@@ -265,30 +255,17 @@ class TensionAllocatorNode(Node):
         self._log.warning(f'joint_states not usable: {exc}', 1.0)
 
     def _check_stamp(self, stamp: float) -> bool:
-        """Whether a sample's stamp makes it usable.
-
-        Stamps further than ``stamp_tolerance_s`` from the node's clock (replayed, frozen or skewed sensor
-        data; an unstamped sample is ~1.7e9 s old) or older than the previous sample are reported; with
-        ``stale_stamps: reject`` (the default) such a sample is not used either.
-        """
+        """Whether a sample's stamp makes it usable: a stale or backwards stamp (:class:`StampWatch`) is
+        reported; with ``stale_stamps: reject`` (the default) such a sample is not used either."""
         p = self.params.snapshot
-        age = self.get_clock().now().nanoseconds * 1e-9 - stamp   # ROS time: use_sim_time and replay work
-        backwards = self._last_stamp is not None and stamp < self._last_stamp
-        self._last_stamp = stamp
-        self.stamp_age = age
-        if backwards:
-            self.stamp_backwards += 1
-        if abs(age) <= p.stamp_tolerance_s and not backwards:
+        problem = self.stamps.check(stamp, self.get_clock().now().nanoseconds * 1e-9, p.stamp_tolerance_s)
+        if not problem:
             return True
-        self.stamp_problem = (f'joint_states stamp went backwards ({self.stamp_backwards} time(s))' if backwards
-                              else f'joint_states stamps {age:.3g} s ' + ('old' if age > 0 else 'in the future')
-                              + f' (stamp_tolerance_s {p.stamp_tolerance_s:g})')
-        self._stamp_problem_time = time.monotonic()
         if p.stale_stamps == 'reject':
-            self._state_failed(f'{self.stamp_problem}: sample not used (clock skew or replayed data? '
+            self._state_failed(f'{problem}: sample not used (clock skew or replayed data? '
                                f'stale_stamps:=report uses such samples)')
             return False
-        self._log.warning(f'{self.stamp_problem} (clock skew or replayed data?); still commanding', 2.0)
+        self._log.warning(f'{problem} (clock skew or replayed data?); still commanding', 2.0)
         return True
 
     def _refresh_state(self) -> None:
@@ -316,9 +293,7 @@ class TensionAllocatorNode(Node):
             self._state_failed(exc)
             return
         self.last_state_time = arrival
-        out = [f'{n} length {v:.3g} m outside [{lo:g}, {hi:g}] m'
-               for n, v, lo, hi in zip(robot.cable_names, cb.positions, robot.length_min, robot.length_max)
-               if not lo <= v <= hi]
+        out = cable_length_problems(robot, cb.positions)
         self.length_problem = '; '.join(out)
         if out:
             self._log.warning(f'rig outside its admissible configurations: {self.length_problem}', 2.0)
@@ -436,7 +411,7 @@ class TensionAllocatorNode(Node):
         if self._last_output is not None:
             values['last_command'] = self._last_output.command
             values['last_status'] = self._last_output.status
-        values.update({'state_stamp_age_s': self.stamp_age, 'state_stamp_backwards': self.stamp_backwards,
+        values.update({'state_stamp_age_s': self.stamps.age, 'state_stamp_backwards': self.stamps.backwards,
                        'cable_length_problem': self.length_problem, 'ignored_joints': self.extra_joints.extra})
         stale = self.stale or values['state_age_s'] > self.params.snapshot.state_timeout_s
         if stale:
@@ -456,8 +431,8 @@ class TensionAllocatorNode(Node):
                 problems.append(f'{window["rejected"]} wrench command(s) rejected: {self.last_rejection}')
             if self.length_problem:
                 problems.append(f'outside the admissible configurations: {self.length_problem}')
-            if self.stamp_problem and time.monotonic() - self._stamp_problem_time < 2.0:
-                problems.append(self.stamp_problem)
+            if self.stamps.recent():
+                problems.append(self.stamps.recent())
             if problems:
                 level = 'ERROR' if level == 'ERROR' else 'WARN'
                 message = '; '.join(problems)
