@@ -863,6 +863,49 @@ def available_wrench_set(robot: Robot, pose: Any, sliders: Any = None, formulati
     return polytope(mats, lo, hi, names)
 
 
+# ======================================================================================================
+# Feasibility criterion (shared by the AWS summary, the workspace maps, the planner and the controller)
+# ======================================================================================================
+
+#: Feasibility tolerance on the margin, relative to the largest cable tension (see :func:`feasibility_threshold`).
+FEASIBILITY_RTOL = 1e-9
+
+
+def is_zero_wrench(required: Any) -> bool:
+    """Whether a required wrench set is the single zero wrench (the default, ``None``)."""
+    req = as_required(required)
+    return not (np.any(req.center != 0.0) or np.any(req.half_widths != 0.0))
+
+
+def feasibility_threshold(required: Any, tension_scale: float) -> float:
+    """Smallest capacity margin that counts as wrench-feasible.
+
+    Parameters
+    ----------
+    required : None, (3,), (2, 3) or RequiredWrenchSet
+        Required wrench set of the margin (platform frame).
+    tension_scale : float
+        Largest cable tension of the robot (N): the scale of the tolerance.
+
+    Returns
+    -------
+    float
+        ``+FEASIBILITY_RTOL * tension_scale`` when the required set is the zero wrench (wrench
+        closure: the zero wrench strictly inside the AWS), ``-FEASIBILITY_RTOL * tension_scale``
+        otherwise (the required set inside the AWS, round-off at its boundary included).
+    """
+    scale = float(tension_scale)
+    if not (np.isfinite(scale) and scale > 0):
+        raise InputError(f'tension_scale: must be a finite number > 0 (N), got {tension_scale!r}')
+    tol = FEASIBILITY_RTOL * scale
+    return tol if is_zero_wrench(required) else -tol
+
+
+def robot_feasibility_threshold(robot: Robot, required: Any) -> float:
+    """:func:`feasibility_threshold` with the robot's largest cable tension as the scale."""
+    return feasibility_threshold(required, float(np.max(robot.tension_max)))
+
+
 @dataclass(frozen=True)
 class AwsSummary:
     """Numbers the model node publishes about the AWS at the current configuration.
@@ -894,7 +937,6 @@ def aws_summary(robot: Robot, pose: Any, sliders: Any = None, formulation: str =
     margin = float(capacity_margin(mats, lo, hi, required))
     closure = bool(wrench_closure(mats, lo, hi))
     poly = polytope(mats, lo, hi, names) if polytope_result is None else polytope_result
-    from .reconfiguration import robot_feasibility_threshold   # (reconfiguration imports this module)
     feasible = bool(margin >= robot_feasibility_threshold(robot, required))
     return AwsSummary(capacity_margin=margin, feasible=feasible, wrench_closure=closure,
                       volume=poly.volume, images=poly.n_images, hull_vertices=poly.n_hull_vertices,

@@ -56,7 +56,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .aws import as_required, robot_capacity_margin
+from .aws import (FEASIBILITY_RTOL, as_required, feasibility_threshold, is_zero_wrench,  # noqa: F401
+                  robot_capacity_margin, robot_feasibility_threshold)
 from .errors import InputError
 from .kinematics import as_array, cable_geometry
 from .robot import MIN_LENGTH, PASSIVE, Robot
@@ -68,8 +69,6 @@ FAST_BUDGET = 1000
 #: Stop refining once every step is below this (m).
 DEFAULT_TOLERANCE = 1e-3
 OBJECTIVES = ('max_margin', 'min_travel')
-#: Feasibility tolerance on the margin, relative to the largest cable tension (see :func:`feasibility_threshold`).
-FEASIBILITY_RTOL = 1e-9
 
 _STENCIL_FULL_MAX_DIM = 4  # full 3^k stencil up to 4 movable sliders (80 neighbours)
 _STARTS_SMALL, _STARTS_LARGE = 2, 3  # local searches kept for the first iterations
@@ -207,39 +206,8 @@ def slider_constraints(robot: Robot, movable: Sequence[str] | None = None,
 # Feasibility
 # ======================================================================================================
 
-def is_zero_wrench(required: Any) -> bool:
-    """Whether a required wrench set is the single zero wrench (the default, ``None``)."""
-    req = as_required(required)
-    return not (np.any(req.center != 0.0) or np.any(req.half_widths != 0.0))
-
-
-def feasibility_threshold(required: Any, tension_scale: float) -> float:
-    """Smallest capacity margin that counts as wrench-feasible.
-
-    Parameters
-    ----------
-    required : None, (3,), (2, 3) or RequiredWrenchSet
-        Required wrench set of the margin (platform frame).
-    tension_scale : float
-        Largest cable tension of the robot (N): the scale of the tolerance.
-
-    Returns
-    -------
-    float
-        ``+FEASIBILITY_RTOL * tension_scale`` when the required set is the zero wrench (wrench
-        closure: the zero wrench strictly inside the AWS), ``-FEASIBILITY_RTOL * tension_scale``
-        otherwise (the required set inside the AWS, round-off at its boundary included).
-    """
-    scale = float(tension_scale)
-    if not (np.isfinite(scale) and scale > 0):
-        raise InputError(f'tension_scale: must be a finite number > 0 (N), got {tension_scale!r}')
-    tol = FEASIBILITY_RTOL * scale
-    return tol if is_zero_wrench(required) else -tol
-
-
-def robot_feasibility_threshold(robot: Robot, required: Any) -> float:
-    """:func:`feasibility_threshold` with the robot's largest cable tension as the scale."""
-    return feasibility_threshold(required, float(np.max(robot.tension_max)))
+# (is_zero_wrench, feasibility_threshold and robot_feasibility_threshold live in .aws, where the
+# AWS summary uses them too; they are imported above.)
 
 
 # ======================================================================================================

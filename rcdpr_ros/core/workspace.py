@@ -1,7 +1,7 @@
 r"""Wrench-feasible workspace (WFW): batched capacity-margin sweeps over an ``(x, y, phi)`` grid.
 
 A pose belongs to the WFW when its capacity margin (:func:`~rcdpr_ros.core.aws.robot_capacity_margin`,
-platform frame) reaches :func:`~rcdpr_ros.core.reconfiguration.feasibility_threshold`:
+platform frame) reaches :func:`~rcdpr_ros.core.aws.feasibility_threshold`:
 
 * with a user-given required wrench set (``required`` a box or a non-zero wrench): the set lies inside
   the available wrench set, margin ``>= -tol``;
