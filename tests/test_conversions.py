@@ -246,3 +246,14 @@ def test_extra_joint_watch_says_extra_names_once_per_name_set():
     assert watch.check(merged, ['slider1', 'cable1']) is None      # same set: said already
     assert watch.extra == ['gripper', 'pan']
     assert watch.check(msg, ['slider1', 'cable1']) == [] and watch.extra == []   # gone again: nothing to say
+
+
+def test_stamp_watch_reports_stale_and_backwards_stamps():
+    watch = cv.StampWatch()
+    assert watch.check(100.0, now=100.2, tolerance=1.0) == '' and watch.age == pytest.approx(0.2)
+    assert 'went backwards (1 time(s))' in watch.check(99.5, now=100.3, tolerance=1.0)
+    assert watch.check(100.4, now=100.5, tolerance=1.0) == ''          # monotonic again: fine
+    assert 'went backwards (2 time(s))' in watch.check(0.5, now=100.5, tolerance=1.0)
+    assert watch.check(1.0, now=101.0, tolerance=1.0).startswith('joint_states stamps 100 s old')
+    assert watch.check(111.0, now=101.0, tolerance=1.0).startswith('joint_states stamps -10 s in the future')
+    assert watch.recent() == watch.problem and watch.recent(within=0.0) == ''

@@ -193,11 +193,15 @@ def limit_problems(robot: Robot, pose: Any, sliders: Any = None, tol: float = 1e
         where = ', '.join(f'({cx:.6g}, {cy:.6g})' for cx, cy in corners.T[out])
         problems.append(f'pose = {pose.tolist()}: platform corner(s) {where} m outside the '
                         f'{2 * fw:.6g} x {2 * fh:.6g} m frame')
-    lengths = cable_geometry(robot, pose, s, check=False).lengths
-    for name, v, lo, hi in zip(robot.cable_names, lengths, robot.length_min, robot.length_max):
-        if not lo - tol <= v <= hi + tol:
-            problems.append(f'cable length {name} = {v:.6g} m is outside its limits [{lo:.6g}, {hi:.6g}] m')
-    return problems
+    return problems + cable_length_problems(robot, cable_geometry(robot, pose, s, check=False).lengths, tol)
+
+
+def cable_length_problems(robot: Robot, lengths: Any, tol: float = 0.0) -> list:
+    """One line per cable whose length (m, shape ``(n,)``, measured or computed) is outside its
+    ``[l_min, l_max]`` by more than ``tol`` (m); empty when all are inside."""
+    return [f'cable length {name} = {v:.6g} m is outside its limits [{lo:.6g}, {hi:.6g}] m'
+            for name, v, lo, hi in zip(robot.cable_names, lengths, robot.length_min, robot.length_max)
+            if not lo - tol <= v <= hi + tol]
 
 
 def cable_lengths(robot: Robot, pose: Any, sliders: Any = None) -> np.ndarray:

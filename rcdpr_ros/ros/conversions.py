@@ -31,6 +31,7 @@ Conventions (SI units; see ``msg_docs/`` for the topic contract)
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -52,7 +53,7 @@ __all__ = [
     'diagnostic_status', 'diagnostic_array', 'triangle_list_marker', 'stamp_from_seconds',
     'stamp_to_seconds', 'DIAGNOSTIC_LEVELS', 'WRENCH_ROWS',
     'twist_to_msg', 'twist_from_msg', 'labelled_vector_to_msg', 'labelled_vector_from_msg',
-    'AWS_SUMMARY_FIELDS', 'aws_summary_to_msg', 'aws_summary_from_msg', 'ActuatorCommandWriter', 'ExtraJointWatch',
+    'AWS_SUMMARY_FIELDS', 'aws_summary_to_msg', 'aws_summary_from_msg', 'ActuatorCommandWriter', 'ExtraJointWatch', 'StampWatch',
     'fill_wrench_msg',
 ]
 
@@ -207,6 +208,50 @@ class ExtraJointWatch:
         changed = extra != self.extra
         self.extra = extra
         return extra if changed else None
+
+
+class StampWatch:
+    """Stamps of a sensor stream far from the receiver's clock or going backwards (replayed, frozen or
+    skewed data; an unstamped sample is ~1.7e9 s old).
+
+    Attributes
+    ----------
+    age : float
+        Clock minus the last stamp (s).
+    backwards : int
+        Samples older than their predecessor so far.
+    problem : str
+        The last problem found ('' before any).
+    problem_time : float
+        ``time.monotonic()`` of that problem.
+    """
+
+    def __init__(self) -> None:
+        self.last: float | None = None
+        self.age = math.nan
+        self.backwards = 0
+        self.problem = ''
+        self.problem_time = -math.inf
+
+    def check(self, stamp: float, now: float, tolerance: float) -> str:
+        """``''`` when ``stamp`` (s) is within ``tolerance`` (s) of ``now`` (s, the receiver's clock) and
+        not older than the previous one; else the problem, also kept in :attr:`problem`."""
+        age = now - stamp
+        backwards = self.last is not None and stamp < self.last
+        self.last, self.age = stamp, age
+        if backwards:
+            self.backwards += 1
+        elif abs(age) <= tolerance:
+            return ''
+        self.problem = (f'joint_states stamp went backwards ({self.backwards} time(s))' if backwards
+                        else f'joint_states stamps {age:.3g} s ' + ('old' if age > 0 else 'in the future')
+                        + f' (stamp_tolerance_s {tolerance:g})')
+        self.problem_time = time.monotonic()
+        return self.problem
+
+    def recent(self, within: float = 2.0) -> str:
+        """:attr:`problem` if it was found less than ``within`` s ago, else ``''``."""
+        return self.problem if time.monotonic() - self.problem_time < within else ''
 
 
 def joint_state_to_arrays(msg: JointState, joint_names: Sequence[str], *, allow_extra: bool = False,

@@ -44,6 +44,7 @@ from visualization_msgs.msg import Marker
 from rcdpr_ros.core.aws import aws_summary, available_wrench_set
 from rcdpr_ros.core.control import ConfigurationEstimate, ConfigurationEstimator
 from rcdpr_ros.core.errors import RcdprError
+from rcdpr_ros.core.kinematics import cable_length_problems
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import wrench_jacobian
 from rcdpr_ros.ros import conversions, hot_path, qos
@@ -110,10 +111,7 @@ class ModelNode(Node):
         self.last_error = ''
         self.last_state_time = -math.inf
         self._last_jacobian_time = -math.inf
-        self._last_stamp: float | None = None
-        self.stamp_age = math.nan
-        self.stamp_problem = ''
-        self._stamp_problem_time = -math.inf
+        self.stamps = conversions.StampWatch()
         self.length_problem = ''
         self.extra_joints = conversions.ExtraJointWatch()
         self._aws_dirty = False
@@ -218,19 +216,13 @@ class ModelNode(Node):
 
     def _check_sample(self, stamp: float, lengths: np.ndarray, robot) -> None:
         """Report stamps far from the clock or going backwards, and cable lengths out of their range."""
-        age = self.get_clock().now().nanoseconds * 1e-9 - stamp   # ROS time: use_sim_time and replay work
-        backwards = self._last_stamp is not None and stamp < self._last_stamp
-        self._last_stamp, self.stamp_age = stamp, age
-        if abs(age) > self.params.snapshot.stamp_tolerance_s or backwards:
-            self.stamp_problem = ('joint_states stamp went backwards' if backwards else
-                                  f'joint_states stamps {age:.3g} s ' + ('old' if age > 0 else 'in the future'))
-            self._stamp_problem_time = self.last_state_time
-            self._log.warning(f'{self.stamp_problem} (clock skew or replayed data?)', 2.0)
-        bad = (lengths < robot.length_min) | (lengths > robot.length_max)
-        if bad.any():
-            self.length_problem = '; '.join(
-                f'{n} length {v:.3g} m outside [{lo:g}, {hi:g}] m'
-                for n, v, lo, hi, b in zip(robot.cable_names, lengths, robot.length_min, robot.length_max, bad) if b)
+        problem = self.stamps.check(stamp, self.get_clock().now().nanoseconds * 1e-9,
+                                    self.params.snapshot.stamp_tolerance_s)
+        if problem:
+            self._log.warning(f'{problem} (clock skew or replayed data?)', 2.0)
+        out = cable_length_problems(robot, lengths)
+        if out:
+            self.length_problem = '; '.join(out)
             self._log.warning(f'rig outside its admissible configurations: {self.length_problem}', 2.0)
         else:
             self.length_problem = ''
@@ -282,8 +274,8 @@ class ModelNode(Node):
             notes = []
             if self.length_problem:
                 notes.append(f'outside the admissible configurations: {self.length_problem}')
-            if self.stamp_problem and time.monotonic() - self._stamp_problem_time < 2.0:
-                notes.append(self.stamp_problem)
+            if self.stamps.recent():
+                notes.append(self.stamps.recent())
             if notes:
                 level, message = 'WARN', 'estimating; ' + '; '.join(notes)
             elif self.last_error and self.rejected:
@@ -294,7 +286,7 @@ class ModelNode(Node):
                   'skipped': self.skipped,
                   'fk_failures': self.fk_failures, 'last_error': self.last_error,
                   'slider_status': list(robot.slider_status), 'formulation': self.params.snapshot.formulation,
-                  'state_stamp_age_s': self.stamp_age, 'cable_length_problem': self.length_problem,
+                  'state_stamp_age_s': self.stamps.age, 'cable_length_problem': self.length_problem,
                   'ignored_joints': self.extra_joints.extra}
         if est is not None:
             values.update({'pose': est.pose, 'twist': est.twist, 'sliders': est.sliders,
