@@ -66,7 +66,7 @@ def test_ik_fk_round_trip_from_a_perturbed_start(name):
         assert fk.converged
         assert np.allclose(fk.pose, pose, rtol=0, atol=1e-9), (fk.pose, pose)
         assert 0.0 <= fk.residual < 1e-10
-        assert 1 <= fk.iterations <= 50
+        assert 1 <= fk.iterations <= 25   # converges fast from 3 cm / 0.05 rad off (4-16 seen; cap 50)
         iterations.append(fk.iterations)
     assert max(iterations) > 1  # the start really was off
 
@@ -91,7 +91,7 @@ def test_fk_cold_start_does_not_stop_in_a_local_minimum():
     fk = forward_kinematics(robot, lengths, sliders)
     assert np.allclose(fk.pose, pose, atol=1e-9) and fk.residual < 1e-12
     starts = cold_start_poses(robot, lengths, sliders)
-    assert 1 <= len(starts) <= 3 and np.abs(starts[0] - pose).max() < 0.05
+    assert starts.shape == (3, 3) and np.abs(starts[0] - pose).max() < 0.05   # keep=3 distinct minima, best first
     # Random cold starts over the workspace all land on the true pose.
     rng = np.random.default_rng(7)
     for _ in range(30):

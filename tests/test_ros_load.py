@@ -33,8 +33,6 @@ from rcdpr_ros.ros import conversions, qos
 from test_ros_faults_allocator import (ROBOT, FullLoop, no_traceback, status_values, vm_rss_kib, wait_status,
                                        wrench_msg)
 
-ROBOT_ACTUATORS = ROBOT.actuator_names
-
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
 BURST_S = 3.0
@@ -230,8 +228,7 @@ def test_actuator_commands_burst(ros_env):
             return
         if 'pub' not in replay:
             replay['pub'] = ros_env.probe('flood').publisher('actuator_commands', Float64MultiArray, qos.commands())
-            replay['names'] = ROBOT_ACTUATORS
-        replay['pub'].publish(conversions.actuator_command_to_msg(values, replay['names']))
+        replay['pub'].publish(conversions.actuator_command_to_msg(values, ROBOT.actuator_names))
 
     figures = burst_scenario(ros_env, flood, rate=1000.0)
     loop = figures['loop']
