@@ -3,9 +3,9 @@
 
 What ``tension_allocator`` runs, timed in the same run on ``lab_4prpr`` (pure core, no DDS):
 
-* ``state``          :meth:`~rcdpr_ros.core.control.AllocationLoop.update_state` per joint-state sample
+* ``state``          :meth:`~rcdpr_ros.core.allocation_loop.AllocationLoop.update_state` per joint-state sample
   (forward kinematics, warm-started, and the wrench Jacobian): the cost a joint_states flood multiplies;
-* ``command``        :meth:`~rcdpr_ros.core.control.AllocationLoop.command` on a feasible wrench (the
+* ``command``        :meth:`~rcdpr_ros.core.allocation_loop.AllocationLoop.command` on a feasible wrench (the
   baseline every ratio refers to);
 * ``infeasible``     a wrench 10x outside the available wrench set (least-violation path);
 * ``absurd_1e12`` / ``absurd_1e100``  wrenches of 1e12 N and 1e100 N (the BVLS fallback of the least
@@ -28,7 +28,7 @@ import warnings
 
 import numpy as np
 
-from rcdpr_ros.core.control import AllocationLoop
+from rcdpr_ros.core.allocation_loop import AllocationLoop
 from rcdpr_ros.core.errors import InputError
 from rcdpr_ros.core.kinematics import cable_lengths
 from rcdpr_ros.core.robot import load_robot

@@ -1,4 +1,4 @@
-"""Closed-loop laws of the node suite (rcdpr_ros.core.control), without DDS.
+"""Closed-loop laws of the node suite (rcdpr_ros.core.estimation, pose_control, allocation_loop), without DDS.
 
 The last tests close the loop in-process (RigSimulator + the three loops at 100 Hz) to check what
 the ROS end-to-end tests check over DDS, but deterministically: sliders do not drift while holding,
@@ -11,8 +11,10 @@ import math
 import numpy as np
 import pytest
 
+from rcdpr_ros.core import allocation_loop as AL
 from rcdpr_ros.core import aws
-from rcdpr_ros.core import control as C
+from rcdpr_ros.core import estimation as E
+from rcdpr_ros.core import pose_control as PC
 from rcdpr_ros.core.allocation import STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationSettings
 from rcdpr_ros.core.errors import ConfigError, InputError, KinematicsError
 from rcdpr_ros.core.kinematics import cable_geometry, cable_lengths
@@ -36,14 +38,14 @@ def test_twist_from_joint_rates_recovers_the_simulated_twist():
         sim.state = SimState(pose=pose, twist=twist, sliders=sliders, slider_velocities=sv,
                              tensions=np.full(4, 10.0))
         m = sim.measure()
-        got = C.twist_from_joint_rates(ROBOT, pose, sliders, m.cable_length_rates, m.slider_velocities)
+        got = E.twist_from_joint_rates(ROBOT, pose, sliders, m.cable_length_rates, m.slider_velocities)
         np.testing.assert_allclose(got, twist, atol=1e-10)
         # ignoring the slider motion gives a different (wrong) twist: the J_s s_dot term matters
-        assert np.linalg.norm(C.twist_from_joint_rates(ROBOT, pose, sliders, m.cable_length_rates) - twist) > 1e-3
+        assert np.linalg.norm(E.twist_from_joint_rates(ROBOT, pose, sliders, m.cable_length_rates) - twist) > 1e-3
 
 
 def test_estimator_recovers_the_pose_warm_started_and_rejects_bad_samples():
-    est = C.ConfigurationEstimator(ROBOT)
+    est = E.ConfigurationEstimator(ROBOT)
     pose = np.array([0.2, -0.1, 0.15])
     lengths = cable_lengths(ROBOT, pose, HOME)
     e = est.update(HOME, lengths, stamp=1.5)
@@ -64,12 +66,12 @@ def test_estimator_recovers_the_pose_warm_started_and_rejects_bad_samples():
 # ----- pose control ------------------------------------------------------------------------------------
 
 def test_pose_error_wraps_the_angle():
-    e = C.pose_error([0.0, 0.0, 3.1], [0.1, -0.2, -3.1])
+    e = PC.pose_error([0.0, 0.0, 3.1], [0.1, -0.2, -3.1])
     np.testing.assert_allclose(e, [-0.1, 0.2, 6.2 - 2 * math.pi], atol=1e-12)
 
 
 def test_minimum_jerk_move_respects_its_speed_limit_and_ends_at_rest():
-    move = C.MinimumJerkMove.plan([0.0, 0.0, 0.0], [0.5, -0.2, 0.4], max_speed=[0.25, 0.25, 0.5], min_duration=0.5)
+    move = PC.MinimumJerkMove.plan([0.0, 0.0, 0.0], [0.5, -0.2, 0.4], max_speed=[0.25, 0.25, 0.5], min_duration=0.5)
     assert move.duration == pytest.approx(1.875 * 0.5 / 0.25)
     t = np.linspace(0.0, move.duration, 2001)
     samples = [move.sample(ti) for ti in t]
@@ -88,17 +90,17 @@ def test_minimum_jerk_move_respects_its_speed_limit_and_ends_at_rest():
 
 def test_pd_wrench_compensates_gravity_and_feeds_the_reference_forward():
     heavy = dataclasses.replace(ROBOT, gravity=np.array([0.0, -9.81]))
-    gains = C.PoseGains(kp=[100.0, 100.0, 2.0], kd=[20.0, 20.0, 0.4])
-    ref = C.ReferenceSample(pose=np.array([0.1, 0.0, 0.05]), twist=np.array([0.2, 0.0, 0.1]),
+    gains = PC.PoseGains(kp=[100.0, 100.0, 2.0], kd=[20.0, 20.0, 0.4])
+    ref = PC.ReferenceSample(pose=np.array([0.1, 0.0, 0.05]), twist=np.array([0.2, 0.0, 0.1]),
                             accel=np.array([1.0, 0.0, 0.5]), done=False)
-    w = C.pd_wrench(heavy, [0.0, 0.0, 0.0], [0.1, 0.0, 0.0], ref, gains)
+    w = PC.pd_wrench(heavy, [0.0, 0.0, 0.0], [0.1, 0.0, 0.0], ref, gains)
     pf = heavy.platform
     np.testing.assert_allclose(w.feedforward, [pf.mass * 1.0 + pf.linear_damping * 0.2, pf.mass * 9.81,
                                                pf.inertia * 0.5 + pf.angular_damping * 0.1])
     np.testing.assert_allclose(w.feedback, [100 * 0.1 + 20 * 0.1, 0.0, 2.0 * 0.05 + 0.4 * 0.1])
     np.testing.assert_allclose(w.total, w.feedforward + w.feedback)
     with pytest.raises(ConfigError, match='kp'):
-        C.PoseGains(kp=[-1.0, 0.0, 0.0], kd=0.0)
+        PC.PoseGains(kp=[-1.0, 0.0, 0.0], kd=0.0)
 
 
 # ----- available wrench set ----------------------------------------------------------------------------
@@ -106,7 +108,7 @@ def test_pd_wrench_compensates_gravity_and_feeds_the_reference_forward():
 @pytest.mark.parametrize('pose', [(0.0, 0.0, 0.0), (0.3, 0.2, 0.1), (-0.2, 0.1, -0.12)])
 def test_zonotope_halfspaces_match_the_qhull_polytope_and_the_capacity_margin(pose):
     gens, lo, hi, names = aws.aws_generators(ROBOT, np.array(pose), HOME, 'statics', 'world')
-    A, b = C.zonotope_halfspaces(gens, lo, hi)
+    A, b = aws.zonotope_halfspaces(gens, lo, hi)
     poly = aws.polytope(gens, lo, hi, names)
     scale = np.abs(poly.vertices).max()
     # every vertex inside every half-space, and every half-space touches the polytope
@@ -116,31 +118,31 @@ def test_zonotope_halfspaces_match_the_qhull_polytope_and_the_capacity_margin(po
     # the zero-wrench capacity margin is the smallest offset
     assert float(np.min(b)) == pytest.approx(float(aws.capacity_margin(gens, lo, hi)), rel=1e-9, abs=1e-12)
     # an empty set has no half-space (nothing is available)
-    A0, b0 = C.zonotope_halfspaces(gens, hi, lo - 1.0)
+    A0, b0 = aws.zonotope_halfspaces(gens, hi, lo - 1.0)
     assert A0.shape == (0, 3) and b0.shape == (0,)
 
 
 def test_scale_into_halfspaces_keeps_the_feedforward_and_stops_at_the_boundary():
     A = np.vstack([np.eye(3), -np.eye(3)])
     b = np.ones(6)
-    assert C.scale_into_halfspaces([0.0, 0.0, 0.0], [0.5, 0.0, 0.0], A, b) == 1.0
-    alpha = C.scale_into_halfspaces([0.2, 0.0, 0.0], [2.0, 1.0, 0.0], A, b)
+    assert aws.scale_into_halfspaces([0.0, 0.0, 0.0], [0.5, 0.0, 0.0], A, b) == 1.0
+    alpha = aws.scale_into_halfspaces([0.2, 0.0, 0.0], [2.0, 1.0, 0.0], A, b)
     assert alpha == pytest.approx(0.4)                       # x reaches 1 first: 0.2 + 0.4 * 2
-    assert C.scale_into_halfspaces([0.2, 0.0, 0.0], [2.0, 0.0, 0.0], A, b, margin=0.5) == pytest.approx(0.15)
-    assert C.scale_into_halfspaces([2.0, 0.0, 0.0], [-1.0, 0.0, 0.0], A, b) == 0.0   # base outside
-    assert C.scale_into_halfspaces([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], np.zeros((0, 3)), np.zeros(0)) == 0.0
+    assert aws.scale_into_halfspaces([0.2, 0.0, 0.0], [2.0, 0.0, 0.0], A, b, margin=0.5) == pytest.approx(0.15)
+    assert aws.scale_into_halfspaces([2.0, 0.0, 0.0], [-1.0, 0.0, 0.0], A, b) == 0.0   # base outside
+    assert aws.scale_into_halfspaces([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], np.zeros((0, 3)), np.zeros(0)) == 0.0
 
 
 # ----- slider holding and the allocation loop ----------------------------------------------------------
 
 def test_slider_hold_acceleration_is_the_clipped_pd_law():
-    a = C.slider_hold_acceleration([0.5, 0.5, 0.0], [0.49, 0.0, 0.0], [0.1, 0.0, -0.05], kp=100.0, kd=20.0,
+    a = AL.slider_hold_acceleration([0.5, 0.5, 0.0], [0.49, 0.0, 0.0], [0.1, 0.0, -0.05], kp=100.0, kd=20.0,
                                    max_accel=4.0)
     np.testing.assert_allclose(a, [100 * 0.01 - 20 * 0.1, 4.0, 20 * 0.05])
 
 
 def _loop(robot=ROBOT, pose=(0.1, 0.05, 0.05), sliders=HOME, **kwargs):
-    loop = C.AllocationLoop(robot, settings=AllocationSettings(tension_reference=15.0), **kwargs)
+    loop = AL.AllocationLoop(robot, settings=AllocationSettings(tension_reference=15.0), **kwargs)
     loop.update_state(sliders, cable_lengths(robot, np.array(pose), sliders), np.zeros(robot.n_sliders))
     return loop
 
@@ -182,12 +184,12 @@ def test_a_broken_allocator_falls_back_to_the_last_safe_command_then_the_safe_ho
     assert good.status == STATUS_OPTIMAL
     monkeypatch.setattr(loop.allocator, 'solve_fast', lambda *a, **k: (np.full(8, np.nan), STATUS_OPTIMAL))
     out = loop.command([2.0, 0.0, 0.0], now=0.01)
-    assert out.status == C.STATUS_LAST_SAFE
+    assert out.status == AL.STATUS_LAST_SAFE
     np.testing.assert_array_equal(out.command, good.command)
     loop.last_safe = None
     monkeypatch.setattr(loop.allocator, 'solve_fast', lambda *a, **k: (np.full(8, 1e6), STATUS_OPTIMAL))
     out = loop.command([2.0, 0.0, 0.0], now=0.02)
-    assert out.status == C.STATUS_HOLD and 'outside the bounds' in out.message
+    assert out.status == AL.STATUS_HOLD and 'outside the bounds' in out.message
     np.testing.assert_allclose(out.command[:4], ROBOT.tension_min + 0.1 * (ROBOT.tension_max - ROBOT.tension_min))
     assert np.all(out.command >= loop.jacobian.lower) and np.all(out.command <= loop.jacobian.upper)
 
@@ -195,24 +197,24 @@ def test_a_broken_allocator_falls_back_to_the_last_safe_command_then_the_safe_ho
         raise InputError('sabotaged')
     monkeypatch.setattr(loop.allocator, 'solve_fast', boom)
     out = loop.command([2.0, 0.0, 0.0], now=0.03)
-    assert out.status == C.STATUS_HOLD and 'sabotaged' in out.message
+    assert out.status == AL.STATUS_HOLD and 'sabotaged' in out.message
 
 
 def test_command_layouts():
     locked = ROBOT.with_slider_status(['locked', 'active', 'passive', 'active'])
     values = [10.0, 11.0, 12.0, 13.0, 2.0, -3.0]
-    names, v = C.command_in_layout(locked, values)
+    names, v = AL.command_in_layout(locked, values)
     assert names == ('cable1', 'cable2', 'cable3', 'cable4', 'slider2', 'slider4') and v.tolist() == values
-    names, v = C.command_in_layout(locked, values, 'all_sliders')
+    names, v = AL.command_in_layout(locked, values, 'all_sliders')
     assert names == ROBOT.cable_names + ROBOT.slider_names
     assert v.tolist() == [10.0, 11.0, 12.0, 13.0, 0.0, 2.0, 0.0, -3.0]
     with pytest.raises(InputError, match='expected 6 values'):
-        C.command_in_layout(locked, values[:5])
+        AL.command_in_layout(locked, values[:5])
 
 
 def test_hold_command_balances_every_active_slider():
     g = cable_geometry(ROBOT, np.zeros(3), HOME)
-    x = C.hold_command(ROBOT, g)
+    x = AL.hold_command(ROBOT, g)
     t = x[:4]
     np.testing.assert_allclose(x[4:], g.rail_projection * t)      # F_j = c_i T_i
     assert np.all(x[4:] >= ROBOT.slider_force_min) and np.all(x[4:] <= ROBOT.slider_force_max)
@@ -250,14 +252,14 @@ def test_locking_a_slider_drops_its_column_and_it_gets_a_target_when_active_agai
 
 # ----- pose control loop -------------------------------------------------------------------------------
 
-SETTINGS = C.PoseControlSettings(gains=C.PoseGains(kp=[50.0, 50.0, 1.5], kd=[18.0, 18.0, 0.45]))
+SETTINGS = PC.PoseControlSettings(gains=PC.PoseGains(kp=[50.0, 50.0, 1.5], kd=[18.0, 18.0, 0.45]))
 
 
 def test_goals_outside_the_frame_or_infeasible_are_rejected_with_a_reason():
-    ctl = C.PoseControlLoop(ROBOT, SETTINGS)
+    ctl = PC.PoseControlLoop(ROBOT, SETTINGS)
     d = ctl.set_goal([0.95, 0.0, 0.0], np.zeros(3), HOME, 0.0)
     assert not d.accepted and 'does not fit inside' in d.reason
-    locked = C.PoseControlLoop(ROBOT.with_slider_status(['locked'] * 4), SETTINGS)
+    locked = PC.PoseControlLoop(ROBOT.with_slider_status(['locked'] * 4), SETTINGS)
     d = locked.set_goal([0.0, 0.0, 0.4], np.zeros(3), HOME, 0.0)
     assert not d.accepted and 'not wrench-feasible' in d.reason and d.margin_current < 0
     assert not locked.active                                             # nothing started
@@ -271,7 +273,7 @@ def test_a_goal_without_wrench_closure_is_rejected_although_its_margin_is_zero()
     paper = load_robot('paper_3rpr_1prpr')
     goal = np.array([0.0, 0.0, 1.0])
     assert not robot_wrench_closure(paper, goal, paper.home_sliders())
-    ctl = C.PoseControlLoop(paper, SETTINGS)
+    ctl = PC.PoseControlLoop(paper, SETTINGS)
     d = ctl.set_goal(goal, np.zeros(3), paper.home_sliders(), 0.0)
     assert not d.accepted and 'not wrench-feasible' in d.reason, d
     assert not ctl.active
@@ -283,7 +285,7 @@ def test_a_goal_outside_the_home_closure_interval_is_planned_with_a_slider_move(
     lo, hi = aws.closure_intervals(ROBOT, (0.0, 0.0), HOME)[0]
     phi = 0.4
     assert phi > hi + 0.1                      # not reachable with the home sliders
-    ctl = C.PoseControlLoop(ROBOT, SETTINGS)
+    ctl = PC.PoseControlLoop(ROBOT, SETTINGS)
     d = ctl.set_goal([0.0, 0.0, phi], np.zeros(3), HOME, 0.0)
     assert d.accepted and d.reconfigure and d.margin_current < 0 <= SETTINGS.margin_threshold <= d.margin_planned
     assert d.path_margin > 0                   # the chosen path stays wrench-feasible
@@ -297,13 +299,13 @@ def test_a_goal_outside_the_home_closure_interval_is_planned_with_a_slider_move(
     np.testing.assert_allclose(s1, d.slider_goal, atol=1e-12)
     assert ref1.done and np.all(v1 == 0)
     # a plain goal keeps the sliders
-    d2 = C.PoseControlLoop(ROBOT, SETTINGS).set_goal([0.3, 0.2, 0.0], np.zeros(3), HOME, 0.0)
+    d2 = PC.PoseControlLoop(ROBOT, SETTINGS).set_goal([0.3, 0.2, 0.0], np.zeros(3), HOME, 0.0)
     assert d2.accepted and not d2.reconfigure and d2.strategy == 'together'
 
 
 def test_step_scales_the_feedback_into_the_available_wrench_set():
-    stiff = C.PoseGains(kp=[150.0, 150.0, 4.0], kd=[30.0, 30.0, 0.6])
-    ctl = C.PoseControlLoop(ROBOT, dataclasses.replace(SETTINGS, gains=stiff, aws_refresh_s=0.0))
+    stiff = PC.PoseGains(kp=[150.0, 150.0, 4.0], kd=[30.0, 30.0, 0.6])
+    ctl = PC.PoseControlLoop(ROBOT, dataclasses.replace(SETTINGS, gains=stiff, aws_refresh_s=0.0))
     ctl.hold(np.zeros(3), HOME, 0.0)
     small = ctl.step([0.01, 0.0, 0.0], np.zeros(3), HOME, 0.0)
     assert small.scale == 1.0
@@ -312,7 +314,7 @@ def test_step_scales_the_feedback_into_the_available_wrench_set():
     big = ctl.step(pose, np.zeros(3), HOME, 0.0)   # large error: the raw PD wrench is not available
     assert 0.0 < big.scale < 1.0
     gens, lo, hi, _ = aws.aws_generators(ROBOT, pose, HOME, 'statics', 'world')
-    A, b = C.zonotope_halfspaces(gens, lo, hi)
+    A, b = aws.zonotope_halfspaces(gens, lo, hi)
     centre = A @ (gens @ (0.5 * (lo + hi)))
     slack = centre + SETTINGS.aws_usage * (b - centre) - A @ big.wrench
     assert slack.min() == pytest.approx(0.0, abs=1e-9)          # on the boundary of the used part
@@ -330,9 +332,9 @@ class InProcessLoop:
     def __init__(self, robot=ROBOT):
         self.robot = robot
         self.sim = RigSimulator(robot, SimParameters())
-        self.est = C.ConfigurationEstimator(robot)
-        self.alloc = C.AllocationLoop(robot, settings=AllocationSettings(tension_reference=15.0))
-        self.ctl = C.PoseControlLoop(robot, SETTINGS)
+        self.est = E.ConfigurationEstimator(robot)
+        self.alloc = AL.AllocationLoop(robot, settings=AllocationSettings(tension_reference=15.0))
+        self.ctl = PC.PoseControlLoop(robot, SETTINGS)
         self.t = 0.0
         self.queue = []
         self.max_tension = 0.0
@@ -368,7 +370,7 @@ class InProcessLoop:
                     self.sim.set_command(cmd.command)
 
     def error(self):
-        e = C.pose_error(self.ctl.goal, self.sim.state.pose)
+        e = PC.pose_error(self.ctl.goal, self.sim.state.pose)
         return math.hypot(e[0], e[1]), abs(e[2])
 
 

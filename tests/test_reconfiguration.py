@@ -239,7 +239,7 @@ def test_plan_cli_takes_several_poses_and_a_csv_file(tmp_path, capsys):
 
 def test_pose_controller_rejection_says_the_planner_found_no_placement():
     # The planner is a bounded search: the controller's rejection must not claim that no placement exists.
-    from rcdpr_ros.core.control import PoseControlLoop, PoseControlSettings, PoseGains
+    from rcdpr_ros.core.pose_control import PoseControlLoop, PoseControlSettings, PoseGains
     robot = load_robot('lab_4prpr')
     loop = PoseControlLoop(robot, PoseControlSettings(gains=PoseGains(kp=[50.0, 50.0, 1.5], kd=[18.0, 18.0, 0.45])))
     d = loop.set_goal([0.0, 0.0, 1.5], np.zeros(3), robot.home_sliders(), 0.0)

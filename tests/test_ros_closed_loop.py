@@ -20,7 +20,7 @@ from std_msgs.msg import Float64MultiArray
 
 import ros_harness
 from rcdpr_ros import launcher
-from rcdpr_ros.core.control import pose_error
+from rcdpr_ros.core.pose_control import pose_error
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.ros import conversions, qos
 from rcdpr_ros.ros.conductor import command_violations

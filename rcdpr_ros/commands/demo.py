@@ -163,7 +163,7 @@ class StatusLine:
 # ---------------------------------------------------------------------------------------------------
 
 def _errors(goal: Sequence[float], pose: np.ndarray) -> tuple:
-    from ..core.control import pose_error
+    from ..core.pose_control import pose_error
     e = pose_error(goal, pose)
     return float(math.hypot(e[0], e[1])), float(abs(e[2]))
 

@@ -42,6 +42,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .argcheck import as_vector
 from .errors import GeometryError, InputError
 from .kinematics import as_array, cable_geometry
 from .robot import Robot
@@ -471,6 +472,75 @@ def capacity_margin(wrench_matrices: Any, lower: Any, upper: Any, required: Any 
         out[start:stop] = _margin_chunk(ws, wf[start:stop], lo if shared else lo[start:stop],
                                         hi if shared else hi[start:stop], center, half)
     return out.reshape(batch_shape)
+
+
+def zonotope_halfspaces(generators: Any, lower: Any, upper: Any) -> tuple:
+    r"""H-representation ``A w <= b`` of the zonotope ``{G x : lower <= x <= upper}`` in R^3.
+
+    The facets are those of the capacity margin (same routine, see the module docstring): unit normals
+    ``c / |c|`` of the pair directions ``c = g_i x g_j`` and offsets ``c . centre +- sum_k |c . g_k|``
+    divided by ``|c|`` (scaled generators ``g_k = r_k w_k``, centre ``G (lower + upper) / 2``).
+    Generators with a zero range and (near) parallel pairs span no facet. So ``min(b)`` is the
+    zero-wrench :func:`capacity_margin` of the same set.
+
+    Parameters
+    ----------
+    generators : array_like, (3, m)
+        Wrench per unit actuator force (columns), rows ``(f_x, f_y, m_z)``.
+    lower, upper : array_like, (m,)
+        Actuator bounds (N).
+
+    Returns
+    -------
+    A : ndarray, (F, 3)
+        Unit outward normals (in ``+n`` / ``-n`` pairs).
+    b : ndarray, (F,)
+        Offsets (units of the wrench space). ``F = 0`` when the zonotope is flat (fewer than two
+        independent generators) or empty (some ``lower > upper``): then nothing is available and
+        callers must treat it so.
+    """
+    g = np.asarray(generators, dtype=float)
+    lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    if g.ndim != 2 or g.shape[0] != 3 or lo.shape != (g.shape[1],) or hi.shape != lo.shape:
+        raise InputError(f'generators/lower/upper: expected (3, m), (m,), (m,), got {g.shape}, {lo.shape}, '
+                         f'{hi.shape}')
+    none = np.zeros((0, 3)), np.zeros(0)
+    m = g.shape[1]
+    if m < 2 or np.any(lo > hi):
+        return none
+    ws = _workspace(m, 1)
+    _prepare(ws, g[None], lo, hi, np.zeros(3))
+    _facets_small(ws, np.zeros(3))
+    norm, support = ws.norm[:, 0], ws.support[:, 0]
+    keep = norm > _PARALLEL_TOL * float(np.einsum('xk,xk->', ws.g[:, :, 0], ws.g[:, :, 0])) / m
+    if not np.any(keep):
+        return none
+    n = (ws.c[:, keep, 0] / norm[keep]).T
+    half = support[keep] / norm[keep]
+    mid = n @ ws.q[:, 0]
+    return np.vstack([n, -n]), np.concatenate([mid + half, -mid + half])
+
+
+def scale_into_halfspaces(base: Any, delta: Any, A: np.ndarray, b: np.ndarray, margin: Any = 0.0) -> float:
+    r"""Largest ``alpha`` in [0, 1] with ``A (base + alpha delta) <= b - margin``.
+
+    The pose controller keeps its feed-forward ``base`` (3,) and scales its feedback ``delta`` (3,)
+    down so the total stays inside the available wrench set ``A w <= b`` (:func:`zonotope_halfspaces`)
+    shrunk by ``margin`` (a scalar or one value per half-space). Returns 0 when ``base`` itself is
+    outside (or the set is empty).
+    """
+    base = as_vector(base, 'base', 3)
+    delta = as_vector(delta, 'delta', 3)
+    if A.shape[0] == 0:
+        return 0.0
+    slack = b - np.asarray(margin, dtype=float) - A @ base
+    if np.any(slack < 0):
+        return 0.0
+    rate = A @ delta
+    grow = rate > 1e-15
+    if not np.any(grow):
+        return 1.0
+    return float(min(1.0, np.min(slack[grow] / rate[grow])))
 
 
 def closure_bounds(lower: Any, upper: Any) -> tuple:

@@ -42,8 +42,8 @@ from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker
 
 from rcdpr_ros.core.aws import aws_summary, available_wrench_set
-from rcdpr_ros.core.control import ConfigurationEstimate, ConfigurationEstimator
 from rcdpr_ros.core.errors import RcdprError
+from rcdpr_ros.core.estimation import ConfigurationEstimate, ConfigurationEstimator
 from rcdpr_ros.core.kinematics import cable_length_problems
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import wrench_jacobian

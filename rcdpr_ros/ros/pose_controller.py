@@ -42,8 +42,8 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from rcdpr_ros.core.control import PoseControlLoop, PoseControlSettings, PoseGains
 from rcdpr_ros.core.errors import ConfigError, RcdprError
+from rcdpr_ros.core.pose_control import PoseControlLoop, PoseControlSettings, PoseGains
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.ros import conversions, hot_path, qos
 from rcdpr_ros.ros.callback_guard import CallbackGuard
@@ -127,7 +127,6 @@ class PoseController(Node):
         self._last_command_time = -math.inf
         self._next_command_time = -math.inf
         self.aws: dict = {}
-        self.integral = np.zeros(3)
         self.last_output = None
         self.goals_received = self.goals_rejected = 0
         self.last_goal_message = ''
@@ -138,7 +137,6 @@ class PoseController(Node):
         self._published_targets: np.ndarray | None = None
         self._targets_time = -math.inf
         self._last_diag = -math.inf
-        self._last_time: float | None = None
 
         overrides = QoSOverridingOptions.with_default_policies()
         quiet_pub, quiet_sub = hot_path.quiet_publisher(), hot_path.quiet_subscription()
@@ -278,7 +276,6 @@ class PoseController(Node):
         if not decision.accepted:
             self._reject(f'goal rejected: {decision.reason}')
             return
-        self.integral[:] = 0.0
         self.last_goal_level = 'OK'
         self.last_goal_message = (f'goal ({goal[0]:.3f}, {goal[1]:.3f}, {goal[2]:.3f}) accepted: {decision.reason}; '
                                   f'{decision.duration:.2f} s move, path margin {decision.path_margin:.3g}')
@@ -295,12 +292,11 @@ class PoseController(Node):
     # ----- cycle -----------------------------------------------------------------------------------
     def _on_cycle(self) -> None:
         now = time.monotonic()
-        dt = 0.0 if self._last_time is None else min(now - self._last_time, 0.1)
-        self._last_time = now
         self._apply_pending()
         self._update_sliders()
         p = self.params.snapshot
         if self.pose is None or self.sliders is None or now - self.estimate_time > p.estimate_timeout_s:
+            self.loop.skip(now)
             self.skipped += 1
             self._maybe_diagnostics(now)
             return
@@ -309,17 +305,13 @@ class PoseController(Node):
             self._start_goal(goal)
         if not self.loop.active:
             self.loop.hold(self.pose, self.sliders, now)
-        gains = self.loop.settings.gains
         try:
-            out = self.loop.step(self.pose, self.twist, self.sliders, now, self.integral)
+            out = self.loop.step(self.pose, self.twist, self.sliders, now)
         except RcdprError as exc:
             self.skipped += 1
             self._log.warning(f'control step failed: {exc}', 1.0)
             self._maybe_diagnostics(now)
             return
-        if np.any(gains.ki > 0) and out.scale >= 1.0:   # anti-windup: integrate only when not saturated
-            err = out.error
-            self.integral = np.clip(self.integral + gains.ki * err * dt, -gains.integral_limit, gains.integral_limit)
         # stamped with the measurement the command is based on: receivers can measure the loop delay
         stamp = self.estimate_stamp if self.estimate_stamp is not None else self.get_clock().now().to_msg()
         self.wrench_pub.publish(conversions.wrench_to_msg(out.wrench, 'world', stamp=stamp))
@@ -355,7 +347,7 @@ class PoseController(Node):
         out = self.last_output
         if out is not None:
             values.update({'wrench': out.wrench, 'error': out.error, 'reference': out.reference.pose,
-                           'reference_done': out.reference.done, 'integral': self.integral})
+                           'reference_done': out.reference.done, 'integral': self.loop.integral})
         if self.aws:
             values['aws_capacity_margin'] = self.aws['capacity_margin']
         if self.pose is None:

@@ -54,8 +54,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from rcdpr_ros.core.allocation import SOLVERS, STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationSettings
-from rcdpr_ros.core.control import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAFE, AllocationLoop,
-                                    SliderHoldGains, command_in_layout)
+from rcdpr_ros.core.allocation_loop import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAFE, AllocationLoop,
+                                            SliderHoldGains, command_in_layout)
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.kinematics import cable_length_problems
 from rcdpr_ros.core.robot import load_robot
@@ -338,18 +338,9 @@ class TensionAllocatorNode(Node):
             self.last_rejection = str(exc)
             self._log.warning(f'wrench_command rejected: {exc}', 1.0)
             return
-        try:
-            out = self.loop.command(wrench, frame, now)
-            values, names = out.command, out.names
-            status = out.status
-        except Exception as exc:  # noqa: BLE001 - a command must go out even if the loop breaks
-            self.last_fallback = f'allocation loop failed: {exc}'
-            self._log.error(self.last_fallback, 1.0)
-            out, values, names, status = None, self.loop.last_safe, self.loop.names, STATUS_LAST_SAFE
-            if values is None or len(values) != len(names):
-                values, status = self.loop.safe_hold(), STATUS_HOLD
-        values, status = self._checked(values, names, status)
-        layout, out_values = command_in_layout(self.loop.robot, values, self.params.snapshot.command_layout)
+        out = self.loop.command(wrench, frame, now)   # guarded: finite, in bounds, else last safe, else hold
+        status = out.status
+        layout, out_values = command_in_layout(self.loop.robot, out.command, self.params.snapshot.command_layout)
         if self._writer is None or self._writer.names != layout:
             self._writer = conversions.ActuatorCommandWriter(layout)
         self.command_pub.publish(self._writer(out_values))
@@ -361,27 +352,14 @@ class TensionAllocatorNode(Node):
         key = {STATUS_OPTIMAL: 'optimal', STATUS_INFEASIBLE: 'infeasible', STATUS_LAST_SAFE: 'last_safe',
                STATUS_HOLD: 'safe_hold'}.get(status, 'infeasible')
         self.stats.count(key)
-        if out is not None:
-            self.stats.solve_times.append(out.solve_time)
-            if out.message and status != STATUS_OPTIMAL:
-                self.last_fallback = out.message
-            self.achieved_pub.publish(conversions.fill_wrench_msg(self._achieved_msg, out.achieved, frame,
-                                                                  msg.header.stamp))
-            self._last_output = out
+        self.stats.solve_times.append(out.solve_time)
+        if out.message and status != STATUS_OPTIMAL:
+            self.last_fallback = out.message
+        self.achieved_pub.publish(conversions.fill_wrench_msg(self._achieved_msg, out.achieved, frame,
+                                                              msg.header.stamp))
+        self._last_output = out
         if status != STATUS_OPTIMAL:
             self._log.warning(f'allocation {status}: {self.last_fallback or "least-violation command"}', 1.0)
-
-    def _checked(self, values: np.ndarray, names: tuple, status: str) -> tuple:
-        """Final guard before publishing: finite and inside the actuator bounds, else the safe hold."""
-        jac = self.loop.jacobian
-        lo, hi = jac.lower, jac.upper
-        # (NaN fails both comparisons: finiteness is checked too)
-        ok = values is not None and len(values) == len(names) == len(lo) and \
-            bool(((values >= lo) & (values <= hi)).all())
-        if ok:
-            return values, status
-        self.last_fallback = 'command failed the final bounds check: safe hold sent'
-        return np.clip(self.loop.safe_hold(), lo, hi), STATUS_HOLD
 
     # ----- diagnostics -----------------------------------------------------------------------------
     def diagnostic_statuses(self, window: dict, times: list, cycles: list, period: float,
