@@ -11,8 +11,8 @@ from scipy.optimize import lsq_linear
 
 from rcdpr_ros.core import allocation as alloc_mod
 from rcdpr_ros.core.allocation import (STATUS_INFEASIBLE, STATUS_INVALID, STATUS_OPTIMAL, AllocationProblem,
-                                       AllocationSettings, TensionAllocator, allocate, bounded_least_squares,
-                                       closed_form_solution, nullspace_solution)
+                                       AllocationSettings, TensionAllocator, allocate, bounded_least_squares)
+from rcdpr_ros.core.qp_backends import closed_form_solution, nullspace_solution
 from rcdpr_ros.core.errors import ConfigError, InputError
 
 # (m actuators, n cables, d wrench rows, r slider rows)

@@ -59,21 +59,29 @@ Solvers
 and two exact/closed-form references: ``'nullspace'`` (exact when the constraint matrix has a single
 redundant direction, e.g. 4 cables on 3 DOF with every slider row) and ``'closed_form'`` (Pott's improved
 closed form, a feasible but in general sub-optimal heuristic). When ``'nullspace'`` does not apply or
-``'closed_form'`` finds no feasible point, the DAQP path is used and ``result.solver`` says so.
+``'closed_form'`` finds no feasible point, the DAQP path is used and ``result.solver`` says so. The
+backends and their name registry live in :mod:`rcdpr_ros.core.qp_backends`; :func:`solver_problem`
+checks a solver name (the node's parameter validator uses it).
 """
 from __future__ import annotations
 
 import math
 import time
-import warnings
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-import daqp  # the default solver, imported with the module so no control cycle pays for it
 import numpy as np
-import scipy.optimize  # least-violation fallback (lsq_linear), imported for the same reason
 
+from .argcheck import as_matrix, as_number, as_number_or_tuple
 from .errors import ConfigError, InputError, RcdprError
+from .qp_backends import (BACKENDS, DAQP_INFEASIBLE, FAILED, FALLBACKS, INFEASIBLE, OK, SOLVERS, QpBuffers,
+                          backend, bounded_least_squares, check_solver, daqp_fresh, daqp_persistent, daqp_warm,
+                          least_squares_with_equalities, quadprog_solve, reduced_solve, solver_problem)
+from .wrench import check_drivable_slider_accel, wrench_jacobian
+
+__all__ = ['STATUS_OPTIMAL', 'STATUS_INFEASIBLE', 'STATUS_INVALID', 'SOLVERS', 'solver_problem', 'AllocationSettings',
+           'AllocationProblem', 'allocation_problem', 'Residual', 'AllocationResult', 'TensionAllocator', 'allocate',
+           'bounded_least_squares']
 
 STATUS_OPTIMAL = 'optimal'
 STATUS_INFEASIBLE = 'infeasible_least_violation'
@@ -83,50 +91,11 @@ ABSURD_WRENCH_RATIO = 1e3
 #: Weight of the slider-equilibrium rows relative to the wrench rows in the least-violation stage.
 EQUALITY_ROW_PRIORITY = 1e3
 STATUS_INVALID = 'invalid_input'
-STATUSES = (STATUS_OPTIMAL, STATUS_INFEASIBLE, STATUS_INVALID)
-
-#: Solver names accepted by :class:`TensionAllocator` (plus ``'qpsolvers:<name>'``).
-SOLVERS = ('daqp', 'quadprog', 'osqp', 'nullspace', 'closed_form')
-#: DAQP primal feasibility tolerance: bound violations of the raw solution stay below it (the final
-#: clip then removes them); tested down to the lab robot's 100 N scale without cycling.
-DAQP_PRIMAL_TOL = 1e-12
-#: OSQP absolute and relative tolerances of the persistent solver (polishing on).
-OSQP_EPS = 1e-10
-#: OSQP iterations between step-size (rho) updates (deterministic, instead of OSQP's timing-based default).
-OSQP_RHO_INTERVAL = 25
-_DAQP_OK = (1, 2)
-_DAQP_INFEASIBLE = -1
-_EQUALITY_SENSE = 5
 
 
 # --------------------------------------------------------------------------------------------------
 # settings
 # --------------------------------------------------------------------------------------------------
-
-def _float_or_tuple(value: Any, name: str, *, positive: bool = False, nonnegative: bool = False):
-    """A finite float or a tuple of finite floats; raises ConfigError naming ``name``."""
-    if isinstance(value, (bool, np.bool_)):
-        raise ConfigError(f'AllocationSettings.{name}: expected a number or a sequence, got {value!r}')
-    if isinstance(value, (int, float, np.integer, np.floating)):
-        values, out = (float(value),), float(value)
-    else:
-        try:
-            values = tuple(float(v) for v in value)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f'AllocationSettings.{name}: expected a number or a sequence of numbers, '
-                              f'got {value!r}') from exc
-        if not values:
-            raise ConfigError(f'AllocationSettings.{name}: empty sequence')
-        out = values
-    for v in values:
-        if not math.isfinite(v):
-            raise ConfigError(f'AllocationSettings.{name}: must be finite, got {value!r}')
-        if positive and v <= 0.0:
-            raise ConfigError(f'AllocationSettings.{name}: must be > 0, got {value!r}')
-        if nonnegative and v < 0.0:
-            raise ConfigError(f'AllocationSettings.{name}: must be >= 0, got {value!r}')
-    return out
-
 
 @dataclass(frozen=True)
 class AllocationSettings:
@@ -159,22 +128,20 @@ class AllocationSettings:
     def __post_init__(self) -> None:
         if self.tension_reference is not None:
             object.__setattr__(self, 'tension_reference',
-                               _float_or_tuple(self.tension_reference, 'tension_reference'))
+                               as_number_or_tuple(self.tension_reference, 'AllocationSettings.tension_reference'))
         object.__setattr__(self, 'tension_weight',
-                           _float_or_tuple(self.tension_weight, 'tension_weight', positive=True))
+                           as_number_or_tuple(self.tension_weight, 'AllocationSettings.tension_weight', positive=True))
         object.__setattr__(self, 'slider_force_weight',
-                           _float_or_tuple(self.slider_force_weight, 'slider_force_weight', positive=True))
-        rate = _float_or_tuple(self.rate_weight, 'rate_weight', nonnegative=True)
-        if isinstance(rate, tuple):
-            raise ConfigError(f'AllocationSettings.rate_weight: expected one number, got {self.rate_weight!r}')
-        object.__setattr__(self, 'rate_weight', rate)
+                           as_number_or_tuple(self.slider_force_weight, 'AllocationSettings.slider_force_weight',
+                                              positive=True))
+        object.__setattr__(self, 'rate_weight',
+                           as_number(self.rate_weight, 'AllocationSettings.rate_weight', nonnegative=True))
         if self.max_step is not None:
-            object.__setattr__(self, 'max_step', _float_or_tuple(self.max_step, 'max_step', positive=True))
-        tol = _float_or_tuple(self.feasibility_tolerance, 'feasibility_tolerance', positive=True)
-        if isinstance(tol, tuple):
-            raise ConfigError('AllocationSettings.feasibility_tolerance: expected one number, '
-                              f'got {self.feasibility_tolerance!r}')
-        object.__setattr__(self, 'feasibility_tolerance', tol)
+            object.__setattr__(self, 'max_step',
+                               as_number_or_tuple(self.max_step, 'AllocationSettings.max_step', positive=True))
+        object.__setattr__(self, 'feasibility_tolerance',
+                           as_number(self.feasibility_tolerance, 'AllocationSettings.feasibility_tolerance',
+                                     positive=True))
 
     def vectors(self, n_cables: int, n_sliders: int) -> tuple:
         """Per-column weights, tension reference and step limits for ``n`` cables and ``k`` sliders.
@@ -210,24 +177,6 @@ class AllocationSettings:
 # --------------------------------------------------------------------------------------------------
 # problem
 # --------------------------------------------------------------------------------------------------
-
-def _as_float_array(value: Any, name: str, ndim: int) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f'{name}: not numeric ({value!r})') from exc
-    if arr.ndim != ndim:
-        raise InputError(f'{name}: expected a {ndim}-D array, got shape {arr.shape}')
-    if not np.all(np.isfinite(arr)):
-        bad = arr[~np.isfinite(arr)].ravel()[0]
-        raise InputError(f'{name}: contains non-finite value {bad}')
-    return arr
-
-
-def _check_shape(arr: np.ndarray, shape: tuple, name: str) -> None:
-    if arr.shape != shape:
-        raise InputError(f'{name}: expected shape {shape}, got {arr.shape}')
-
 
 @dataclass(frozen=True, eq=False)
 class AllocationProblem:
@@ -274,16 +223,13 @@ class AllocationProblem:
 
     def __post_init__(self) -> None:
         p = 'AllocationProblem.'
-        mat = _as_float_array(self.matrix, p + 'matrix', 2)
+        mat = as_matrix(self.matrix, p + 'matrix')
         d, m = mat.shape
         if d < 1 or m < 1:
             raise InputError(f'{p}matrix: expected a non-empty (d, m) matrix, got shape {mat.shape}')
-        w = _as_float_array(self.wrench, p + 'wrench', 1)
-        _check_shape(w, (d,), p + 'wrench')
-        lo = _as_float_array(self.lower, p + 'lower', 1)
-        _check_shape(lo, (m,), p + 'lower')
-        hi = _as_float_array(self.upper, p + 'upper', 1)
-        _check_shape(hi, (m,), p + 'upper')
+        w = as_matrix(self.wrench, p + 'wrench', (d,))
+        lo = as_matrix(self.lower, p + 'lower', (m,))
+        hi = as_matrix(self.upper, p + 'upper', (m,))
         if np.any(lo > hi):
             i = int(np.argmax(lo > hi))
             raise InputError(f'{p}lower/upper: lower[{i}] = {lo[i]} > upper[{i}] = {hi[i]}')
@@ -293,7 +239,7 @@ class AllocationProblem:
         if self.equality_matrix is None:
             eq = np.zeros((0, m))
         else:
-            eq = _as_float_array(self.equality_matrix, p + 'equality_matrix', 2)
+            eq = as_matrix(self.equality_matrix, p + 'equality_matrix')
             if eq.size == 0:
                 eq = eq.reshape(0, m)
             if eq.shape[1] != m:
@@ -302,9 +248,8 @@ class AllocationProblem:
         if self.equality_rhs is None:
             rhs = np.zeros(r)
         else:
-            rhs = _as_float_array(np.ravel(self.equality_rhs) if np.size(self.equality_rhs) == 0
-                                  else self.equality_rhs, p + 'equality_rhs', 1)
-            _check_shape(rhs, (r,), p + 'equality_rhs')
+            rhs = as_matrix(np.ravel(self.equality_rhs) if np.size(self.equality_rhs) == 0
+                            else self.equality_rhs, p + 'equality_rhs', (r,))
         n = int(self.n_cables)
         if self.columns is None:
             cols = tuple(f'cable{i + 1}' for i in range(n)) + tuple(f'slider_force{j + 1}' for j in range(m - n))
@@ -320,8 +265,7 @@ class AllocationProblem:
                 raise InputError(f'{p}equality_names: expected {r} names, got {len(enames)}')
         xp = None
         if self.x_prev is not None:
-            xp = _as_float_array(self.x_prev, p + 'x_prev', 1)
-            _check_shape(xp, (m,), p + 'x_prev')
+            xp = as_matrix(self.x_prev, p + 'x_prev', (m,))
         for arr in (mat, w, lo, hi, eq, rhs) + ((xp,) if xp is not None else ()):
             arr.setflags(write=False)
         for name, value in (('matrix', mat), ('wrench', w), ('lower', lo), ('upper', hi), ('n_cables', n),
@@ -371,11 +315,9 @@ class AllocationProblem:
             ``paper`` formulation, raises :class:`~rcdpr_ros.core.errors.InputError`.
         x_prev : array_like, (m,), optional
         """
-        from .wrench import check_drivable_slider_accel
-
         rhs = None
         if slider_accel is not None:
-            acc = _as_float_array(slider_accel, 'slider_accel', 1)
+            acc = as_matrix(slider_accel, 'slider_accel', (None,))
             rows = tuple(jacobian.equality_sliders)
             if rows:
                 need = int(np.max(jacobian.equality_sliders)) + 1
@@ -424,12 +366,9 @@ def allocation_problem(robot: Any, pose: Any, sliders: Any, wrench: Any, frame: 
         otherwise, see :meth:`AllocationProblem.from_jacobian`).
     x_prev : array_like (m,), optional
     """
-    from .wrench import wrench_jacobian  # wrench imports kinematics; keep this module importable alone
-
     jac = wrench_jacobian(robot, pose, sliders, formulation=formulation, frame=frame)
     if slider_accel is not None:
-        acc = _as_float_array(slider_accel, 'slider_accel', 1)
-        _check_shape(acc, (robot.n_sliders,), 'slider_accel')
+        as_matrix(slider_accel, 'slider_accel', (robot.n_sliders,))
     return AllocationProblem.from_jacobian(jac, wrench, slider_accel=slider_accel, x_prev=x_prev)
 
 
@@ -523,471 +462,6 @@ class AllocationResult:
 
 
 # --------------------------------------------------------------------------------------------------
-# reference methods (exact null space, Pott's closed form) and bounded least squares
-# --------------------------------------------------------------------------------------------------
-
-def nullspace_solution(A: Any, b: Any, lower: Any, upper: Any, weights: Any, target: Any,
-                       rank_tol: float = 1e-10) -> np.ndarray | None:
-    r"""Exact minimiser with a single redundant direction (the 1-DOF null-space method).
-
-    Minimises ``sum(weights * (x - target)**2)`` s.t. ``A x = b`` and ``lower <= x <= upper`` when
-    ``A`` (p, m) has rank ``m - 1``: ``x = x_p + lam h`` with ``x_p`` the minimum-norm solution and ``h``
-    the null vector; the bounds give an interval for ``lam``; the unconstrained optimum
-    ``lam* = -sum(w h (x_p - t)) / sum(w h^2)`` clipped into the interval is exact (1-D convex problem).
-
-    Returns
-    -------
-    ndarray (m,) or None
-        ``None`` when ``b`` is outside the range of ``A`` or the interval is empty (infeasible).
-
-    Raises
-    ------
-    InputError
-        ``A`` does not have exactly one redundant direction.
-    """
-    A = np.asarray(A, dtype=float)
-    b = np.asarray(b, dtype=float)
-    lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-    w, t = np.asarray(weights, dtype=float), np.asarray(target, dtype=float)
-    p, m = A.shape
-    u, s, vt = np.linalg.svd(A)
-    rank = int(np.sum(s > rank_tol * max(s[0], 1e-300))) if s.size else 0
-    if rank != m - 1:
-        raise InputError(f'A: the null-space method needs rank m - 1 = {m - 1}, got rank {rank}')
-    h = vt[-1]
-    xp = vt[:rank].T @ ((u[:, :rank].T @ b) / s[:rank])
-    scale = max(1.0, float(np.max(np.abs(b)))) if b.size else 1.0
-    if not np.linalg.norm(A @ xp - b) <= 1e-9 * scale:     # (NaN-safe)
-        return None
-    tol = 1e-12 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
-    moving = np.abs(h) > 1e-14
-    if np.any((xp[~moving] < lo[~moving] - tol[~moving]) | (xp[~moving] > hi[~moving] + tol[~moving])):
-        return None
-    hm = h[moving]
-    a1, a2 = (lo[moving] - xp[moving]) / hm, (hi[moving] - xp[moving]) / hm
-    lam_lo, lam_hi = float(np.max(np.minimum(a1, a2))), float(np.min(np.maximum(a1, a2)))
-    if lam_lo > lam_hi + 1e-12 * (1.0 + abs(lam_lo) + abs(lam_hi)):
-        return None
-    lam_star = -float(np.sum(w * h * (xp - t))) / float(np.sum(w * h * h))
-    lam = min(max(lam_star, lam_lo), lam_hi) if lam_lo <= lam_hi else 0.5 * (lam_lo + lam_hi)
-    return np.minimum(np.maximum(xp + lam * h, lo), hi)
-
-
-def closed_form_solution(A: Any, b: Any, lower: Any, upper: Any, weights: Any = None,
-                         target: Any = None, improved: bool = True,
-                         tol: float = 1e-9) -> np.ndarray | None:
-    r"""Pott's closed-form force distribution, optionally the improved variant.
-
-    Closed form: ``x = t + W^{-1/2} (A W^{-1/2})^+ (b - A t)``, the minimiser of
-    ``sum(w (x - t)^2)`` s.t. ``A x = b`` without bounds (Pott's ``T = T_m + W^+ (w - W T_m)`` for unit
-    weights and ``t = T_m = (T_min + T_max)/2``). Improved: while some entry violates its bounds, fix the
-    most violating one (relative to its range) at that bound and solve the reduced system again; give
-    up when fewer free entries than constraint rows remain.
-
-    Returns
-    -------
-    ndarray (m,) or None
-        A feasible point (objective >= the QP optimum), or ``None`` when the method finds none.
-    """
-    A = np.asarray(A, dtype=float)
-    b = np.asarray(b, dtype=float)
-    lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-    p, m = A.shape
-    w = np.ones(m) if weights is None else np.asarray(weights, dtype=float)
-    t = 0.5 * (lo + hi) if target is None else np.asarray(target, dtype=float)
-    x = t.copy()
-    free = np.ones(m, dtype=bool)
-    span = np.where(hi > lo, hi - lo, 1.0)
-    scale = max(1.0, float(np.max(np.abs(b)))) if b.size else 1.0
-    bound_tol = 1e-12 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
-    while True:
-        af = A[:, free]
-        rhs = b - A[:, ~free] @ x[~free] - af @ t[free]
-        sq = 1.0 / np.sqrt(w[free])
-        z = np.linalg.lstsq(af * sq, rhs, rcond=None)[0]
-        x[free] = t[free] + sq * z
-        if not np.linalg.norm(A @ x - b) <= tol * scale:     # (NaN-safe)
-            return None
-        viol = np.maximum(lo - x, x - hi)
-        viol = np.where(free & (viol > bound_tol), viol / span, 0.0)
-        if not np.any(viol > 0.0):
-            return np.minimum(np.maximum(x, lo), hi)
-        if not improved or int(free.sum()) - 1 < p:
-            return None
-        i = int(np.argmax(viol))
-        x[i] = lo[i] if x[i] < lo[i] else hi[i]
-        free[i] = False
-
-
-def bounded_least_squares(A: Any, b: Any, lower: Any, upper: Any) -> tuple:
-    """``argmin ||A x - b||^2`` s.t. ``lower <= x <= upper`` (stage 1 of the least-violation answer).
-
-    DAQP on the normal equations with proximal regularisation (exact for the singular Hessian), then
-    ``scipy.optimize.lsq_linear`` (BVLS, then TRF) as fallbacks. Fixed entries (``lower == upper``) are
-    eliminated first.
-
-    Returns
-    -------
-    x : ndarray (m,) or None
-        ``None`` only when every method failed.
-    method : str
-    """
-    A = np.asarray(A, dtype=float)
-    b = np.asarray(b, dtype=float)
-    lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-    fixed = lo >= hi
-    x = np.where(fixed, lo, 0.0)
-    free = ~fixed
-    if not np.any(free):
-        return x, 'fixed'
-    af = np.ascontiguousarray(A[:, free])
-    bf = b - A[:, fixed] @ lo[fixed]
-    lof, hif = lo[free], hi[free]
-    xf, method = _bounded_lsq_daqp(af, bf, lof, hif), 'daqp_prox'
-    if xf is None:
-        xf, method = _bounded_lsq_scipy(af, bf, lof, hif)
-    if xf is None:
-        return None, 'failed'
-    x[free] = xf
-    return np.minimum(np.maximum(x, lo), hi), method
-
-
-def _bounded_lsq_daqp(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
-    m = A.shape[1]
-    H = 2.0 * (A.T @ A)
-    f = -2.0 * (A.T @ b)
-    eps = 1e-3 * max(float(np.max(np.diag(H))), 1e-12)
-    try:
-        x, _, flag, _ = daqp.solve(H, f, np.zeros((0, m)), hi.copy(), lo.copy(), np.zeros(m, dtype=np.int32),
-                                   eps_prox=eps, primal_tol=DAQP_PRIMAL_TOL, iter_limit=5000)
-    except Exception:  # noqa: BLE001 - any solver failure falls back to scipy
-        return None
-    if flag not in _DAQP_OK or not np.all(np.isfinite(x)):
-        return None
-    return np.asarray(x, dtype=float)
-
-
-def _least_squares_with_equalities(J: np.ndarray, w: np.ndarray, E: np.ndarray, e: np.ndarray,
-                                   lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
-    """``argmin ||J x - w||^2`` s.t. ``E x = e``, ``lo <= x <= hi`` (DAQP, proximal); ``None`` if infeasible.
-
-    Runs every least-violation cycle, so the numpy calls are kept few (methods and dot products instead
-    of ``np.linalg.norm`` / ``np.all(np.isfinite(...))``, which cost microseconds each at this size).
-    """
-    m, r = J.shape[1], E.shape[0]
-    H = J.T @ J
-    H *= 2.0
-    f = J.T @ w
-    f *= -2.0
-    eps = 1e-3 * max(float(H.diagonal().max()), 1e-12)
-    sense = np.full(m + r, _EQUALITY_SENSE, dtype=np.int32)
-    sense[:m] = 0
-    try:
-        x, _, flag, _ = daqp.solve(H, f, np.ascontiguousarray(E), np.concatenate([hi, e]),
-                                   np.concatenate([lo, e]), sense, eps_prox=eps, primal_tol=DAQP_PRIMAL_TOL,
-                                   iter_limit=5000)
-    except Exception:  # noqa: BLE001 - fall back to the weighted problem
-        return None
-    if flag not in _DAQP_OK:
-        return None
-    x = np.array(x, dtype=float)
-    if not np.isfinite(x).all():
-        return None
-    np.maximum(x, lo, out=x)
-    np.minimum(x, hi, out=x)
-    res = E @ x - e
-    scale = 1.0 + math.sqrt(float(np.dot(e, e))) + max(float(E.max()), -float(E.min())) * float(np.abs(x).max())
-    if not math.sqrt(float(np.dot(res, res))) <= 1e-9 * scale:     # (NaN-safe)
-        return None
-    return x
-
-
-def _bounded_lsq_scipy(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple:
-    for method in ('bvls', 'trf'):
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter('ignore')
-                res = scipy.optimize.lsq_linear(A, b, bounds=(lo, hi), method=method, tol=1e-13, lsq_solver='exact')
-        except Exception:  # noqa: BLE001 - try the next method
-            continue
-        if np.all(np.isfinite(res.x)):
-            return np.asarray(res.x, dtype=float), f'lsq_linear_{method}'
-    return None, 'failed'
-
-
-# --------------------------------------------------------------------------------------------------
-# QP backends: each solves  min 0.5 x'Hx + f'x  s.t.  A x = b, lo <= x <= hi  on the workspace data
-# --------------------------------------------------------------------------------------------------
-
-_OK, _INFEASIBLE, _FAILED = 0, 1, 2
-H_CHANGED, F_CHANGED = 1, 2
-
-
-class _Workspace:
-    """Preallocated data of one problem shape: ``d`` wrench rows, ``r`` slider rows, ``m`` actuators,
-    ``n`` cables. ``A``, ``bu`` and ``bl`` are views of one flat buffer (one sum checks them all)."""
-
-    def __init__(self, d: int, r: int, m: int, n: int, settings: AllocationSettings):
-        self.key = (d, r, m, n)
-        self.d, self.r, self.m, self.n = d, r, m, n
-        p = self.p = d + r
-        self.buf = np.zeros(p * m + 2 * (m + p))
-        self.A = self.buf[:p * m].reshape(p, m)
-        self.bu = self.buf[p * m:p * m + m + p]
-        self.bl = self.buf[p * m + m + p:]
-        self.hi, self.lo = self.bu[:m], self.bl[:m]
-        self.b = self.bu[m:]
-        self.weights, ref, self.max_step = settings.vectors(n, m - n)
-        self.rate_weight = settings.rate_weight
-        self.ref_from_bounds = ref is None
-        self.ref = np.zeros(m)
-        if ref is not None:
-            self.ref[:n] = ref
-        self.lower, self.upper = np.zeros(m), np.zeros(m)   # actuator bounds (not rate-limited)
-        self._lower_bytes = self._upper_bytes = b''
-        self.bounds_consistent = True       # finite and lower <= upper (see load)
-        self._actuator_bounds_loaded = False
-        self.active_tol = np.zeros(m)
-        self.bound_mag = np.zeros(m)            # max(|lower|, |upper|) of the actuator bounds
-        self.stage2_bu, self.stage2_bl = np.zeros(m + p), np.zeros(m + p)   # least-violation stage 2
-        self.hdiag = self.weights.copy()        # effective weights w (+ w_rate)
-        self.H = np.diag(2.0 * self.hdiag)
-        self.f = -2.0 * self.weights * self.ref
-        self.rate_loaded = False
-        self.sense = np.concatenate([np.zeros(m, dtype=np.int32),
-                                     np.full(p, _EQUALITY_SENSE, dtype=np.int32)])
-        self.x_prev: np.ndarray | None = None      # last command of this shape
-        self.x_prev_used: np.ndarray | None = None  # previous command the current solve used
-        self.daqp_model = None
-        self.osqp = None
-
-    def load(self, matrix, wrench, lower, upper, eq_matrix, eq_rhs, x_prev) -> int:
-        """Copy one problem into the buffers.
-
-        Returns a change mask: ``H_CHANGED`` (rate term switched on or off) and ``F_CHANGED``.
-        Bound-derived data (midpoint reference, active-bound tolerance) is recomputed only when the
-        bound values change (byte comparison, well under a microsecond).
-        """
-        d, m = self.d, self.m
-        A, bu = self.A, self.bu
-        A[:d] = matrix
-        bu[m:m + d] = wrench
-        if self.r:
-            A[d:] = eq_matrix
-            if eq_rhs is None:     # like AllocationProblem: no right-hand side means zeros (not NaN)
-                bu[m + d:] = 0.0
-            else:
-                bu[m + d:] = eq_rhs
-        self.bl[m:] = bu[m:]
-        changed = 0
-        lb, ub = lower.tobytes(), upper.tobytes()
-        bounds_changed = lb != self._lower_bytes or ub != self._upper_bytes
-        if bounds_changed:
-            self.lower[:] = lower
-            self.upper[:] = upper
-            self._lower_bytes, self._upper_bytes = self.lower.tobytes(), self.upper.tobytes()
-            # finite and lower <= upper (NaN fails both); checked only when the bound values change
-            self.bounds_consistent = bool(np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))
-                                          and np.all(self.lower <= self.upper))
-            self.bound_mag = np.maximum(np.abs(self.lower), np.abs(self.upper))
-            self.active_tol = 1e-9 * (1.0 + self.bound_mag)
-            if self.ref_from_bounds:
-                n = self.n
-                self.ref[:n] = 0.5 * (self.lower[:n] + self.upper[:n])
-                changed |= F_CHANGED
-        lo, hi = self.lo, self.hi
-        if x_prev is not None and self.max_step is not None:
-            step = self.max_step
-            np.subtract(x_prev, step, out=lo)
-            np.maximum(lo, self.lower, out=lo)
-            np.minimum(lo, self.upper, out=lo)
-            np.add(x_prev, step, out=hi)
-            np.minimum(hi, self.upper, out=hi)
-            np.maximum(hi, self.lower, out=hi)
-            self._actuator_bounds_loaded = False
-        elif bounds_changed or not self._actuator_bounds_loaded:
-            lo[:] = self.lower
-            hi[:] = self.upper
-            self._actuator_bounds_loaded = True
-        rate = x_prev is not None and self.rate_weight > 0.0
-        if rate != self.rate_loaded:
-            self.hdiag = self.weights + self.rate_weight if rate else self.weights.copy()
-            self.H = np.diag(2.0 * self.hdiag)
-            self.rate_loaded = rate
-            changed |= H_CHANGED | F_CHANGED
-        if rate or changed:
-            # f = -2 (w ref + w_rate x_prev)
-            np.multiply(self.weights, self.ref, out=self.f)
-            if rate:
-                self.f += self.rate_weight * x_prev
-            self.f *= -2.0
-            changed |= F_CHANGED
-        return changed
-
-    def target(self) -> np.ndarray:
-        """Minimiser of the objective without constraints: ``-f / H_ii``."""
-        return -self.f / (2.0 * self.hdiag)
-
-    def objective(self, x: np.ndarray) -> float:
-        """Objective ``sum(w (x - ref)^2)`` plus ``w_rate |x - x_prev|^2`` when the rate term applied."""
-        dx = x - self.ref
-        value = float(np.dot(self.weights * dx, dx))
-        if self.rate_loaded and self.x_prev_used is not None:
-            dx = x - self.x_prev_used
-            value += self.rate_weight * float(np.dot(dx, dx))
-        return value
-
-
-def _daqp_fresh(ws: _Workspace, b: np.ndarray) -> tuple:
-    bu = np.concatenate([ws.hi, b])
-    bl = np.concatenate([ws.lo, b])
-    try:
-        x, _, flag, info = daqp.solve(ws.H, ws.f, np.ascontiguousarray(ws.A), bu, bl, ws.sense,
-                                      primal_tol=DAQP_PRIMAL_TOL)
-    except Exception:  # noqa: BLE001
-        return None, _FAILED, None
-    if flag in _DAQP_OK:
-        return x, _OK, int(info['iterations'])
-    return None, (_INFEASIBLE if flag == _DAQP_INFEASIBLE else _FAILED), int(info['iterations'])
-
-
-def _daqp_warm(ws: _Workspace, b: np.ndarray) -> tuple:
-    """The persistent DAQP model with only the constraint targets replaced by ``b`` (least-violation
-    stage 2: same ``H``, ``f``, ``A`` and bounds as the cycle's QP, warm active set). Drops the model on
-    any failure; ``(None, _FAILED, None)`` when there is none."""
-    model = ws.daqp_model
-    if model is None:
-        return None, _FAILED, None
-    m = ws.m
-    bu, bl = ws.stage2_bu, ws.stage2_bl     # workspace-owned, like the buffers of the hot path
-    bu[:m] = ws.hi
-    bu[m:] = b
-    bl[:m] = ws.lo
-    bl[m:] = b
-    try:
-        model.update(bupper=bu, blower=bl)
-        x, _, flag, info = model.solve()
-    except Exception:  # noqa: BLE001
-        ws.daqp_model = None
-        return None, _FAILED, None
-    if flag in _DAQP_OK:
-        return x, _OK, int(info['iterations'])
-    ws.daqp_model = None
-    return None, _FAILED, None
-
-
-def _quadprog_solve(ws: _Workspace, b: np.ndarray) -> tuple:
-    import quadprog
-    m, p = ws.m, ws.p
-    C = np.empty((m, p + 2 * m))
-    C[:, :p] = ws.A.T
-    C[:, p:p + m] = np.eye(m)
-    C[:, p + m:] = -np.eye(m)
-    rhs = np.concatenate([b, ws.lo, -ws.hi])
-    try:
-        res = quadprog.solve_qp(ws.H, -ws.f, C, rhs, p)
-    except ValueError as exc:
-        return None, (_INFEASIBLE if 'inconsistent' in str(exc) else _FAILED), None
-    except Exception:  # noqa: BLE001
-        return None, _FAILED, None
-    return np.asarray(res[0], dtype=float), _OK, int(res[3][0])
-
-
-def _reduced_solve(ws: _Workspace, b: np.ndarray) -> tuple:
-    """Stage 2 of a degenerate problem: the QP with fixed entries (``lo == hi``) substituted and linearly
-    dependent equality rows dropped (rank-revealing QR), solved by DAQP.
-
-    Zero-width bounds make the equality rows of the full QP dependent (e.g. a passive slider with zero
-    force limits and a cable fixed at 0 N); DAQP and quadprog can then refuse a problem whose target
-    ``b`` (``A x1`` of stage 1) is consistent by construction. ``(x, code, iterations)`` like the others.
-    """
-    import scipy.linalg
-    free = ws.hi > ws.lo
-    x = ws.lo.copy()
-    if not np.any(free):
-        return x, _OK, 0
-    a_free = ws.A[:, free]
-    rhs = b - ws.A[:, ~free] @ ws.lo[~free]
-    keep = np.zeros(0, dtype=int)
-    if a_free.shape[0]:
-        _, r, piv = scipy.linalg.qr(a_free.T, mode='economic', pivoting=True)
-        diag = np.abs(np.diag(r))
-        rank = int(np.sum(diag > 1e-12 * max(1.0, float(diag.max(initial=0.0)))))
-        keep = np.sort(piv[:rank])
-    k = int(np.sum(free))
-    sense = np.zeros(k + keep.size, dtype=np.int32)
-    sense[k:] = _EQUALITY_SENSE
-    try:   # (DAQP: the first k bounds are simple bounds, then the rows of A)
-        xf, _, flag, info = daqp.solve(ws.H[np.ix_(free, free)], ws.f[free], np.ascontiguousarray(a_free[keep]),
-                                       np.concatenate([ws.hi[free], rhs[keep]]),
-                                       np.concatenate([ws.lo[free], rhs[keep]]), sense,
-                                       primal_tol=DAQP_PRIMAL_TOL)
-    except Exception:  # noqa: BLE001
-        return None, _FAILED, None
-    if flag not in _DAQP_OK:
-        return None, _FAILED, int(info['iterations'])
-    x[free] = xf
-    return x, _OK, int(info['iterations'])
-
-
-def _osqp_solve(ws: _Workspace, b: np.ndarray, changed: int) -> tuple:
-    import osqp
-    import scipy.sparse as sp
-    m, p = ws.m, ws.p
-    data = np.empty((p + 1, m))
-    data[:p] = ws.A
-    data[p] = 1.0
-    ax = data.ravel(order='F')
-    lo = np.concatenate([b, ws.lo])
-    hi = np.concatenate([b, ws.hi])
-    try:
-        if ws.osqp is None:
-            indices = np.concatenate([np.r_[np.arange(p), p + j] for j in range(m)]).astype(np.int64)
-            indptr = np.arange(0, (p + 1) * (m + 1), p + 1, dtype=np.int64)
-            a_mat = sp.csc_matrix((ax, indices, indptr), shape=(p + m, m))
-            P = sp.csc_matrix(sp.diags(2.0 * ws.hdiag))
-            solver = osqp.OSQP()
-            # adaptive_rho_interval: a fixed step-size update cadence. The default (0) times the
-            # updates by the setup time, which here left some 8-variable robot problems stalled at
-            # max_iter (primal residual 6e-2) and made the iterations machine-dependent.
-            solver.setup(P, ws.f.copy(), a_mat, lo, hi, eps_abs=OSQP_EPS, eps_rel=OSQP_EPS,
-                         eps_prim_inf=1e-9, eps_dual_inf=1e-9, polishing=True, polish_refine_iter=10,
-                         max_iter=50000, adaptive_rho_interval=OSQP_RHO_INTERVAL, warm_starting=True,
-                         verbose=False)
-            ws.osqp = solver
-        else:
-            kwargs = {'q': ws.f.copy(), 'l': lo, 'u': hi, 'Ax': ax}
-            if changed & H_CHANGED:
-                kwargs['Px'] = 2.0 * ws.hdiag
-            ws.osqp.update(**kwargs)
-        res = ws.osqp.solve(raise_error=False)
-    except Exception:  # noqa: BLE001
-        ws.osqp = None
-        return None, _FAILED, None
-    status = int(res.info.status_val)
-    it = int(res.info.iter)
-    if status == 1 and res.x is not None and np.all(np.isfinite(res.x)):
-        return np.array(res.x, dtype=float), _OK, it
-    ws.osqp = None  # start clean next time
-    return None, (_INFEASIBLE if status in (3, 4) else _FAILED), it
-
-
-def _qpsolvers_solve(ws: _Workspace, b: np.ndarray, name: str, initvals) -> tuple:
-    import qpsolvers
-    try:
-        prob = qpsolvers.Problem(ws.H.copy(), ws.f.copy(), A=ws.A.copy(), b=b.copy(), lb=ws.lo.copy(),
-                                 ub=ws.hi.copy())
-        with warnings.catch_warnings():
-            warnings.simplefilter('ignore')
-            sol = qpsolvers.solve_problem(prob, solver=name, initvals=initvals)
-    except Exception:  # noqa: BLE001
-        return None, _FAILED, None
-    if sol.x is None or not sol.found or not np.all(np.isfinite(sol.x)):
-        return None, _FAILED, None
-    return np.asarray(sol.x, dtype=float), _OK, None
-
-
-# --------------------------------------------------------------------------------------------------
 # the allocator
 # --------------------------------------------------------------------------------------------------
 
@@ -1010,23 +484,20 @@ class TensionAllocator:
     """
 
     def __init__(self, solver: str = 'daqp', settings: AllocationSettings | None = None):
-        if not isinstance(solver, str) or not (solver in SOLVERS or (solver.startswith('qpsolvers:')
-                                                                     and len(solver) > len('qpsolvers:'))):
-            raise ConfigError(f'solver: {solver!r} is not one of {SOLVERS} or "qpsolvers:<name>"')
-        if solver.startswith('qpsolvers:'):
-            import qpsolvers
-            name = solver.split(':', 1)[1]
-            if name not in qpsolvers.available_solvers:
-                raise ConfigError(f'solver: {solver!r}: qpsolvers has no solver {name!r} installed '
-                                  f'(available: {qpsolvers.available_solvers})')
+        check_solver(solver)
         if settings is None:
             settings = AllocationSettings()
         if not isinstance(settings, AllocationSettings):
             raise ConfigError(f'settings: expected AllocationSettings, got {type(settings).__name__}')
         self._solver = solver
         self._settings = settings
+        # the chain of _solve_general: the chosen solver (the hot path's verdict for DAQP), then the
+        # exact fallbacks it is not already (DAQP is retried cold)
+        first = self._hot_result if solver == 'daqp' else backend(solver)
+        self._stages = ((solver, first),) + tuple((alt, BACKENDS[alt]) for alt in FALLBACKS
+                                                  if alt != solver or solver == 'daqp')
         self._workspaces: dict = {}
-        self._ws: _Workspace | None = None
+        self._ws: QpBuffers | None = None
         self.last_status: str | None = None
         self.last_iterations: int | None = None
         self.last_solver: str | None = None
@@ -1053,14 +524,14 @@ class TensionAllocator:
         self._workspaces.clear()
         self._ws = None
 
-    def _workspace(self, d: int, r: int, m: int, n: int) -> _Workspace:
+    def _workspace(self, d: int, r: int, m: int, n: int) -> QpBuffers:
         ws = self._ws
         key = (d, r, m, n)
         if ws is not None and ws.key == key:
             return ws
         ws = self._workspaces.get(key)
         if ws is None:
-            ws = _Workspace(d, r, m, n, self._settings)
+            ws = QpBuffers(d, r, m, n, self._settings)
             if len(self._workspaces) >= 8:
                 self._workspaces.pop(next(iter(self._workspaces)))
             self._workspaces[key] = ws
@@ -1127,119 +598,56 @@ class TensionAllocator:
         result = self.solve(problem)
         return np.array(result.x), result.status
 
-    def _daqp_hot(self, ws: _Workspace, changed: int) -> np.ndarray | None:
+    def _daqp_hot(self, ws: QpBuffers, changed: int) -> np.ndarray | None:
         """Persistent DAQP model: update + warm-started solve; ``None`` on any trouble."""
-        model = ws.daqp_model
-        try:
-            if model is None:
-                model = daqp.Model()
-                settings = model.settings
-                settings['primal_tol'] = DAQP_PRIMAL_TOL
-                model.settings = settings
-                flag = model.setup(ws.H, ws.f, ws.A, ws.bu, ws.bl, ws.sense)
-                flag = flag[0] if isinstance(flag, tuple) else flag
-                if flag < 0:
-                    self._daqp_flag = flag
-                    return None
-                ws.daqp_model = model
-            elif changed & H_CHANGED:
-                model.update(H=ws.H, f=ws.f, A=ws.A, bupper=ws.bu, blower=ws.bl)
-            elif changed:
-                model.update(f=ws.f, A=ws.A, bupper=ws.bu, blower=ws.bl)
-            else:
-                model.update(A=ws.A, bupper=ws.bu, blower=ws.bl)
-            x, _, flag, info = model.solve()
-        except Exception:  # noqa: BLE001 - numerical trouble goes to the general path
-            ws.daqp_model = None
-            self._daqp_flag = None
-            return None
-        if flag not in _DAQP_OK:
-            # An infeasible problem leaves the model usable (same answers as a fresh model, tested):
-            # keep it warm for the least-violation stage 2 and the next cycle. Any other failure
-            # starts the next solve from a clean workspace.
-            if flag != _DAQP_INFEASIBLE:
-                ws.daqp_model = None
+        x, flag, iterations = daqp_persistent(ws, changed)
+        if x is None:
             self._daqp_flag = flag
             return None
-        np.maximum(x, ws.lo, out=x)
-        np.minimum(x, ws.hi, out=x)
-        s = float(np.dot(x, x))
-        if s - s != 0.0:           # NaN survives the clip
-            ws.daqp_model = None
-            self._daqp_flag = None
-            return None
-        self.last_iterations = info['iterations']
+        self.last_iterations = iterations
         self.last_solver = 'daqp'
         self.last_message = ''
         return x
 
     # -- general path -------------------------------------------------------------------------------
-    def _solve_general(self, ws: _Workspace, changed: int) -> tuple:
-        """Every solver but the DAQP hot path, and the fallback chain. Never raises."""
+    def _hot_result(self, ws: QpBuffers, b: np.ndarray, changed: int) -> tuple:
+        """The DAQP hot path as the first stage of the chain: it already ran, its flag says how it failed
+        (a warm model that failed is retried cold by the fallbacks)."""
+        flag, self._daqp_flag = self._daqp_flag, None
+        if flag == DAQP_INFEASIBLE:
+            return None, INFEASIBLE, None, 'daqp: infeasible'
+        return None, FAILED, None, f'daqp: failed (flag {flag})'
+
+    def _solve_general(self, ws: QpBuffers, changed: int) -> tuple:
+        """Every solver but the DAQP hot path, and the fallback chain. Never raises.
+
+        In order: the chosen solver, the exact fallbacks (:data:`~rcdpr_ros.core.qp_backends.FALLBACKS`;
+        the first that does not fail decides, an infeasible answer included), the reduced problem for
+        degenerate bounds, the least-violation answer, and a final clip with a finiteness check.
+        """
         b = ws.b.copy()
         notes = []
-        primary = self._solver
-        tried = []
-        x, code, it, name = None, _FAILED, None, primary
-        if primary == 'daqp':
-            flag = getattr(self, '_daqp_flag', None)
-            self._daqp_flag = None
-            code = _INFEASIBLE if flag == _DAQP_INFEASIBLE else _FAILED
-            # a warm model that failed is retried cold once (the fallback loop below)
-            notes.append('daqp: infeasible' if code == _INFEASIBLE else f'daqp: failed (flag {flag})')
-        elif primary == 'quadprog':
-            x, code, it = _quadprog_solve(ws, b)
-            tried.append('quadprog')
-        elif primary == 'osqp':
-            x, code, it = _osqp_solve(ws, b, changed)
-            tried.append('osqp')
-        elif primary.startswith('qpsolvers:'):
-            x, code, it = _qpsolvers_solve(ws, b, primary.split(':', 1)[1], ws.x_prev)
-        elif primary == 'nullspace':
-            try:
-                x = nullspace_solution(ws.A, b, ws.lo, ws.hi, ws.hdiag, ws.target())
-                code = _OK if x is not None else _INFEASIBLE
-            except InputError:
-                notes.append('nullspace: not one redundant direction')
-                code = _FAILED
-            except Exception:  # noqa: BLE001
-                code = _FAILED
-        elif primary == 'closed_form':
-            try:
-                x = closed_form_solution(ws.A, b, ws.lo, ws.hi, ws.hdiag, ws.target())
-            except Exception:  # noqa: BLE001
-                x = None
-            code = _OK if x is not None else _FAILED
-            if x is None:
-                notes.append('closed_form: no feasible point found')
-        if code == _OK and not self._acceptable(ws, x, b):
-            notes.append(f'{primary}: answer rejected (residual or bounds)')
-            x, code = None, _FAILED
-        elif code == _INFEASIBLE and primary != 'daqp':
-            notes.append(f'{primary}: infeasible')
-        elif code == _FAILED and primary not in ('daqp', 'nullspace', 'closed_form'):
-            notes.append(f'{primary}: failed')
-        if code == _FAILED:
-            for alt in ('daqp', 'quadprog'):
-                if alt in tried:
-                    continue
-                tried.append(alt)
-                x, code, it = (_daqp_fresh if alt == 'daqp' else _quadprog_solve)(ws, b)
-                if code == _OK and not self._acceptable(ws, x, b):
-                    x, code = None, _FAILED
-                if code != _FAILED:
-                    name = alt
-                    if code == _OK:
-                        notes.append(f'fallback to {alt}')
-                    break
-        if code != _OK and np.any(ws.hi <= ws.lo):
+        x, code, it, name = None, FAILED, None, self._solver
+        for i, (stage, solve) in enumerate(self._stages):
+            x, code, it, note = solve(ws, b, changed)
+            if code == OK and not self._acceptable(ws, x, b):
+                x, code, note = None, FAILED, f'{stage}: answer rejected (residual or bounds)'
+            if i == 0:      # the chosen solver says why it was not used; a fallback only that it was
+                notes.append(note or ('' if code == OK else
+                                      f'{stage}: {"infeasible" if code == INFEASIBLE else "failed"}'))
+            if code != FAILED:
+                name = stage
+                if code == OK and i:
+                    notes.append(f'fallback to {stage}')
+                break
+        if code != OK and np.any(ws.hi <= ws.lo):
             # zero-width bounds make the equality rows dependent and the full QP degenerate: DAQP and
             # quadprog may call a feasible problem infeasible; solve it with the fixed entries substituted
-            xr, code_r, it_r = _reduced_solve(ws, b)
-            if code_r == _OK and self._acceptable(ws, xr, b):
-                x, code, it, name = xr, _OK, it_r, 'daqp_reduced'
+            xr, code_r, it_r = reduced_solve(ws, b)
+            if code_r == OK and self._acceptable(ws, xr, b):
+                x, code, it, name = xr, OK, it_r, 'daqp_reduced'
                 notes.append('fixed entries substituted (degenerate bounds)')
-        if code == _OK:
+        if code == OK:
             status = STATUS_OPTIMAL
         else:
             x, status, name, it, note = self._least_violation(ws, b)
@@ -1259,7 +667,7 @@ class TensionAllocator:
         scale = max(1.0, float(np.abs(b).max())) if b.size else 1.0
         return self._settings.feasibility_tolerance * scale
 
-    def _acceptable(self, ws: _Workspace, x: np.ndarray | None, b: np.ndarray) -> bool:
+    def _acceptable(self, ws: QpBuffers, x: np.ndarray | None, b: np.ndarray) -> bool:
         if x is None or x.shape != (ws.m,) or not np.all(np.isfinite(x)):
             return False
         tol = self._tolerance(b)
@@ -1268,7 +676,7 @@ class TensionAllocator:
         band = tol * (1.0 + np.maximum(np.abs(ws.lo), np.abs(ws.hi)))
         return bool(np.all(x >= ws.lo - band) and np.all(x <= ws.hi + band))
 
-    def _least_violation(self, ws: _Workspace, b: np.ndarray) -> tuple:
+    def _least_violation(self, ws: QpBuffers, b: np.ndarray) -> tuple:
         """Two-stage lexicographic answer; returns (x, status, solver, iterations, note)."""
         # Slider equilibrium is physics, not a wish: keep its rows exact and give up platform wrench
         # first (an unbalanced carriage would move). Only when the rows alone cannot be met within the
@@ -1285,7 +693,7 @@ class TensionAllocator:
         if wnorm > ABSURD_WRENCH_RATIO * max(reach, 1e-300):
             b[:d] *= ABSURD_WRENCH_RATIO * reach / wnorm
         if ws.r:
-            x1 = _least_squares_with_equalities(ws.A[:ws.d], b[:ws.d], ws.A[ws.d:], b[ws.d:], ws.lo, ws.hi)
+            x1 = least_squares_with_equalities(ws.A[:ws.d], b[:ws.d], ws.A[ws.d:], b[ws.d:], ws.lo, ws.hi)
             method = 'daqp_eq'
         if x1 is None:
             weights = np.ones(ws.A.shape[0])
@@ -1301,20 +709,20 @@ class TensionAllocator:
         r1 = math.sqrt(float(np.dot(res, res)))
         tol = self._tolerance(b)
         # stage 2: the warm DAQP model of this cycle first (only the targets change), then cold solvers
-        for stage2 in (_daqp_warm, _daqp_fresh, _quadprog_solve, _reduced_solve):
+        for stage2 in (daqp_warm, daqp_fresh, quadprog_solve, reduced_solve):
             x2, code, it = stage2(ws, b2)
-            if code != _OK:
+            if code != OK:
                 continue
             x2 = np.minimum(np.maximum(x2, ws.lo), ws.hi)
             res = ws.A @ x2 - b
             if math.sqrt(float(np.dot(res, res))) <= r1 + tol:      # (False for NaN)
                 status = STATUS_OPTIMAL if r1 <= tol else STATUS_INFEASIBLE
-                name = {_quadprog_solve: 'quadprog', _reduced_solve: 'daqp_reduced'}.get(stage2, 'daqp')
+                name = {quadprog_solve: 'quadprog', reduced_solve: 'daqp_reduced'}.get(stage2, 'daqp')
                 return x2, status, f'two_stage:{method}+{name}', it, f'least violation {r1:.3g}'
         return x1, STATUS_INFEASIBLE, f'least_squares:{method}', None, \
             f'least violation {r1:.3g}; stage 2 failed, stage-1 answer'
 
-    def _hold(self, ws: _Workspace) -> np.ndarray:
+    def _hold(self, ws: QpBuffers) -> np.ndarray:
         base = ws.x_prev if ws.x_prev is not None and np.all(np.isfinite(ws.x_prev)) else 0.5 * (ws.lo + ws.hi)
         if not np.all(np.isfinite(base)):
             base = np.zeros(ws.m)
@@ -1364,7 +772,7 @@ class TensionAllocator:
         self.last_status = status
         return self._result(ws, problem, x, residual, status, elapsed)
 
-    def _result(self, ws: _Workspace, problem: AllocationProblem, x: np.ndarray, residual: np.ndarray,
+    def _result(self, ws: QpBuffers, problem: AllocationProblem, x: np.ndarray, residual: np.ndarray,
                 status: str, elapsed: float) -> AllocationResult:
         d, n = ws.d, ws.n
         x = x.copy()
@@ -1434,3 +842,4 @@ def allocate(problem: AllocationProblem, solver: str = 'daqp',
              settings: AllocationSettings | None = None) -> AllocationResult:
     """One-shot allocation (a fresh :class:`TensionAllocator`: cold start, no previous command)."""
     return TensionAllocator(solver, settings).solve(problem)
+

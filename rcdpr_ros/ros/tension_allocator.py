@@ -53,7 +53,7 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from rcdpr_ros.core.allocation import SOLVERS, STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationSettings
+from rcdpr_ros.core.allocation import STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationSettings, solver_problem
 from rcdpr_ros.core.allocation_loop import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAFE, AllocationLoop,
                                             SliderHoldGains, command_in_layout)
 from rcdpr_ros.core.errors import ConfigError, RcdprError
@@ -72,18 +72,12 @@ LAYOUTS = ('actuator_names', 'all_sliders')
 STAMP_POLICIES = ('reject', 'report')
 
 
-def _solver_ok(value: str) -> str | None:
-    if value in SOLVERS or (value.startswith('qpsolvers:') and len(value) > len('qpsolvers:')):
-        return None
-    return f'{value!r} is not one of {list(SOLVERS)} or "qpsolvers:<name>"'
-
-
 def parameter_specs(robot) -> list:
     """Parameters of ``tension_allocator`` besides ``robot``."""
     return [
         formulation_spec(),
         ParameterSpec('solver', 'daqp', 'QP backend: daqp (persistent, warm-started), quadprog, osqp, nullspace, '
-                      'closed_form or qpsolvers:<name>.', read_only=True, validator=_solver_ok),
+                      'closed_form or qpsolvers:<name>.', read_only=True, validator=solver_problem),
         slider_status_spec(robot),
         ParameterSpec('tension_reference', 15.0, 'Preferred cable tension T_ref (N) of the objective '
                       '||T - T_ref||^2; negative: the middle of each cable\'s tension range.', range=(-1.0, 1e6)),
