@@ -29,6 +29,17 @@ def ros_env():
 
 
 @pytest.fixture
+def rig(ros_env):
+    """A :class:`ros_helpers.AllocatorRig`: tension_allocator fed by the probe, its feeders stopped at teardown."""
+    from ros_helpers import AllocatorRig  # (imports rclpy: only when a test asks for it)
+    r = AllocatorRig(ros_env)
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+@pytest.fixture
 def ros_context():
     """An initialised rclpy Context in a fresh test domain (for nodes created inside the test process)."""
     import rclpy

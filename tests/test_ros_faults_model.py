@@ -21,8 +21,8 @@ from std_msgs.msg import Float64MultiArray
 
 from rcdpr_ros.core.aws import robot_wrench_closure
 from rcdpr_ros.ros import conversions, qos
-from test_ros_faults_allocator import (BAD_STATES, POSE, ROBOT, ROBOT_NAME, START_TIMEOUT, Feeder, FullLoop,
-                                       joint_state_msg, no_traceback, status_values, stop_feeders, wait_status)
+from ros_helpers import (BAD_STATES, POSE, ROBOT, ROBOT_NAME, START_TIMEOUT, Feeder, FullLoop,
+                         joint_state_msg, no_traceback, status_values, stop_feeders, wait_status)
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 

@@ -20,8 +20,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from rcdpr_ros.core.kinematics import cable_geometry
 from rcdpr_ros.ros import conversions, qos
-from test_ros_faults_allocator import (ROBOT, ROBOT_NAME, START_TIMEOUT, FullLoop, no_traceback, status_values,
-                                       wait_status)
+from ros_helpers import (ROBOT, ROBOT_NAME, START_TIMEOUT, FullLoop, no_traceback, status_values,
+                         wait_status)
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 

@@ -30,8 +30,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from rcdpr_ros.ros import conversions, qos
-from test_ros_faults_allocator import (ROBOT, FullLoop, no_traceback, status_values, vm_rss_kib, wait_status,
-                                       wrench_msg)
+from ros_helpers import (ROBOT, FullLoop, no_traceback, status_values, vm_rss_kib, wait_status,
+                         wrench_msg)
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 

@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from test_ros_faults_allocator import POSE, ROBOT, joint_state_msg, rig, wait_status, wrench_msg  # noqa: F401
+from ros_helpers import POSE, ROBOT, joint_state_msg, wait_status, wrench_msg
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
@@ -77,7 +77,7 @@ def test_cable_lengths_outside_their_range_are_reported(ros_env):
     length range [0.05, 3.0] m (platform corner 3 cm from the exit point) give '5 optimal cycle(s)', OK
     on /diagnostics, no log line. Expected: a warning naming cable1 and its range (the rig is outside
     the admissible configurations, where the reconfiguration planner never goes)."""
-    from test_ros_faults_allocator import AllocatorRig
+    from ros_helpers import AllocatorRig
     rig = AllocatorRig(ros_env, pose=(0.73, 0.83, 0.0), wrench=(0.0, 0.0, 0.0))
     try:
         t = time.monotonic()
