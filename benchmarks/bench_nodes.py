@@ -42,71 +42,26 @@ RESIDUES = 1000
 # ---------------------------------------------------------------------------------------------------
 
 def echo_node() -> int:
-    import rclpy
+    """``main`` of the baseline node: republish every ``echo_in`` WrenchStamped on ``echo_out``."""
     from geometry_msgs.msg import WrenchStamped
-    from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    rclpy.init()
-    node = Node('bench_echo')
-    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-    pub = node.create_publisher(WrenchStamped, 'echo_out', qos)
-    node.create_subscription(WrenchStamped, 'echo_in', pub.publish, qos)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+
+    from rcdpr_ros.ros.node_main import run_node
+
+    class Echo(Node):
+        def __init__(self):
+            super().__init__('bench_echo')
+            qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+            pub = self.create_publisher(WrenchStamped, 'echo_out', qos)
+            self.create_subscription(WrenchStamped, 'echo_in', pub.publish, qos)
+
+    return run_node(Echo, [])
 
 
 # ---------------------------------------------------------------------------------------------------
-# probe
+# load generation and measurement (the probe is rcdpr_ros.ros.background_node.BackgroundNode)
 # ---------------------------------------------------------------------------------------------------
-
-class Probe:
-    """An rclpy node in its own context, spun in a background thread."""
-
-    def __init__(self, domain_id: int):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.signals import SignalHandlerOptions
-        self.context = Context()
-        rclpy.init(args=[], context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node('bench_probe', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            while self.context.ok():
-                self.executor.spin_once(timeout_sec=0.05)
-        except Exception:  # noqa: BLE001 - shutdown
-            pass
-
-    @staticmethod
-    def wait_for(predicate, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            time.sleep(0.01)
-        return False
-
-    def close(self) -> None:
-        try:
-            self.executor.shutdown(timeout_sec=1.0)
-        except Exception:  # noqa: BLE001
-            pass
-        self.context.try_shutdown()
-        self._thread.join(timeout=2.0)
-
 
 def paced(rate: float, seconds: float, send) -> int:
     """Call ``send(k)`` at ``rate`` Hz for ``seconds`` (absolute deadlines; late calls catch up)."""
@@ -132,6 +87,7 @@ def cpu_seconds(pid: int) -> float:
 
 
 def stats(latencies_s: list) -> dict:
+    """p50 / p99 / max of latencies (s) in ms: the one percentile routine of this benchmark."""
     if not latencies_s:
         return {'p50': math.nan, 'p99': math.nan, 'max': math.nan}
     ms = np.asarray(latencies_s) * 1e3
@@ -344,22 +300,20 @@ class CpuMeter:
 def run(seconds: float, command_depth: int | None = None) -> dict:
     from rcdpr_ros import launcher
     from rcdpr_ros.core.robot import load_robot
-    isolated, why = launcher.enter_private_network_namespace()
-    domain = launcher.domain_id_for(offset=17)
+    from rcdpr_ros.ros.background_node import BackgroundNode
+    iso = launcher.isolate_dds(launcher.domain_id_for(offset=17))
+    domain = iso.domain_id
     env = launcher.localhost_env(domain)
-    for key in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE', 'RMW_IMPLEMENTATION',
-                'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID'):
-        os.environ[key] = env[key]
     robot = load_robot('lab_4prpr')
     group = launcher.ProcessGroup(sink=None)
     probe = None
-    result = {'isolation': 'netns' if isolated else f'loopback ({why})', 'robot': robot.name, 'seconds': seconds,
-              'command_depth': command_depth or 1}
+    result = {'isolation': 'netns' if iso.netns else f'loopback ({iso.reason})', 'robot': robot.name,
+              'seconds': seconds, 'command_depth': command_depth or 1}
     extra = {} if command_depth is None else {'qos_overrides./wrench_command.subscription.depth': command_depth}
     meter = None
     t0 = time.monotonic()
     try:
-        probe = Probe(domain)
+        probe = BackgroundNode('bench_probe', domain)
         # one node under test at a time (the others would compete for the same cores)
         for key, proc, cmd, bench in (
                 ('echo', 'echo', [sys.executable, os.path.abspath(__file__), '--echo-node'],

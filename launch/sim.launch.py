@@ -21,7 +21,14 @@ Launch arguments:
 
 Where ``launch_ros`` is not installed (pip/venv installs) use ``rcdpr sim``, which starts the same
 processes in the same way.
+
+Stopping: a terminal Ctrl-C sends SIGINT to launch and to every node (one process group), and launch
+then forwards a SIGINT of its own (SIGTERM after ``sigterm_timeout``, SIGKILL after ``sigkill_timeout``,
+5 s each by default). Every node takes the first SIGINT as its stop and absorbs the ones that follow
+(``rcdpr_ros.ros.node_main``), so all of them end with exit code 0.
 """
+from rcdpr_ros.launcher import CONTROL_NODES, NODES
+
 try:  # launch_ros exists in a ROS 2 install; keep this file importable (and testable) without it.
     from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument, OpaqueFunction
@@ -33,8 +40,6 @@ except ImportError:  # pragma: no cover - depends on the installation
     HAVE_LAUNCH_ROS = False
 
 PACKAGE = 'rcdpr_ros'
-#: The closed loop, in start order: the hardware (simulated) first, the controller last.
-NODES = ('sim_hardware', 'model_node', 'tension_allocator', 'pose_controller')
 #: Parameter file of model_node, tension_allocator and pose_controller (loaded before params_file).
 CONTROL_PARAMS = 'control.yaml'
 #: (name, default, description) of each launch argument; '' default of params_file = package file.
@@ -59,7 +64,7 @@ def _nodes(context, *_args, **_kwargs) -> list:
     use_sim = LaunchConfiguration('use_sim_hardware').perform(context).strip().lower()
     if use_sim not in ('true', 'false'):
         raise ValueError(f"use_sim_hardware: must be 'true' or 'false', got {use_sim!r}")
-    names = NODES if use_sim == 'true' else NODES[1:]
+    names = NODES if use_sim == 'true' else CONTROL_NODES
     parameters = node_parameters(f'{share}/config/{CONTROL_PARAMS}', params_file, robot)
     namespace = LaunchConfiguration('namespace').perform(context)
     return [Node(package=PACKAGE, executable=name, name=name, namespace=namespace, parameters=parameters,

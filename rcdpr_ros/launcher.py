@@ -1,10 +1,22 @@
-r"""Start rcdpr_ros nodes as separate processes and stop them cleanly (used by ``rcdpr sim`` and the tests).
+r"""The suite's process and DDS toolkit: node list, loopback DDS, private network namespace, processes.
 
-This is the small, dependency-free stand-in for ``ros2 launch`` where ``launch_ros`` is not
-installed (pip/venv installs): it builds each node's command line (``python -m rcdpr_ros.ros.<node>
---ros-args ...``), the environment (optionally the loopback-only Fast DDS profile), forwards each
-node's output line by line with a ``[node]`` prefix, and stops the nodes with SIGINT, then SIGTERM,
-then SIGKILL after timeouts, each signal sent to the PID of a process it started and to nothing else.
+Used by ``rcdpr sim``, ``rcdpr demo``, the test harness (``tests/ros_harness.py``) and the node
+benchmark (``benchmarks/bench_nodes.py``), so each of these jobs is written once:
+
+* **the node list** (:data:`NODES`, :data:`CONTROL_NODES`, :data:`SLIDER_STATUS_ORDER`), also read by
+  ``launch/sim.launch.py``;
+* **loopback-only DDS**: :func:`localhost_env` builds the environment of a child process,
+  :func:`isolate_dds` moves this process into a private network namespace (root only) and exports the
+  same environment into ``os.environ``;
+* **process supervision**, the small dependency-free stand-in for ``ros2 launch`` where ``launch_ros``
+  is not installed: :func:`node_command` builds a node's command line (``python -m
+  rcdpr_ros.ros.<node> --ros-args ...``), :class:`ManagedProcess` runs it with its output forwarded
+  line by line under a ``[node]`` prefix, and :func:`stop_processes` stops processes with SIGINT, then
+  SIGTERM, then SIGKILL after timeouts, each signal sent to the PID of a process it started and to
+  nothing else. On Linux a started process gets a parent-death signal (``prctl(PR_SET_PDEATHSIG)``),
+  so it dies with its parent even when the parent is killed with SIGKILL;
+  :func:`interrupt_once` turns the first Ctrl-C into an exception and absorbs the ones that follow
+  while the caller shuts down (the node ``main`` and ``rcdpr sim`` use it).
 
 Public API
 ----------
@@ -12,6 +24,9 @@ Public API
     Environment for loopback-only DDS (``FASTRTPS_DEFAULT_PROFILES_FILE`` and
     ``FASTDDS_DEFAULT_PROFILES_FILE`` = :func:`dds_profile_path`, ``RMW_IMPLEMENTATION=rmw_fastrtps_cpp``,
     ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, optional ``ROS_DOMAIN_ID``).
+``isolate_dds(domain_id, *, netns=True, no_netns_reason='') -> Isolation``
+    Private network namespace (when possible and asked for) plus the loopback environment exported into
+    ``os.environ``, for a process that creates DDS participants itself and starts the nodes.
 ``domain_id_for(pid=None, offset=0) -> int``
     A domain id in 1..101 derived from a process id (101 is the largest id whose Fast DDS ports stay
     below the Linux ephemeral range).
@@ -25,9 +40,10 @@ log_level=None) -> list``
     all its processes together (:meth:`ProcessGroup.stop_all`).
 ``stop_processes(processes, sigint_timeout=5.0, sigterm_timeout=3.0) -> dict``
     The SIGINT -> SIGTERM -> SIGKILL escalation on several processes at once; returns exit codes.
+``interrupt_once(signals=(SIGINT,), exception=KeyboardInterrupt)``
+    Context manager: the first signal raises, later ones are absorbed.
 ``enter_private_network_namespace() -> (bool, str)``
-    Move the calling (main) thread into a new network namespace with only ``lo`` up (root only), so
-    the processes started afterwards cannot reach any real network; used by ``rcdpr demo``.
+    Move the calling (main) thread into a new network namespace with only ``lo`` up (root only).
 ``default_params_files(user_files=None) -> list``
     The parameter files of the suite: ``config/control.yaml``, then ``user_files`` (``config/sim.yaml``
     by default).
@@ -35,6 +51,7 @@ log_level=None) -> list``
 from __future__ import annotations
 
 import collections
+import contextlib
 import ctypes
 import fcntl
 import importlib.util
@@ -46,18 +63,25 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Mapping, Sequence
+from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 import yaml
 
-__all__ = ['NODES', 'DDS_PROFILE', 'dds_profile_path', 'share_path', 'localhost_env', 'domain_id_for',
-           'node_command', 'node_available', 'ManagedProcess', 'ProcessGroup', 'stop_processes',
-           'enter_private_network_namespace', 'default_params_files', 'PARAMS_FILES']
+__all__ = ['NODES', 'CONTROL_NODES', 'SLIDER_STATUS_ORDER', 'DDS_PROFILE', 'DDS_ENV_KEYS', 'dds_profile_path',
+           'share_path', 'localhost_env', 'domain_id_for', 'node_command', 'node_available', 'ManagedProcess',
+           'ProcessGroup', 'stop_processes', 'Interrupt', 'interrupt_once', 'enter_private_network_namespace',
+           'loopback_works', 'Isolation', 'isolate_dds', 'default_params_files', 'PARAMS_FILES']
 
 PACKAGE = 'rcdpr_ros'
 #: The node suite, in start order (the simulated hardware first, the controller last).
 NODES = ('sim_hardware', 'model_node', 'tension_allocator', 'pose_controller')
+#: The nodes that run with real drivers in place of ``sim_hardware`` (``use_sim_hardware:=false``).
+CONTROL_NODES = NODES[1:]
+#: Order in which a run-time ``slider_status`` change is set on the nodes: the hardware first (its
+#: brakes act first), then the allocator (its command layout), then the model and the controller.
+SLIDER_STATUS_ORDER = ('sim_hardware', 'tension_allocator', 'model_node', 'pose_controller')
 #: Loopback-only Fast DDS profile, relative to the package share directory (or the source tree).
 DDS_PROFILE = 'config/dds/fastdds_localhost.xml'
 #: Largest ROS domain id whose Fast DDS ports stay below 32768 (Linux ephemeral ports).
@@ -103,6 +127,13 @@ def domain_id_for(pid: int | None = None, offset: int = 0) -> int:
     return 1 + (pid * 7 + int(offset)) % MAX_DOMAIN_ID
 
 
+#: Variables of :func:`localhost_env` that :func:`isolate_dds` exports into this process.
+DDS_ENV_KEYS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE', 'RMW_IMPLEMENTATION',
+                'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')
+#: Variables :func:`localhost_env` removes (they would widen or redirect discovery).
+DDS_CONFLICTING_KEYS = ('ROS_LOCALHOST_ONLY', 'ROS_STATIC_PEERS', 'ROS_DISCOVERY_SERVER')
+
+
 def localhost_env(domain_id: int | None = None, base: Mapping[str, str] | None = None) -> dict:
     """Environment that keeps DDS on 127.0.0.1 (see ``config/dds/fastdds_localhost.xml``).
 
@@ -119,9 +150,8 @@ def localhost_env(domain_id: int | None = None, base: Mapping[str, str] | None =
     env['FASTDDS_DEFAULT_PROFILES_FILE'] = profile
     env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; conflicts with the discovery range
-    env.pop('ROS_STATIC_PEERS', None)
-    env.pop('ROS_DISCOVERY_SERVER', None)
+    for key in DDS_CONFLICTING_KEYS:  # ROS_LOCALHOST_ONLY is deprecated in Jazzy and conflicts with the range
+        env.pop(key, None)
     env['PYTHONUNBUFFERED'] = '1'
     if domain_id is not None:
         if not 0 <= int(domain_id) <= MAX_DOMAIN_ID:
@@ -195,6 +225,45 @@ def _print_sink(line: str) -> None:
     sys.stdout.flush()
 
 
+_PR_SET_PDEATHSIG = 1
+
+
+def _libc_prctl() -> Callable | None:
+    """``prctl`` of the C library on Linux, else ``None`` (the parent-death signal is Linux only)."""
+    if not sys.platform.startswith('linux'):
+        return None
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    prctl.argtypes = [ctypes.c_int] + [ctypes.c_ulong] * 4
+    prctl.restype = ctypes.c_int
+    return prctl
+
+
+_PRCTL = _libc_prctl()
+
+
+def _parent_death_hook(sig: int | None) -> Callable[[], None] | None:
+    """A ``preexec_fn`` that makes the child receive ``sig`` when the thread that started it dies.
+
+    Runs in the forked child before ``exec``: one ``prctl`` call through a function resolved in the
+    parent (no import, no lock taken), then a check that the parent did not die between the fork and
+    the ``prctl`` (the child exits at once if it did). The signal survives the ``exec``.
+    ``None`` where the platform has no ``prctl`` or ``sig`` is ``None``.
+    """
+    if sig is None or _PRCTL is None:
+        return None
+    prctl, parent, signum = _PRCTL, os.getpid(), int(sig)
+
+    def hook() -> None:
+        prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0)
+        if os.getppid() != parent:
+            os._exit(1)
+
+    return hook
+
+
 class ManagedProcess:
     """A child process whose output is captured (and optionally forwarded) line by line.
 
@@ -209,13 +278,23 @@ class ManagedProcess:
         only in :attr:`lines`.
     keep_lines : int
         How many of the last output lines :attr:`lines` keeps.
+    cwd : str, optional
+        Working directory of the child.
+    parent_death_signal : int or None
+        Signal the child receives when its parent dies (``signal.SIGKILL`` by default; Linux only,
+        ``None`` for none), set with ``prctl(PR_SET_PDEATHSIG)`` in a ``preexec_fn`` that takes no
+        lock, so it is safe with other threads running. The kernel sends it when the *thread* that
+        started the child ends, so start long-lived processes from the main thread (as ``rcdpr sim``,
+        ``rcdpr demo``, the test harness and the benchmarks do). A node killed this way cannot say
+        goodbye on DDS; its peers see its liveliness lease expire.
 
     The child runs in its own session (``start_new_session``), so a Ctrl-C in the terminal reaches only
     the launcher, which then stops the children in order.
     """
 
     def __init__(self, name: str, cmd: Sequence[str], env: Mapping[str, str] | None = None, *,
-                 sink: OutputSink | None = _print_sink, keep_lines: int = 2000, cwd: str | None = None):
+                 sink: OutputSink | None = _print_sink, keep_lines: int = 2000, cwd: str | None = None,
+                 parent_death_signal: int | None = signal.SIGKILL):
         self.name = name
         self.cmd = list(cmd)
         self.lines: collections.deque = collections.deque(maxlen=keep_lines)
@@ -226,7 +305,7 @@ class ManagedProcess:
         self.popen = subprocess.Popen(self.cmd, env=dict(env) if env is not None else None, cwd=cwd,
                                       stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, text=True, bufsize=1, errors='replace',
-                                      start_new_session=True)
+                                      start_new_session=True, preexec_fn=_parent_death_hook(parent_death_signal))
         self._reader = threading.Thread(target=self._read, name=f'output-{name}', daemon=True)
         self._reader.start()
 
@@ -301,6 +380,10 @@ def stop_processes(processes: Iterable[ManagedProcess], sigint_timeout: float = 
                    sigterm_timeout: float = 3.0, kill_timeout: float = 3.0) -> dict:
     """Stop processes together: SIGINT to all, wait; SIGTERM to the rest, wait; SIGKILL to the rest.
 
+    A Ctrl-C (SIGINT) that reaches the calling process while it stops them is absorbed (main thread
+    only): the stop is bounded by the timeouts, and an exception in the middle of it would leave
+    processes running.
+
     Returns
     -------
     dict
@@ -308,17 +391,19 @@ def stop_processes(processes: Iterable[ManagedProcess], sigint_timeout: float = 
         (``None`` when it had already exited).
     """
     procs = list(processes)
-    for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, sigterm_timeout),
-                         (signal.SIGKILL, kill_timeout)):
-        alive = [p for p in procs if p.running]
-        if not alive:
-            break
-        for p in alive:
-            p.stop_signal = signal.Signals(sig).name
-            p.send_signal(sig)
-        deadline = time.monotonic() + timeout
-        for p in alive:
-            p.wait(max(0.0, deadline - time.monotonic()))
+    with interrupt_once() as stopping:
+        stopping.disarm()
+        for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, sigterm_timeout),
+                             (signal.SIGKILL, kill_timeout)):
+            alive = [p for p in procs if p.running]
+            if not alive:
+                break
+            for p in alive:
+                p.stop_signal = signal.Signals(sig).name
+                p.send_signal(sig)
+            deadline = time.monotonic() + timeout
+            for p in alive:
+                p.wait(max(0.0, deadline - time.monotonic()))
     for p in procs:
         p.close()
     return {p.name: p.returncode for p in procs}
@@ -366,6 +451,70 @@ class ProcessGroup:
         self.stop_all()
 
 
+class Interrupt:
+    """State of an :func:`interrupt_once` block.
+
+    Attributes
+    ----------
+    interrupted : bool
+        One of the signals arrived inside the block.
+    armed : bool
+        The next signal raises (True until the first one arrives or :meth:`disarm` is called).
+    """
+
+    def __init__(self, exception: type):
+        self.exception = exception
+        self.interrupted = False
+        self.armed = True
+
+    def disarm(self) -> None:
+        """Absorb every later signal, including the first: call it when the clean-up starts."""
+        self.armed = False
+
+    def _handle(self, signum, frame) -> None:  # noqa: ARG002
+        self.interrupted = True
+        if self.armed:
+            self.armed = False
+            raise self.exception()
+
+
+@contextlib.contextmanager
+def interrupt_once(signals: Sequence[int] = (signal.SIGINT,), exception: type = KeyboardInterrupt, *,
+                   restore: bool = True) -> Iterator[Interrupt]:
+    """Within the block, the first of ``signals`` raises ``exception``; every later one is absorbed.
+
+    A terminal Ctrl-C reaches every process of the foreground process group, and ``ros2 launch`` then
+    forwards a SIGINT of its own: a process that is already shutting down gets a second SIGINT, which
+    by default raises ``KeyboardInterrupt`` in the middle of its clean-up (a traceback and exit code
+    -2). Inside this block the first signal stops the work as usual, and once it came (or
+    :meth:`Interrupt.disarm` was called) the clean-up runs to its end whatever follows. SIGKILL, and
+    every signal not in ``signals``, still work as escalation.
+
+    Parameters
+    ----------
+    signals : sequence of int
+        The signals to handle (SIGINT by default).
+    exception : type
+        Raised by the first signal (``KeyboardInterrupt`` by default).
+    restore : bool
+        Restore the previous handlers at the end of the block (default). ``False`` ignores the signals
+        from then on (``SIG_IGN``, which also holds during interpreter shutdown, where Python would
+        put back the default action; children started afterwards inherit it): for a process that
+        exits right after the block.
+
+    Handlers can only be set from the main thread; elsewhere the block changes nothing.
+    """
+    state = Interrupt(exception)
+    main = threading.current_thread() is threading.main_thread()
+    previous = {sig: signal.signal(sig, state._handle) for sig in signals} if main else {}
+    try:
+        yield state
+    finally:
+        state.disarm()
+        for sig, old in previous.items():
+            signal.signal(sig, old if restore else signal.SIG_IGN)
+
+
 def default_params_files(user_files: Sequence[str] | None = None) -> list:
     """Parameter files of every node, in the order they apply (later files win).
 
@@ -392,7 +541,8 @@ def _bring_loopback_up() -> None:
         fcntl.ioctl(s, _SIOCSIFFLAGS, struct.pack('16sh22x', b'lo', flags | _IFF_UP))
 
 
-def _loopback_works() -> bool:
+def loopback_works() -> bool:
+    """True when a UDP datagram sent to 127.0.0.1 comes back within 1 s."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx, \
             socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
         rx.bind(('127.0.0.1', 0))
@@ -422,8 +572,69 @@ def enter_private_network_namespace() -> tuple:
         return False, f'unshare(CLONE_NEWNET) failed: {os.strerror(ctypes.get_errno())}'
     try:
         _bring_loopback_up()
-        if not _loopback_works():
+        if not loopback_works():
             return False, 'loopback does not answer in the new namespace'
     except OSError as exc:
         return False, f'cannot bring lo up in the new namespace: {exc}'
     return True, ''
+
+
+@dataclass(frozen=True)
+class Isolation:
+    """How :func:`isolate_dds` isolated this process's DDS traffic.
+
+    Attributes
+    ----------
+    netns : bool
+        The process is in a private network namespace whose only interface is ``lo``.
+    reason : str
+        Why it is not (``''`` when it is).
+    domain_id : int
+        ``ROS_DOMAIN_ID`` exported into ``os.environ``.
+    """
+
+    netns: bool
+    reason: str
+    domain_id: int
+
+    @property
+    def mode(self) -> str:
+        """``'netns'`` or ``'loopback'`` (the loopback profile alone)."""
+        return 'netns' if self.netns else 'loopback'
+
+    def describe(self) -> str:
+        """One line for a log: the mode, and why when it is not a namespace."""
+        return 'private network namespace (loopback only)' if self.netns else \
+            f'loopback profile only ({self.reason})'
+
+
+def isolate_dds(domain_id: int | None = None, *, netns: bool = True, no_netns_reason: str = 'not requested'
+                ) -> Isolation:
+    """Keep the DDS traffic of this process and of the processes it starts afterwards on 127.0.0.1.
+
+    With ``netns`` (and root) the calling thread first enters a private network namespace
+    (:func:`enter_private_network_namespace`); in every case the variables of :func:`localhost_env`
+    (:data:`DDS_ENV_KEYS`) are exported into ``os.environ`` and the ones that would widen discovery
+    (:data:`DDS_CONFLICTING_KEYS`) removed. Call it from the main thread before the first DDS
+    participant of this process exists.
+
+    Parameters
+    ----------
+    domain_id : int, optional
+        ``ROS_DOMAIN_ID`` (0..101); :func:`domain_id_for` this process when omitted.
+    netns : bool
+        Try the private network namespace (needs root; falls back to the loopback profile alone).
+    no_netns_reason : str
+        The reason reported when ``netns`` is False.
+    """
+    if netns:
+        ok, reason = enter_private_network_namespace()
+    else:
+        ok, reason = False, no_netns_reason
+    domain = domain_id_for() if domain_id is None else int(domain_id)
+    env = localhost_env(domain)
+    for key in DDS_ENV_KEYS:
+        os.environ[key] = env[key]
+    for key in DDS_CONFLICTING_KEYS:
+        os.environ.pop(key, None)
+    return Isolation(ok, reason, domain)

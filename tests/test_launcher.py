@@ -1,9 +1,11 @@
 """Process launcher (rcdpr_ros.launcher), ``rcdpr sim``, the launch file and the parameter file."""
 import importlib.util
 import json
+import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -154,3 +156,181 @@ def test_sim_yaml_only_sets_declared_sim_hardware_parameters():
         assert declared[name].check(value) is None, (name, value)
         if declared[name].type == 'double':
             assert isinstance(value, float), f'{name}: write doubles with a decimal point'
+
+
+# ---------------------------------------------------------------------------------------------------
+# process lifecycle: a second SIGINT during the shutdown, death of the parent
+# ---------------------------------------------------------------------------------------------------
+
+CTRL_C_TWICE = '''
+import signal, sys, time
+from rcdpr_ros import launcher
+with launcher.interrupt_once(restore=False) as interrupt:
+    try:
+        print('working', flush=True)
+        while True:
+            time.sleep(0.01)
+    except KeyboardInterrupt:
+        print('stopping', flush=True)
+    finally:
+        interrupt.disarm()
+        time.sleep(0.5)          # a clean-up long enough for the second SIGINT to land in it
+        print('cleaned up', flush=True)
+sys.exit(0)
+'''
+
+
+def test_interrupt_once_raises_on_the_first_sigint_and_absorbs_the_next_ones():
+    proc = launcher.ManagedProcess('ctrl-c', [sys.executable, '-c', CTRL_C_TWICE], sink=None)
+    try:
+        assert proc.wait_for_output('working', 10.0), proc.output()
+        os.killpg(proc.pid, signal.SIGINT)
+        assert proc.wait_for_output('stopping', 5.0), proc.output()
+        for _ in range(3):
+            os.killpg(proc.pid, signal.SIGINT)
+            time.sleep(0.02)
+        assert proc.wait(5.0) == 0, proc.output()
+        assert proc.output().splitlines() == ['working', 'stopping', 'cleaned up']
+    finally:
+        proc.stop(1.0, 1.0)
+
+
+def test_interrupt_once_restores_the_handlers_and_reports_the_signal():
+    before = signal.getsignal(signal.SIGUSR1)
+    with pytest.raises(RuntimeError):
+        with launcher.interrupt_once((signal.SIGUSR1,), RuntimeError) as interrupt:
+            assert interrupt.armed and not interrupt.interrupted
+            os.kill(os.getpid(), signal.SIGUSR1)
+            time.sleep(1.0)     # (the handler runs at the next bytecode; this line is not finished)
+    assert interrupt.interrupted and not interrupt.armed
+    assert signal.getsignal(signal.SIGUSR1) is before
+    with launcher.interrupt_once((signal.SIGUSR1,), RuntimeError) as interrupt:
+        interrupt.disarm()
+        os.kill(os.getpid(), signal.SIGUSR1)   # absorbed: no exception
+        time.sleep(0.01)
+    assert interrupt.interrupted
+
+
+def test_a_ctrl_c_while_stopping_is_absorbed_and_the_stop_completes():
+    proc = launcher.ManagedProcess('stubborn', [sys.executable, '-c', STUBBORN, 'SIGINT'], sink=None)
+    assert proc.wait_for_output('ready', 10.0)
+    before = signal.getsignal(signal.SIGINT)
+    timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))   # Ctrl-C during the SIGINT wait
+    timer.start()
+    try:
+        code = proc.stop(sigint_timeout=0.6, sigterm_timeout=2.0)   # no KeyboardInterrupt escapes
+    finally:
+        timer.join()
+    assert code == -signal.SIGTERM and proc.stop_signal == 'SIGTERM'
+    assert signal.getsignal(signal.SIGINT) is before
+
+
+PARENT = '''
+import sys, time
+from rcdpr_ros import launcher
+child = launcher.ManagedProcess('child', [sys.executable, '-c', 'import time; time.sleep(60)'], sink=None)
+print(child.pid, flush=True)
+time.sleep(60)
+'''
+
+
+def _gone(pid: int) -> bool:
+    """The process no longer runs (no such PID, or a zombie waiting for its new parent to reap it)."""
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] in ('Z', 'X')
+    except FileNotFoundError:
+        return True
+
+
+def _kill_if_ours(pid: int, marker: str) -> None:
+    """SIGKILL ``pid`` if it still runs a command line containing ``marker`` (a leftover of this test)."""
+    try:
+        with open(f'/proc/{pid}/cmdline', 'rb') as f:
+            if marker.encode() in f.read():
+                os.kill(pid, signal.SIGKILL)
+    except (FileNotFoundError, ProcessLookupError):
+        pass
+
+
+def test_a_started_process_dies_with_its_parent_even_on_sigkill():
+    parent = launcher.ManagedProcess('parent', [sys.executable, '-c', PARENT], sink=None)
+    child = None
+    try:
+        assert parent.wait_for_output('', 10.0) and parent.output().strip().isdigit(), parent.output()
+        child = int(parent.output().strip())
+        assert not _gone(child)
+        parent.send_signal(signal.SIGKILL)
+        assert parent.wait(5.0) == -signal.SIGKILL
+        deadline = time.monotonic() + 5.0
+        while not _gone(child) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert _gone(child), f'child {child} outlived its parent'
+    finally:
+        parent.stop(1.0, 1.0)
+        if child is not None:
+            _kill_if_ours(child, 'time.sleep(60)')
+
+
+def test_isolate_dds_exports_the_loopback_environment(monkeypatch):
+    monkeypatch.setattr(os, 'environ', dict(os.environ, ROS_LOCALHOST_ONLY='1', ROS_DOMAIN_ID='0'))
+    iso = launcher.isolate_dds(7, netns=False, no_netns_reason='not wanted here')
+    assert (iso.netns, iso.mode, iso.reason, iso.domain_id) == (False, 'loopback', 'not wanted here', 7)
+    assert iso.describe() == 'loopback profile only (not wanted here)'
+    expected = launcher.localhost_env(7)
+    assert {k: os.environ[k] for k in launcher.DDS_ENV_KEYS} == {k: expected[k] for k in launcher.DDS_ENV_KEYS}
+    assert os.environ['ROS_DOMAIN_ID'] == '7' and 'ROS_LOCALHOST_ONLY' not in os.environ
+
+
+def test_the_node_list_has_one_source():
+    assert launcher.CONTROL_NODES == launcher.NODES[1:] and launcher.NODES[0] == 'sim_hardware'
+    assert sorted(launcher.SLIDER_STATUS_ORDER) == sorted(launcher.NODES)
+    assert launcher.SLIDER_STATUS_ORDER[:2] == ('sim_hardware', 'tension_allocator')
+    from rcdpr_ros.commands import demo
+    assert demo.NODES is launcher.NODES and demo.MODEL_NODES is launcher.SLIDER_STATUS_ORDER
+
+
+@pytest.mark.ros
+def test_a_node_ends_with_exit_0_and_no_traceback_on_two_quick_sigints_to_its_group():
+    """A terminal Ctrl-C on ``ros2 launch``: SIGINT to the process group, then launch's own SIGINT."""
+    env = launcher.localhost_env(launcher.domain_id_for(offset=502))
+    cmd = launcher.node_command('model_node', parameters={'robot': 'lab_4prpr'})
+    proc = launcher.ManagedProcess('model_node', cmd, env, sink=None)
+    try:
+        assert proc.wait_for_output('modelling lab_4prpr', 30.0), proc.output()
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(0.005)
+        os.killpg(proc.pid, signal.SIGINT)
+        assert proc.wait(10.0) == 0, proc.output()
+        assert 'Traceback' not in proc.output() and 'KeyboardInterrupt' not in proc.output(), proc.output()
+    finally:
+        proc.stop(2.0, 2.0)
+
+
+def _started_pids(output: str) -> dict:
+    """``name -> pid`` from the ``rcdpr sim: started a (pid 1), b (pid 2)`` line."""
+    import re
+    line = next(line for line in output.splitlines() if line.startswith('rcdpr sim: started'))
+    return {name: int(pid) for name, pid in re.findall(r'(\w+) \(pid (\d+)\)', line)}
+
+
+@pytest.mark.ros
+def test_nodes_started_by_rcdpr_sim_die_with_it_even_on_sigkill():
+    env = launcher.localhost_env(launcher.domain_id_for(offset=503))
+    proc = launcher.ManagedProcess('rcdpr', [sys.executable, '-m', 'rcdpr_ros.cli', 'sim', '--nodes', 'sim_hardware',
+                                             'model_node'], env, sink=None)
+    pids = {}
+    try:
+        assert proc.wait_for_output('[model_node]', 30.0), proc.output()
+        pids = _started_pids(proc.output())
+        assert sorted(pids) == ['model_node', 'sim_hardware'] and not any(_gone(p) for p in pids.values())
+        proc.send_signal(signal.SIGKILL)
+        assert proc.wait(5.0) == -signal.SIGKILL
+        deadline = time.monotonic() + 5.0
+        while not all(_gone(p) for p in pids.values()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert [n for n, p in pids.items() if not _gone(p)] == [], proc.output()
+    finally:
+        proc.stop(2.0, 2.0)
+        for pid in pids.values():
+            _kill_if_ours(pid, 'rcdpr_ros.ros.')

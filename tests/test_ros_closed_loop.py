@@ -28,8 +28,8 @@ from rcdpr_ros.ros.conductor import command_violations
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 
 ROBOT = load_robot('lab_4prpr')
-NODES = ('sim_hardware', 'model_node', 'tension_allocator', 'pose_controller')
-MODEL_NODES = ('/sim_hardware', '/tension_allocator', '/model_node', '/pose_controller')
+NODES = launcher.NODES
+MODEL_NODES = tuple(f'/{n}' for n in launcher.SLIDER_STATUS_ORDER)
 POS_TOL, ANG_TOL = 0.003, 0.005
 
 

@@ -5,6 +5,7 @@ import pytest
 from std_msgs.msg import String
 
 import ros_harness
+from rcdpr_ros import launcher
 from rcdpr_ros.ros import qos
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
@@ -68,7 +69,7 @@ def test_session_network_isolation():
         assert interfaces == {'lo'}  # nothing but loopback exists for this session and its children
     else:
         assert iso['mode'] == 'loopback' and iso['reason']
-    assert ros_harness._loopback_works()
+    assert launcher.loopback_works()
 
 
 def test_domain_ids_differ_between_scenarios():

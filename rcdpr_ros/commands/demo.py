@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -33,9 +32,9 @@ from ..core.errors import ConfigError
 from ..core.robot import Robot, load_robot, resolve_robot_path
 
 #: Node start order (hardware first).
-NODES = ('sim_hardware', 'model_node', 'tension_allocator', 'pose_controller')
+NODES = launcher.NODES
 #: Nodes whose slider_status changes together (hardware first, so its brakes act first).
-MODEL_NODES = ('sim_hardware', 'tension_allocator', 'model_node', 'pose_controller')
+MODEL_NODES = launcher.SLIDER_STATUS_ORDER
 START_TIMEOUT_S = 40.0
 
 
@@ -268,10 +267,9 @@ def _steady(conductor, window: float = 1.0, rate: float = 50.0) -> bool:
 def _set_status(conductor, status: tuple, robot: Robot, printer) -> str:
     """Set ``slider_status`` on every node (hardware first); returns '' or the first failure."""
     for node in MODEL_NODES:
-        results = conductor.set_parameters(node, {'slider_status': list(status)})
-        ok, reason = results[0]
-        if not ok:
-            return f'{node} refused slider_status {list(status)}: {reason}'
+        result = conductor.set_parameters(node, {'slider_status': list(status)})[0]
+        if not result.successful:
+            return f'{node} refused slider_status {list(status)}: {result.reason}'
     expected = robot.with_slider_status(list(status)).actuator_names
     def switched() -> bool:
         latest = conductor.latest('commands')
@@ -286,8 +284,9 @@ def _set_status(conductor, status: tuple, robot: Robot, printer) -> str:
 def _check_invalid_parameter(conductor) -> str:
     """An invalid update must be refused with a reason; returns the reason (or a failure text)."""
     bad = ['flying'] + ['active'] * (conductor.robot.n_sliders - 1)
-    ok, reason = conductor.set_parameters('tension_allocator', {'slider_status': bad})[0]
-    return f'refused as expected: {reason}' if not ok and reason else f'UNEXPECTED: accepted ({reason})'
+    result = conductor.set_parameters('tension_allocator', {'slider_status': bad})[0]
+    return f'refused as expected: {result.reason}' if not result.successful and result.reason else \
+        f'UNEXPECTED: accepted ({result.reason})'
 
 
 def _format_table(results: list, violations: int, commands: int) -> str:
@@ -384,16 +383,10 @@ def run(args: argparse.Namespace) -> int:
     def say(text: str) -> None:
         print(text, file=out, flush=True)
 
-    isolated, why = launcher.enter_private_network_namespace() if args.netns else (False, 'disabled by --no-netns')
-    domain = args.domain_id if args.domain_id is not None else launcher.domain_id_for()
+    iso = launcher.isolate_dds(args.domain_id, netns=args.netns, no_netns_reason='disabled by --no-netns')
+    domain, isolated = iso.domain_id, iso.netns
     env = launcher.localhost_env(domain)
-    for key in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE', 'RMW_IMPLEMENTATION',
-                'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID'):
-        os.environ[key] = env[key]
-    for key in ('ROS_LOCALHOST_ONLY', 'ROS_STATIC_PEERS', 'ROS_DISCOVERY_SERVER'):
-        os.environ.pop(key, None)
-    say(f'rcdpr demo: {robot.name}, DDS domain {domain}, '
-        + ('private network namespace (loopback only)' if isolated else f'loopback profile only ({why})'))
+    say(f'rcdpr demo: {robot.name}, DDS domain {domain}, {iso.describe()}')
 
     sink = (lambda line: print(line, file=sys.stderr, flush=True)) if args.verbose else None
     group = launcher.ProcessGroup(sink=sink)

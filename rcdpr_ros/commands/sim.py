@@ -5,8 +5,11 @@ named with ``--nodes``; a node whose module is not installed is skipped with a m
 parameter files ``config/control.yaml`` then ``config/sim.yaml`` (or ``--params-file``) and
 ``robot:=ROBOT`` when ``--robot`` is given (as ``launch/sim.launch.py`` does; ``--nodes model_node
 tension_allocator pose_controller`` is its ``use_sim_hardware:=false``), prefixes and forwards their output, and
-stops them with SIGINT, then SIGTERM, then SIGKILL on Ctrl-C, at the end of ``--duration``, or when a
-node exits on its own.
+stops them with SIGINT, then SIGTERM, then SIGKILL on Ctrl-C (or SIGTERM), at the end of ``--duration``,
+or when a node exits on its own. Further Ctrl-Cs while the nodes stop are absorbed (the stop is bounded
+by ``--stop-timeout``). The nodes run in their own sessions, so a terminal Ctrl-C reaches them only
+through ``rcdpr sim``; on Linux each carries a parent-death signal, so they die with ``rcdpr sim`` even
+when it is killed with SIGKILL.
 
 By default DDS traffic stays on 127.0.0.1 (``--localhost``): the nodes get the Fast DDS profile
 ``config/dds/fastdds_localhost.xml``. To watch them from another shell, export the same
@@ -67,7 +70,7 @@ def plan(nodes: Sequence[str], available: Callable[[str], bool] = launcher.node_
 
 
 class _Stop(Exception):
-    """Raised by the SIGTERM handler to stop the suite like a Ctrl-C."""
+    """Raised by the first SIGINT or SIGTERM to stop the suite."""
 
 
 def run(args: argparse.Namespace) -> int:
@@ -93,33 +96,30 @@ def run(args: argparse.Namespace) -> int:
         print('rcdpr sim: no node to start', file=sys.stderr)
         return 1
 
-    def on_term(signum, frame):  # noqa: ARG001
-        raise _Stop()
-
-    previous = signal.signal(signal.SIGTERM, on_term)
     group = launcher.ProcessGroup()
     early: list = []
     reason = 'duration elapsed'
     t0 = time.monotonic()
-    try:
-        for name in start:
-            cmd = launcher.node_command(name, namespace=args.namespace or None, params_files=params_files,
-                                        parameters={'robot': args.robot} if args.robot else {},
-                                        log_level=args.log_level)
-            group.start(name, cmd, env)
-        print(f'rcdpr sim: started {", ".join(f"{p.name} (pid {p.pid})" for p in group.processes)}'
-              + (' with loopback-only DDS' if args.localhost else ''), flush=True)
-        while args.duration is None or time.monotonic() - t0 < args.duration:
-            early = group.exited()
-            if early:
-                reason = f'{early[0].name} exited with code {early[0].returncode}'
-                break
-            time.sleep(0.1)
-    except (KeyboardInterrupt, _Stop):
-        reason = 'interrupted'
-    finally:
-        codes = group.stop_all(args.stop_timeout, args.stop_timeout)
-        signal.signal(signal.SIGTERM, previous)
+    with launcher.interrupt_once((signal.SIGINT, signal.SIGTERM), _Stop) as interrupt:
+        try:
+            for name in start:
+                cmd = launcher.node_command(name, namespace=args.namespace or None, params_files=params_files,
+                                            parameters={'robot': args.robot} if args.robot else {},
+                                            log_level=args.log_level)
+                group.start(name, cmd, env)
+            print(f'rcdpr sim: started {", ".join(f"{p.name} (pid {p.pid})" for p in group.processes)}'
+                  + (' with loopback-only DDS' if args.localhost else ''), flush=True)
+            while args.duration is None or time.monotonic() - t0 < args.duration:
+                early = group.exited()
+                if early:
+                    reason = f'{early[0].name} exited with code {early[0].returncode}'
+                    break
+                time.sleep(0.1)
+        except _Stop:
+            reason = 'interrupted'
+        finally:
+            interrupt.disarm()
+            codes = group.stop_all(args.stop_timeout, args.stop_timeout)
     signals = {p.name: p.stop_signal for p in group.processes}
     ok = not early and all(c == 0 for c in codes.values())
     if args.json:

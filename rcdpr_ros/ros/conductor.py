@@ -1,13 +1,16 @@
 r"""The in-process conductor of ``rcdpr demo``: sends goals, changes parameters, records the run.
 
-:class:`Conductor` is an rclpy node in its own context, spun by a background executor thread. It
+:class:`Conductor` is a :class:`~rcdpr_ros.ros.background_node.BackgroundNode` (an rclpy node in its
+own context, spun by a background executor thread). It
 
 * publishes ``goal_pose`` (reliable keep-last-1, frame ``world``);
 * records ``platform_pose`` (ground truth of ``sim_hardware``), ``joint_states`` (tensions and slider
   positions), ``actuator_commands`` (every command, checked against the robot's bounds
   independently of the allocator, see :func:`command_violations`), ``aws_summary`` and the
   ``/diagnostics`` of ``tension_allocator`` and ``pose_controller``;
-* sets parameters of the other nodes through their ``set_parameters`` services.
+* sets parameters of the other nodes through their ``set_parameters`` services
+  (:meth:`~rcdpr_ros.ros.background_node.BackgroundNode.set_parameters`, node names relative to the
+  suite's namespace).
 
 Records are plain lists of ``(monotonic time, value)`` guarded by a lock; :meth:`Conductor.snapshot`
 copies them for the plot and the summary.
@@ -18,7 +21,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -29,6 +32,7 @@ from std_msgs.msg import Float64MultiArray
 from rcdpr_ros.core.errors import RcdprError
 from rcdpr_ros.core.robot import Robot
 from rcdpr_ros.ros import conversions, qos
+from rcdpr_ros.ros.background_node import BackgroundNode
 
 __all__ = ['Conductor', 'Recording', 'command_violations']
 
@@ -75,7 +79,7 @@ class Recording:
     controller: list = field(default_factory=list)     # (t, {key: value}) pose_controller: goal
 
 
-class Conductor:
+class Conductor(BackgroundNode):
     """The demo's rclpy node, spun in a background thread (see the module docstring).
 
     Parameters
@@ -89,61 +93,32 @@ class Conductor:
     """
 
     def __init__(self, robot: Robot, domain_id: int | None = None, namespace: str = ''):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.signals import SignalHandlerOptions
         self.robot = robot
-        self.context = Context()
-        kwargs = {} if domain_id is None else {'domain_id': int(domain_id)}
-        rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO, **kwargs)
-        self.node = Node('demo_conductor', namespace=namespace or '', context=self.context)
-        self.ns = ('/' + namespace.strip('/')) if namespace else ''
         self._lock = threading.Lock()
         self.rec = Recording()
         self.counts = {'poses': 0, 'commands': 0, 'joint_states': 0}
+        super().__init__('demo_conductor', domain_id, namespace)
         node = self.node
-        node.create_subscription(PoseStamped, 'platform_pose', self._on_pose, qos.sensor_data())
-        node.create_subscription(PoseStamped, 'platform_pose_estimate', self._on_estimate, qos.sensor_data())
+        node.create_subscription(PoseStamped, 'platform_pose', lambda m: self._on_pose(m, 'poses'), qos.sensor_data())
+        node.create_subscription(PoseStamped, 'platform_pose_estimate', lambda m: self._on_pose(m, 'estimates'),
+                                 qos.sensor_data())
         node.create_subscription(JointState, 'joint_states', self._on_joints, qos.sensor_data())
         node.create_subscription(Float64MultiArray, 'actuator_commands', self._on_command, qos.commands())
         node.create_subscription(Float64MultiArray, 'aws_summary', self._on_aws, qos.latched())
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, qos.diagnostics())
         self.goal_pub = node.create_publisher(PoseStamped, 'goal_pose', qos.commands())
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(node)
-        self._thread = threading.Thread(target=self._spin, name='demo-conductor', daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        from rclpy.executors import ExternalShutdownException
-        try:
-            while self.context.ok():
-                self.executor.spin_once(timeout_sec=0.05)
-        except (ExternalShutdownException, KeyboardInterrupt):
-            pass
-        except Exception:  # noqa: BLE001 - the context was shut down under us
-            if self.context.ok():
-                raise
 
     # ----- callbacks -----------------------------------------------------------------------------
-    def _on_pose(self, msg: PoseStamped) -> None:
+    def _on_pose(self, msg: PoseStamped, record: str) -> None:
+        """Record a pose in ``poses`` (ground truth, counted) or ``estimates``."""
         try:
             pose, _ = conversions.pose_from_msg(msg)
         except RcdprError:
             return
         with self._lock:
-            self.rec.poses.append((time.monotonic(), pose))
-            self.counts['poses'] += 1
-
-    def _on_estimate(self, msg: PoseStamped) -> None:
-        try:
-            pose, _ = conversions.pose_from_msg(msg)
-        except RcdprError:
-            return
-        with self._lock:
-            self.rec.estimates.append((time.monotonic(), pose))
+            getattr(self.rec, record).append((time.monotonic(), pose))
+            if record in self.counts:
+                self.counts[record] += 1
 
     def _on_joints(self, msg: JointState) -> None:
         r = self.robot
@@ -207,49 +182,3 @@ class Conductor:
     # ----- actions -------------------------------------------------------------------------------
     def send_goal(self, pose: Sequence[float]) -> None:
         self.goal_pub.publish(conversions.pose_to_msg(pose, 'world', stamp=self.node.get_clock().now().to_msg()))
-
-    def wait_for(self, predicate, timeout: float, interval: float = 0.02) -> bool:
-        deadline = time.monotonic() + timeout
-        while True:
-            if predicate():
-                return True
-            if time.monotonic() >= deadline:
-                return False
-            time.sleep(interval)
-
-    def set_parameters(self, node_name: str, values: Mapping[str, Any], timeout: float = 5.0) -> list:
-        """Set parameters of ``node_name`` (e.g. ``'sim_hardware'``); returns ``[(ok, reason), ...]``.
-
-        Raises
-        ------
-        TimeoutError
-            The node's parameter service did not answer in ``timeout`` s.
-        """
-        from rcl_interfaces.srv import SetParameters
-        from rclpy.parameter import Parameter
-        service = f'{self.ns}/{node_name}/set_parameters'
-        client = self.node.create_client(SetParameters, service)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f'service {service} not available within {timeout} s')
-            req = SetParameters.Request()
-            req.parameters = [Parameter(k, value=list(v) if isinstance(v, tuple) else v).to_parameter_msg()
-                              for k, v in values.items()]
-            future = client.call_async(req)
-            if not self.wait_for(future.done, timeout):
-                raise TimeoutError(f'service {service} did not answer within {timeout} s')
-            return [(r.successful, r.reason) for r in future.result().results]
-        finally:
-            self.node.destroy_client(client)
-
-    def close(self) -> None:
-        try:
-            self.executor.shutdown(timeout_sec=1.0)
-        except Exception:  # noqa: BLE001
-            pass
-        self.context.try_shutdown()
-        self._thread.join(timeout=2.0)
-        try:
-            self.node.destroy_node()
-        except Exception:  # noqa: BLE001 - the context is already gone
-            pass

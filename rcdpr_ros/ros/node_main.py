@@ -14,6 +14,15 @@ destroys the node and shuts rclpy down. Exit codes: 0 after a normal stop, 2 whe
 not be built because of bad configuration (the one-line reason goes to stderr), 1 on any other
 error (with the traceback).
 
+A terminal Ctrl-C on ``ros2 launch`` sends SIGINT to the whole process group, and launch then
+forwards a SIGINT of its own to every node: the second one arrives while the node is already
+cleaning up. Python's default handler would raise ``KeyboardInterrupt`` inside ``destroy_node`` or
+``try_shutdown`` (a traceback and exit code -2). ``run_node`` therefore handles SIGINT with
+:func:`rcdpr_ros.launcher.interrupt_once`, installed before ``rclpy.init`` (rclpy's own handler
+chains to it): the first SIGINT stops the spin as in the Jazzy demos, every later one -- and any
+SIGINT once the clean-up has begun -- is absorbed, so the node ends with exit code 0 and no
+traceback. SIGTERM and SIGKILL from a supervisor still escalate.
+
 rclpy's SIGINT handler shuts the context down from another thread; when that happens while the
 executor is taking a message, ``rclpy.spin`` can raise a ``RuntimeError`` from the C++ layer ("Unable
 to convert call argument '0' to Python object") instead of ``ExternalShutdownException``. The node
@@ -34,6 +43,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.executors import ExternalShutdownException
 
 from rcdpr_ros.core.errors import RcdprError
+from rcdpr_ros.launcher import interrupt_once
 
 __all__ = ['run_node', 'EXIT_OK', 'EXIT_ERROR', 'EXIT_CONFIG']
 
@@ -50,9 +60,19 @@ def run_node(node_factory: Callable[[], 'rclpy.node.Node'], args: Sequence[str] 
     args : sequence of str, optional
         Command-line arguments (``sys.argv`` when ``None``), including ``--ros-args ...``.
     """
-    rclpy.init(args=list(args) if args is not None else None)
+    with interrupt_once(restore=False) as interrupt:
+        try:
+            return _init_spin_clean_up(node_factory, args, interrupt)
+        except KeyboardInterrupt:   # the first SIGINT came after the spin had ended for another reason
+            return EXIT_OK
+
+
+def _init_spin_clean_up(node_factory: Callable[[], 'rclpy.node.Node'], args: Sequence[str] | None,
+                        interrupt) -> int:
+    """The body of :func:`run_node` (inside its SIGINT handling); ``interrupt.disarm`` starts the clean-up."""
     node = None
     try:
+        rclpy.init(args=list(args) if args is not None else None)
         node = node_factory()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -67,6 +87,7 @@ def run_node(node_factory: Callable[[], 'rclpy.node.Node'], args: Sequence[str] 
         traceback.print_exc()
         return EXIT_ERROR
     finally:
+        interrupt.disarm()   # from here on every SIGINT is absorbed: the clean-up runs to its end
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
