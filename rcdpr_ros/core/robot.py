@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -44,6 +45,14 @@ ACTIVE, PASSIVE, LOCKED = 'active', 'passive', 'locked'
 STATUSES = (ACTIVE, PASSIVE, LOCKED)
 #: Smallest admissible geometric length (m): shorter rails, cables or platforms are degenerate.
 MIN_LENGTH = 1e-6
+#: Largest robot file read (bytes): a description is a few kB; anything near this is not one.
+MAX_ROBOT_FILE_BYTES = 1 << 20
+#: Deepest nesting of YAML collections in a robot file (a bundled robot uses 6).
+MAX_ROBOT_NESTING = 16
+#: Degrees of freedom of a planar platform; full constraint by cables needs at least ``dof + 1`` of them.
+PLANAR_DOF = 3
+#: Characters allowed in a robot name (it becomes part of file names).
+ROBOT_NAME_PATTERN = re.compile(r'[A-Za-z0-9_-]{1,64}')
 
 
 @dataclass(frozen=True)
@@ -328,6 +337,25 @@ def _name(value: Any, where: str) -> str:
     return value
 
 
+def _robot_name(value: Any, where: str) -> str:
+    """A robot name: 1-64 of ``[A-Za-z0-9_-]`` (it is used in file names, so no path characters)."""
+    _name(value, where)
+    if not ROBOT_NAME_PATTERN.fullmatch(value):
+        raise ConfigError(f'{where}: {value!r} is not a robot name: use 1-64 letters, digits, "_" or "-" '
+                          f'(it becomes part of file names)')
+    return value
+
+
+def _check_constrainable(n_chains: int, dof: int, where: str) -> None:
+    """Refuse robots whose cables cannot fully constrain the platform (fewer than ``dof + 1`` chains).
+
+    Cables only pull: holding ``dof`` degrees of freedom against any wrench needs at least ``dof + 1``.
+    """
+    if n_chains < dof + 1:
+        raise ConfigError(f'{where}: {n_chains} chain(s) cannot fully constrain a {dof}-DOF platform '
+                          f'(cables only pull: at least {dof + 1} are needed)')
+
+
 def _status(value: Any, where: str, allowed: Iterable[str] = STATUSES) -> str:
     allowed = tuple(allowed)
     if value not in allowed:
@@ -418,7 +446,7 @@ def robot_from_dict(raw: Mapping, source: str = 'robot') -> Robot:
     if not isinstance(raw, Mapping):
         raise ConfigError(f'{source}: expected a mapping at top level, got {type(raw).__name__}')
     _known_keys(raw, ('name', 'description', 'frame', 'platform', 'gravity', 'chains'), source)
-    name = _name(_field(raw, 'name', source), f'{source}.name')
+    name = _robot_name(_field(raw, 'name', source), f'{source}.name')
     frame = _field(raw, 'frame', source)
     _known_keys(frame, ('width', 'height'), f'{source}.frame')
     frame_size = (_number(_field(frame, 'width', f'{source}.frame'), f'{source}.frame.width', positive=True),
@@ -441,6 +469,7 @@ def robot_from_dict(raw: Mapping, source: str = 'robot') -> Robot:
     if not isinstance(chains_raw, list) or len(chains_raw) < 1:
         raise ConfigError(f'{source}.chains: expected a non-empty list of chains, got {chains_raw!r}')
     chains = tuple(_parse_chain(c, f'{source}.chains[{k}]') for k, c in enumerate(chains_raw))
+    _check_constrainable(len(chains), PLANAR_DOF, f'{source}.chains')
     gravity = _vector(_field(raw, 'gravity', source, [0.0, 0.0]), f'{source}.gravity')
 
     names = [j for c in chains for j in (c.name, c.cable, c.pivot, c.contact)
@@ -503,17 +532,101 @@ def resolve_robot_path(robot: str | os.PathLike) -> Path:
     raise ConfigError(f'robot: {str(robot)!r} is neither a file nor a known robot; known robots: {known}')
 
 
-def load_robot(robot: str | os.PathLike) -> Robot:
-    """Load and validate a robot from a YAML file path or a bundled robot name.
+class _RobotYamlLoader(yaml.SafeLoader):
+    """Safe YAML loader for robot files: no aliases or anchors, no duplicate keys, bounded nesting.
+
+    Aliases are refused as soon as the parser meets one, so an alias bomb (a few lines expanding to
+    billions of nodes) costs microseconds, not minutes.
+    """
+
+    def __init__(self, stream: str, source: str):
+        super().__init__(stream)
+        self._source = source
+        self._depth = 0
+
+    def _where(self, mark: Any) -> str:
+        return f'robot file {self._source}, line {mark.line + 1}' if mark is not None else f'robot file {self._source}'
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
+            raise ConfigError(f'{self._where(event.start_mark)}: YAML alias *{event.anchor} is not allowed '
+                              f'in a robot file (write the value out)')
+        anchor = getattr(event, 'anchor', None)
+        if anchor is not None:
+            raise ConfigError(f'{self._where(event.start_mark)}: YAML anchor &{anchor} is not allowed in a '
+                              f'robot file (write the value out)')
+        nested = isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent))
+        if nested:
+            self._depth += 1
+            if self._depth > MAX_ROBOT_NESTING:
+                raise ConfigError(f'{self._where(event.start_mark)}: nesting deeper than {MAX_ROBOT_NESTING} '
+                                  f'levels')
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            if nested:
+                self._depth -= 1
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        seen: dict = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                first = seen.setdefault(key, key_node.start_mark)
+            except TypeError:  # an unhashable key: let the base class report it
+                continue
+            if first is not key_node.start_mark:
+                raise ConfigError(f'{self._where(key_node.start_mark)}: duplicate key {key!r} (first at line '
+                                  f'{first.line + 1}); a repeated key would silently win')
+        return super().construct_mapping(node, deep=deep)
+
+
+def parse_robot_yaml(text: str, source: str = 'robot') -> Any:
+    """Parse the text of a robot file with :class:`_RobotYamlLoader` (see :func:`load_robot`).
 
     Raises
     ------
     ConfigError
-        Unknown robot, unreadable YAML, or an invalid description (the message names the field).
+        Too large, not valid YAML, an alias or anchor, a duplicate key, or nesting deeper than
+        :data:`MAX_ROBOT_NESTING`; the message names the file and the line.
+    """
+    size = len(text.encode('utf-8', 'surrogatepass')) if len(text) <= MAX_ROBOT_FILE_BYTES else len(text)
+    if size > MAX_ROBOT_FILE_BYTES:
+        raise ConfigError(f'robot file {source}: {size} bytes is larger than the limit of '
+                          f'{MAX_ROBOT_FILE_BYTES} bytes')
+    loader = _RobotYamlLoader(text, source)
+    try:
+        return loader.get_single_data()
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'robot file {source}: not valid YAML ({exc})') from exc
+    finally:
+        loader.dispose()
+
+
+def load_robot(robot: str | os.PathLike) -> Robot:
+    """Load and validate a robot from a YAML file path or a bundled robot name.
+
+    The file is refused before parsing when it is larger than :data:`MAX_ROBOT_FILE_BYTES` (1 MiB), and
+    while parsing on the first YAML alias or anchor, duplicate key, or nesting deeper than
+    :data:`MAX_ROBOT_NESTING`.
+
+    Raises
+    ------
+    ConfigError
+        Unknown robot, unreadable or refused YAML, or an invalid description (the message names the
+        field).
     """
     path = resolve_robot_path(robot)
     try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'robot file {path.name}: not valid YAML ({exc})') from exc
-    return robot_from_dict(raw, source=path.stem)
+        with path.open('rb') as f:
+            data = f.read(MAX_ROBOT_FILE_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f'robot file {path.name}: cannot be read ({exc.strerror or exc})') from exc
+    if len(data) > MAX_ROBOT_FILE_BYTES:
+        raise ConfigError(f'robot file {path.name}: larger than the limit of {MAX_ROBOT_FILE_BYTES} bytes')
+    try:
+        text = data.decode('utf-8')
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f'robot file {path.name}: not UTF-8 text ({exc.reason} at byte {exc.start})') from exc
+    return robot_from_dict(parse_robot_yaml(text, path.name), source=path.stem)
