@@ -31,6 +31,7 @@ import numpy as np
 from .. import launcher
 from ..core.errors import ConfigError
 from ..core.robot import Robot, load_robot, resolve_robot_path
+from .output_paths import check_output_file
 
 #: Node start order (hardware first).
 NODES = ('sim_hardware', 'model_node', 'tension_allocator', 'pose_controller')
@@ -372,6 +373,7 @@ def _plot(rec, results: list, events: list, path: Path, t_origin: float) -> None
 
 def run(args: argparse.Namespace) -> int:
     resolve_robot_path(args.robot)
+    check_output_file(args.out)
     for name in ('goal_timeout', 'position_tolerance', 'angle_tolerance', 'hold'):
         v = getattr(args, name)
         if not (math.isfinite(v) and v > 0):

@@ -12,6 +12,7 @@ import json
 
 from ..analysis.figures import DEFAULT_ACTUATOR, PAPER_DPI, PAPER_FIGURE_NUMBERS, ROW_LIMIT_MODES
 from ..core.errors import InputError
+from .output_paths import check_output_dir
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -65,6 +66,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_paper(args: argparse.Namespace) -> int:
     from ..analysis.figures import paper_figures
+    check_output_dir(args.out)
     if not 10 <= args.dpi <= 1200:
         raise InputError(f'--dpi: must be in [10, 1200], got {args.dpi}')
     out = paper_figures(args.out, formats=args.formats, actuator=args.actuator, position=args.position, dpi=args.dpi,
@@ -81,6 +83,7 @@ def run_paper(args: argparse.Namespace) -> int:
 def run_closure(args: argparse.Namespace) -> int:
     from ..analysis.figures import closure_curve, render_closure_figure
     from ..core.robot import load_robot
+    check_output_dir(args.out)
     robot = load_robot(args.robot)
     forms = ('statics', 'paper') if args.formulation == 'both' else (args.formulation,)
     curves = [closure_curve(robot, args.slider, args.position, args.samples, f) for f in forms]

@@ -5,6 +5,8 @@ import argparse
 import json
 from pathlib import Path
 
+from .output_paths import check_output_file
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -22,6 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..analysis.report import build_report, render_markdown
+    if args.out:
+        check_output_file(args.out)
     report = build_report(workspace_grid_size=tuple(args.grid), include_extension=not args.no_extension)
     if args.json:
         print(json.dumps(report.as_dict()))

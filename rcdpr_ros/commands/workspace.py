@@ -18,6 +18,7 @@ from ..core.errors import InputError
 from ..core.robot import load_robot
 from ..core.workspace import (SWEEP_PLAN_BUDGET, compare_workspaces, orientation_range, sweep_workspace,
                               workspace_grid)
+from .output_paths import check_output_dir
 
 
 class ProgressBar:
@@ -129,6 +130,7 @@ def _print_summary(s: dict, stream: TextIO) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_output_dir(args.out)
     robot = load_robot(args.robot)
     if args.phi_range is not None:
         lo, hi, n = args.phi_range
