@@ -30,6 +30,7 @@ import numpy as np
 from .. import launcher
 from ..core.errors import ConfigError
 from ..core.robot import Robot, load_robot, resolve_robot_path
+from .output_paths import check_output_file
 
 #: Node start order (hardware first).
 NODES = launcher.NODES
@@ -371,6 +372,7 @@ def _plot(rec, results: list, events: list, path: Path, t_origin: float) -> None
 
 def run(args: argparse.Namespace) -> int:
     resolve_robot_path(args.robot)
+    check_output_file(args.out)
     for name in ('goal_timeout', 'position_tolerance', 'angle_tolerance', 'hold'):
         v = getattr(args, name)
         if not (math.isfinite(v) and v > 0):
