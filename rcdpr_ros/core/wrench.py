@@ -55,14 +55,16 @@ not treat it). The paper's model has no slider-equilibrium rows.
 """
 from __future__ import annotations
 
+import math
+import struct
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .errors import InputError
+from .errors import GeometryError, InputError
 from .kinematics import CableGeometry, as_array, cable_geometry
-from .robot import ACTIVE, LOCKED, PASSIVE, Robot
+from .robot import ACTIVE, LOCKED, MIN_LENGTH, PASSIVE, Robot
 
 FORMULATIONS = ('statics', 'paper')
 FRAMES = ('platform', 'world')
@@ -353,3 +355,192 @@ def wrench_jacobian(robot: Robot, pose: Any, sliders: Any = None, formulation: s
                           matrix=mat, equality_matrix=eq, equality_names=tuple(names),
                           equality_sliders=np.array(sl, dtype=int), equality_mass=np.array(mass, dtype=float),
                           lower=lower, upper=upper, geometry=g)
+
+
+class WrenchKernel:
+    r"""Single-pose statics wrench Jacobian into preallocated buffers: the control-loop hot path.
+
+    :func:`wrench_jacobian` is the reference: it validates, broadcasts over batches and returns a fresh
+    :class:`WrenchJacobian`. A control loop asks for one configuration of one robot at every cycle, and
+    for 4-8 cables a numpy call costs more than the arithmetic it does (about 40 calls of 0.3-1 us each),
+    so this kernel runs the same formulas on Python floats (one ``math.cos``/``math.sin`` per pose, one
+    ``math.sqrt`` per cable) and writes every entry with a single buffer assignment. Tests compare it
+    with :func:`wrench_jacobian` to round-off for every bundled robot, frame and slider status.
+
+    Parameters
+    ----------
+    robot : Robot
+    frame : {'platform', 'world'}
+        Frame of the wrench rows (the moment is about the platform centre in both).
+
+    Attributes
+    ----------
+    matrix : ndarray, (3, m)
+        Wrench per unit actuator force, columns as :attr:`WrenchJacobian.matrix` (slider columns zero).
+        A view into :attr:`stacked`; overwritten by every :meth:`update`.
+    equality_matrix : ndarray, (r, m)
+        Slider-equilibrium rows, as :attr:`WrenchJacobian.equality_matrix` (view into :attr:`stacked`).
+    stacked : ndarray, (3 + r, m)
+        ``matrix`` above ``equality_matrix`` (C-contiguous): the QP constraint matrix.
+    lower, upper : ndarray, (m,)
+        Actuator bounds (N), constant for the robot (read-only).
+    equality_names, equality_sliders, equality_mass, columns
+        As :class:`WrenchJacobian`.
+    lengths : list of float, (n,)
+        Cable lengths of the last update (m).
+    rail_projection : list of float, (n,)
+        ``u_i . d_i`` of the last update (world frame; 0 for fixed exit points).
+
+    Notes
+    -----
+    The ``statics`` formulation only; the ``paper`` model goes through :func:`wrench_jacobian`.
+    Not thread-safe (one kernel per thread).
+    """
+
+    def __init__(self, robot: Robot, frame: str = 'platform') -> None:
+        self.robot = robot
+        self.frame = _check_choice(frame, FRAMES, 'frame')
+        n = robot.n_cables
+        act = robot.active_sliders
+        m = n + len(act)
+        self.n, self.m = n, m
+        self._bx = [float(v) for v in robot.attachments[0]]
+        self._by = [float(v) for v in robot.attachments[1]]
+        self._ox = [float(v) for v in robot.rail_origins[0]]
+        self._oy = [float(v) for v in robot.rail_origins[1]]
+        self._dx = [float(v) for v in robot.rail_directions[0]]
+        self._dy = [float(v) for v in robot.rail_directions[1]]
+        self._chains = tuple(robot.slider_chains)
+        self._home = [float(v) for v in robot.slider_home]
+        col_of = {j: n + a for a, j in enumerate(act)}
+        template = [0.0] * (3 * m)
+        eq_sign, eq_index, names, sl, mass = [], [], [], [], []
+        for j, (i, status) in enumerate(zip(robot.slider_chains, robot.slider_status)):
+            if status == LOCKED:
+                continue
+            row = [0.0] * m
+            if status == ACTIVE:
+                row[col_of[j]] = 1.0
+                eq_sign.append(-1.0)
+                mass.append(float(robot.slider_mass[j]))
+            else:
+                eq_sign.append(1.0)
+                mass.append(0.0)
+            eq_index.append(((3 + len(names)) * m + i, i))
+            template.extend(row)
+            names.append(f'{status}:{robot.slider_names[j]}')
+            sl.append(j)
+        self._template = template
+        self._eq = tuple((idx, i, sg) for (idx, i), sg in zip(eq_index, eq_sign))
+        r = len(names)
+        self.stacked = np.zeros((3 + r, m))
+        self._flat = self.stacked.reshape(-1)
+        self.matrix = self.stacked[:3]
+        self.equality_matrix = self.stacked[3:]
+        self.equality_names = tuple(names)
+        self.equality_sliders = np.array(sl, dtype=int)
+        self.equality_mass = np.array(mass, dtype=float)
+        self.columns = robot.actuator_names
+        self.lower = np.concatenate([robot.tension_min, robot.slider_force_min[list(act)]])
+        self.upper = np.concatenate([robot.tension_max, robot.slider_force_max[list(act)]])
+        self.lower.setflags(write=False)
+        self.upper.setflags(write=False)
+        self.lengths = [0.0] * n
+        self.rail_projection = [0.0] * n
+        self._platform = self.frame == 'platform'
+        self._cables = tuple(zip(self._bx, self._by, self._dx, self._dy))
+        self._pack = struct.Struct(f'{self.stacked.size}d').pack_into   # one C call fills the buffer
+        self.pose: Any = None         # the last update's inputs (as given, arrays as lists)
+        self.sliders: Any = None
+
+    def update(self, pose: Any, sliders: Any = None) -> np.ndarray:
+        """Recompute every buffer at one configuration; returns :attr:`stacked` (no copy).
+
+        Parameters
+        ----------
+        pose : sequence of 3 floats
+            ``(x, y, phi)`` (m, m, rad, world frame).
+        sliders : sequence of k floats, optional
+            Slider coordinates (m); home by default.
+
+        Raises
+        ------
+        InputError
+            Wrong number of values or a non-finite one (naming ``pose`` or ``sliders``).
+        GeometryError
+            A cable of (near) zero length, as :func:`~rcdpr_ros.core.kinematics.cable_geometry`.
+        """
+        if type(pose) is np.ndarray:
+            pose = pose.tolist()
+        s = self._home if sliders is None else (sliders.tolist() if type(sliders) is np.ndarray else sliders)
+        chains = self._chains
+        try:
+            x, y, phi = pose
+            total = x + y + phi
+            if len(s) != len(chains):
+                raise InputError(f'sliders: expected {len(chains)} values, got {len(s)}')
+            ax, ay, dx, dy = self._ox[:], self._oy[:], self._dx, self._dy
+            for j, i in enumerate(chains):
+                sj = s[j]
+                total += sj
+                ax[i] += dx[i] * sj
+                ay[i] += dy[i] * sj
+            c, sn = math.cos(phi), math.sin(phi)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f'pose/sliders: expected (x, y, phi) and {len(chains)} slider values, '
+                             f'got {pose!r}, {sliders!r}') from exc
+        if total - total != 0.0:     # NaN or inf somewhere
+            bad = 'pose' if (x + y + phi) - (x + y + phi) != 0.0 else 'sliders'
+            raise InputError(f'{bad}: contains a non-finite value ({pose!r}, {sliders!r})')
+        m = self.m
+        m2 = 2 * m
+        out = self._template[:]
+        lengths, proj = self.lengths, self.rail_projection
+        sqrt = math.sqrt
+        platform = self._platform
+        for i, (bxi, byi, dxi, dyi) in enumerate(self._cables):
+            rx = c * bxi - sn * byi
+            ry = sn * bxi + c * byi
+            vx = ax[i] - x - rx
+            vy = ay[i] - y - ry
+            li = sqrt(vx * vx + vy * vy)
+            if li < MIN_LENGTH:
+                raise GeometryError(f'cable {self.robot.cable_names[i]}: zero length at this pose (exit point '
+                                    f'on the attachment); its direction is undefined')
+            ux = vx / li
+            uy = vy / li
+            lengths[i] = li
+            proj[i] = ux * dxi + uy * dyi
+            out[m2 + i] = rx * uy - ry * ux
+            if platform:        # force rows in {O}: rotate by R(phi)^T
+                out[i] = c * ux + sn * uy
+                out[m + i] = c * uy - sn * ux
+            else:
+                out[i] = ux
+                out[m + i] = uy
+        for idx, i, sign in self._eq:
+            out[idx] = sign * proj[i]
+        self._pack(self._flat, 0, *out)
+        self.pose = pose
+        self.sliders = s
+        return self.stacked
+
+    def equality_rhs(self, slider_accel: Any = None) -> np.ndarray:
+        """Right-hand side ``equality_mass * a`` of the slider rows (see :meth:`WrenchJacobian.equality_rhs`)."""
+        if slider_accel is None:
+            return np.zeros(len(self.equality_names))
+        a = np.asarray(slider_accel, dtype=float) if not isinstance(slider_accel, str) else None
+        if a is None or a.ndim != 1 or a.shape[0] != self.robot.n_sliders or not np.all(np.isfinite(a)):
+            raise InputError(f'slider_accel: expected one finite acceleration per slider, got {slider_accel!r}')
+        return self.equality_mass * a[self.equality_sliders]
+
+    def jacobian(self) -> WrenchJacobian:
+        """The last update as a :class:`WrenchJacobian` (copies; geometry recomputed by the reference)."""
+        if self.pose is None:
+            raise InputError('WrenchKernel.jacobian: no configuration yet (call update first)')
+        g = cable_geometry(self.robot, np.array(self.pose, dtype=float), np.array(self.sliders, dtype=float))
+        return WrenchJacobian(formulation='statics', frame=self.frame, rows=ROWS, columns=self.columns,
+                              matrix=self.matrix.copy(), equality_matrix=self.equality_matrix.copy(),
+                              equality_names=self.equality_names, equality_sliders=self.equality_sliders.copy(),
+                              equality_mass=self.equality_mass.copy(), lower=self.lower.copy(),
+                              upper=self.upper.copy(), geometry=g)

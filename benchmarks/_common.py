@@ -1,0 +1,147 @@
+"""Shared pieces of the benchmarks: timing loops, percentiles, ratios and the one ``--json`` schema.
+
+Every benchmark that uses this module prints one JSON object of the form (``benchmarks/README.md``)::
+
+    {"benchmark": str, "schema": 1, "load": {...}, "python": str, "numpy": str,
+     "rows": [{"case": str, "method": str, "role": "project" | "baseline" | "limit",
+               "unit": "us" | "poses/s", "p50": float, "p99": float, "max": float, "samples": int,
+               "ratio": {"<baseline method>": float, ...}, ...extra fields}],
+     "goals": [{"name": str, "value": float, "goal": float, "met": bool}]}
+
+``p50``/``p99``/``max`` are times per call (us) for latency rows and rates for throughput rows
+(``unit`` says which); ``ratio`` is the project's speed over the named baseline's, timed in the same
+run (> 1: the project is faster).
+"""
+from __future__ import annotations
+
+import copy
+import gc
+import os
+import platform
+import time
+from typing import Callable, Sequence
+
+import numpy as np
+import yaml
+
+SCHEMA_VERSION = 1
+
+
+def load_info() -> dict:
+    """What else ran on the machine: load averages and core count (the numbers are only as quiet as this)."""
+    try:
+        one, five, fifteen = os.getloadavg()
+    except OSError:  # pragma: no cover - not on Linux
+        one = five = fifteen = float('nan')
+    return {'loadavg_1m': one, 'loadavg_5m': five, 'loadavg_15m': fifteen, 'cpus': os.cpu_count()}
+
+
+def header(name: str) -> dict:
+    """The fixed top-level fields of a benchmark's JSON object."""
+    return {'benchmark': name, 'schema': SCHEMA_VERSION, 'load': load_info(), 'python': platform.python_version(),
+            'numpy': np.__version__, 'rows': [], 'goals': []}
+
+
+def time_calls(fn: Callable[[int], object], n: int, *, warmup: int = 50, budget_s: float = 20.0) -> np.ndarray:
+    """Wall time of ``n`` calls ``fn(i)`` (s each), garbage collector off, after ``warmup`` untimed calls.
+
+    Stops early (fewer samples) when ``budget_s`` is spent, so a busy machine cannot stretch a run.
+    """
+    for i in range(warmup):
+        fn(i)
+    out = np.empty(n)
+    clock = time.perf_counter
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        stop = clock() + budget_s
+        k = 0
+        for k in range(n):
+            t0 = clock()
+            fn(k)
+            out[k] = clock() - t0
+            if out[k] + t0 > stop:
+                k += 1
+                break
+        else:
+            k = n
+    finally:
+        if enabled:
+            gc.enable()
+    return out[:k]
+
+
+def latency_row(case: str, method: str, role: str, seconds: np.ndarray, **extra) -> dict:
+    """A latency row (us): p50 / p99 / max of the samples."""
+    us = np.asarray(seconds) * 1e6
+    row = {'case': case, 'method': method, 'role': role, 'unit': 'us', 'p50': float(np.percentile(us, 50)),
+           'p99': float(np.percentile(us, 99)), 'max': float(us.max()), 'samples': int(us.size), 'ratio': {}}
+    row.update(extra)
+    return row
+
+
+def rate_row(case: str, method: str, role: str, items: int, seconds: Sequence[float], **extra) -> dict:
+    """A throughput row (items/s) from repeated runs of ``items`` each: p50 of the rate, p99 the slow end
+    (1st percentile of the rate), max the best run."""
+    rates = items / np.asarray(seconds, dtype=float)
+    row = {'case': case, 'method': method, 'role': role, 'unit': 'poses/s', 'p50': float(np.percentile(rates, 50)),
+           'p99': float(np.percentile(rates, 1)), 'max': float(rates.max()), 'samples': int(rates.size),
+           'ratio': {}}
+    row.update(extra)
+    return row
+
+
+def add_ratios(rows: list, project: str, baselines: Sequence[str]) -> None:
+    """Fill ``ratio`` of the ``project`` row of every case: its speed over each baseline's (p50)."""
+    by_case: dict = {}
+    for r in rows:
+        by_case.setdefault(r['case'], {})[r['method']] = r
+    for methods in by_case.values():
+        p = methods.get(project)
+        if p is None:
+            continue
+        for b in baselines:
+            q = methods.get(b)
+            if q is None:
+                continue
+            if p['unit'] == 'us':
+                p['ratio'][b] = q['p50'] / p['p50']
+            else:
+                p['ratio'][b] = p['p50'] / q['p50']
+
+
+def goal(name: str, value: float, target: float, *, at_most: bool) -> dict:
+    """A goal entry: ``met`` when ``value <= target`` (``at_most``) or ``>= target``."""
+    return {'name': name, 'value': float(value), 'goal': float(target),
+            'met': bool(value <= target if at_most else value >= target)}
+
+
+def print_rows(rows: list) -> None:
+    """The human-readable table of a benchmark's rows."""
+    print(f'{"case":<30} {"method":<22} {"role":<8} {"p50":>11} {"p99":>11} {"max":>11}  unit     ratios')
+    for r in rows:
+        ratios = ', '.join(f'{v:.2f}x {k}' for k, v in r['ratio'].items())
+        print(f'{r["case"]:<30} {r["method"]:<22} {r["role"]:<8} {r["p50"]:>11.4g} {r["p99"]:>11.4g} '
+              f'{r["max"]:>11.4g}  {r["unit"]:<8} {ratios}')
+
+
+def print_goals(goals: list) -> None:
+    for g in goals:
+        print(f'goal {g["name"]}: {g["value"]:.4g} (goal {g["goal"]:.4g}) {"met" if g["met"] else "MISSED"}')
+
+
+def eight_cable_robot():
+    """An 8-cable planar robot: paper_4prpr's four PRPR chains plus four fixed-anchor RPR chains at the
+    frame's edge midpoints (mixed active sliders and fixed exit points, 12 actuators)."""
+    from rcdpr_ros.core.robot import resolve_robot_path, robot_from_dict
+    raw = yaml.safe_load(resolve_robot_path('paper_4prpr').read_text())
+    raw = copy.deepcopy(raw)
+    raw['name'] = 'bench_8cable'
+    anchors = [([0.5, 0.0], [0.195, 0.0]), ([0.0, 0.5], [0.0, 0.08]), ([-0.5, 0.0], [-0.195, 0.0]),
+               ([0.0, -0.5], [0.0, -0.08])]
+    for k, (anchor, attach) in enumerate(anchors, start=5):
+        raw['chains'].append({'name': f'chain{k}', 'joints': [
+            {'name': f'pivot{k}', 'type': 'R', 'status': 'passive', 'anchor': anchor},
+            {'name': f'cable{k}', 'type': 'P', 'status': 'active', 'tension': [0.0, 1.0], 'length': [0.01, 1.5]},
+            {'name': f'contact{k}', 'type': 'R', 'status': 'passive', 'attachment': attach}]})
+    return robot_from_dict(raw, source='bench_8cable')
