@@ -3,6 +3,12 @@
 
 Measured in one run, each against a baseline of the same run:
 
+* ``sweep with geometry`` (the headline, ``rows``) rate (poses/s, every grid pose, geometry included) of
+  :func:`sweep_workspace` with home sliders on a 61 x 61 x 5 grid against ``numpy_reference`` (plain
+  vectorised numpy of the same computation: frame test, cable geometry, length limits, wrench matrices,
+  hyperplane shifting over every generator pair; the slider-equilibrium bounds from the core) and
+  ``previous_path`` (the sweep's former inner loop, which computed the geometry three times per pose),
+  with the largest margin difference to the reference;
 * ``sweep fixed``   rate (poses/s) of :func:`sweep_workspace` with fixed (home) sliders on a 41 x 41 x 5
   grid, against a per-pose loop of ``aws.robot_capacity_margin`` (one call per pose) on a subset;
 * ``sweep optimal`` rate of the sweep with sliders planned per pose (vectorised planner, default sweep
@@ -12,7 +18,8 @@ Measured in one run, each against a baseline of the same run:
   (one evaluation per call, started at home, clipped to the rails, 400 evaluations).
 
 Robots: ``paper_4rpr`` (reference, sliders relocated between tasks), ``paper_4prpr`` and ``lab_4prpr``
-(statics). Goals: planner p99 <= 50 ms per pose on ``lab_4prpr`` at the default budget (the
+(statics), and for the sweep rows an 8-cable robot. Goals: sweep with geometry >= 2x the numpy
+reference, planner p99 <= 50 ms per pose on ``lab_4prpr`` at the default budget (the
 ``pose_controller`` budget) and batched fixed-slider sweeps >= 20x the per-pose loop. Bounded
 (well under a minute); ``--json`` prints one JSON object, ``--check`` exits 1 when a goal is missed.
 BLAS is pinned to one thread.
@@ -32,14 +39,22 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from pathlib import Path  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
 from rcdpr_ros.core.aws import robot_capacity_margin  # noqa: E402
-from rcdpr_ros.core.reconfiguration import (DEFAULT_BUDGET, FAST_BUDGET, configuration_margin,  # noqa: E402
-                                            plan_sliders)
+from rcdpr_ros.core.reconfiguration import (DEFAULT_BUDGET, FAST_BUDGET, cable_lengths_ok,  # noqa: E402
+                                            configuration_margin, plan_sliders)
 from rcdpr_ros.core.robot import load_robot  # noqa: E402
-from rcdpr_ros.core.workspace import SWEEP_PLAN_BUDGET, sweep_workspace, workspace_grid  # noqa: E402
+from rcdpr_ros.core.workspace import (SWEEP_PLAN_BUDGET, platform_inside_frame, sweep_workspace,  # noqa: E402
+                                      workspace_grid)
+from rcdpr_ros.core.wrench import effective_tension_bounds  # noqa: E402
 
 PLANNER_P99_GOAL_MS = 50.0
 SWEEP_SPEEDUP_GOAL = 20.0
+SWEEP_REFERENCE_GOAL = 2.0
 ROBOTS = ('paper_4rpr', 'paper_4prpr', 'lab_4prpr')
 
 
@@ -53,6 +68,98 @@ def random_poses(robot, n: int, seed: int) -> np.ndarray:
     half = 0.2 * np.asarray(robot.frame_size)
     return np.column_stack([rng.uniform(-half[0], half[0], n), rng.uniform(-half[1], half[1], n),
                             rng.uniform(-0.3, 0.3, n)])
+
+
+class _Projection:
+    """The one field of a cable geometry that ``effective_tension_bounds`` reads."""
+
+    def __init__(self, rail_projection: np.ndarray) -> None:
+        self.rail_projection = rail_projection
+
+
+def numpy_reference_sweep(robot, poses, sliders):
+    """Plain vectorised numpy: inside-frame test, cable geometry, length limits, wrench matrices and
+    hyperplane shifting over every generator pair (zero required wrench)."""
+    P = poses.shape[0]
+    x, y, phi = poses[:, 0], poses[:, 1], poses[:, 2]
+    c, s = np.cos(phi), np.sin(phi)
+    hw, hh = 0.5 * robot.platform.width, 0.5 * robot.platform.height
+    fw, fh = 0.5 * robot.frame_size[0], 0.5 * robot.frame_size[1]
+    inside = (np.abs(x) + np.abs(c) * hw + np.abs(s) * hh <= fw + 1e-12) & \
+             (np.abs(y) + np.abs(s) * hw + np.abs(c) * hh <= fh + 1e-12)
+    coord = np.zeros((P, robot.n_cables))
+    coord[:, list(robot.slider_chains)] = sliders
+    a = robot.rail_origins[None] + coord[:, None, :] * robot.rail_directions[None]      # (P, 2, n)
+    b = robot.attachments
+    arm = np.stack([c[:, None] * b[0] - s[:, None] * b[1], s[:, None] * b[0] + c[:, None] * b[1]], 1)
+    v = a - poses[:, :2, None] - arm
+    length = np.sqrt((v ** 2).sum(1))
+    ok = inside & np.all((length >= np.maximum(robot.length_min, 1e-6)) & (length <= robot.length_max), 1)
+    u = v / length[:, None, :]
+    mz = arm[:, 0] * u[:, 1] - arm[:, 1] * u[:, 0]
+    fx = c[:, None] * u[:, 0] + s[:, None] * u[:, 1]
+    fy = -s[:, None] * u[:, 0] + c[:, None] * u[:, 1]
+    W = np.stack([fx, fy, mz], 2)                      # (P, n, 3) generators
+    lo, hi = effective_tension_bounds(robot, _Projection(rail_projection=(u * robot.rail_directions[None]).sum(1)))
+    W, lo, hi = W[ok], lo[ok], hi[ok]
+    r, mid = 0.5 * (hi - lo), 0.5 * (hi + lo)
+    q = np.einsum('pkx,pk->px', W, mid)
+    ia, ib = np.triu_indices(robot.n_cables, 1)
+    cn = np.cross(W[:, ia], W[:, ib])                  # (P, pairs, 3)
+    sup = np.einsum('pqk,pk->pq', np.abs(np.einsum('pqx,pkx->pqk', cn, W)), r)
+    off = np.abs(np.einsum('pqx,px->pq', cn, q))
+    norm = np.sqrt((cn ** 2).sum(-1))
+    scale = (W ** 2).sum(-1).mean(-1, keepdims=True) * r.max(-1, keepdims=True) ** 2
+    valid = norm > 1e-12 * np.maximum(scale, 1e-300)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        marg = np.where(valid, (sup - off) / norm, np.inf).min(-1)
+    marg = np.where(np.isinf(marg) | np.any(lo > hi, -1), -np.inf, marg)
+    out = np.full(P, -np.inf)
+    out[ok] = marg
+    return out, ok
+
+
+def previous_sweep(robot, poses: np.ndarray, sliders: np.ndarray) -> np.ndarray:
+    """The sweep's previous inner loop: the cable geometry computed three times per pose (length check,
+    margin, length check again to label the excluded poses)."""
+    inside = platform_inside_frame(robot, poses)
+    idx = np.flatnonzero(inside)
+    ok = cable_lengths_ok(robot, poses[idx], sliders[idx])
+    out = np.full(poses.shape[0], -np.inf)
+    sel = idx[ok]
+    out[sel] = robot_capacity_margin(robot, poses[sel], sliders[sel])
+    cable_lengths_ok(robot, poses[idx], sliders[idx])
+    return out
+
+
+def bench_sweep_geometry(name: str, robot, repeats: int, n: int) -> list:
+    """Rows of the fixed-slider sweep with geometry included: sweep_workspace, the plain numpy
+    reference and the previous inner loop, on the same n x n x 5 grid (poses/s over every grid pose)."""
+    grid = workspace_grid(robot, n, n, np.linspace(-0.3, 0.3, 5))
+    poses = grid.poses().reshape(-1, 3)
+    sl = np.broadcast_to(robot.home_sliders(), (poses.shape[0], robot.n_sliders))
+    wmap = sweep_workspace(robot, grid)
+    ref, _ = numpy_reference_sweep(robot, poses, sl)
+    mine = wmap.margin.reshape(-1)
+    finite = np.isfinite(mine) & np.isfinite(ref)
+    diff = float(np.abs(mine[finite] - ref[finite]).max()) if finite.any() else 0.0
+    mismatch = int((np.isfinite(mine) != np.isfinite(ref)).sum())
+    times = {'sweep_workspace': [], 'numpy_reference': [], 'previous_path': []}
+    for _ in range(repeats):    # interleaved, so a load change hits all three alike
+        for method, fn in (('sweep_workspace', lambda: sweep_workspace(robot, grid)),
+                           ('numpy_reference', lambda: numpy_reference_sweep(robot, poses, sl)),
+                           ('previous_path', lambda: previous_sweep(robot, poses, sl))):
+            t0 = time.perf_counter()
+            fn()
+            times[method].append(time.perf_counter() - t0)
+    total = poses.shape[0]
+    rows = [C.rate_row(name, 'sweep_workspace', 'project', total, times['sweep_workspace'],
+                       grid_poses=total, evaluated=int(wmap.evaluated.sum()),
+                       max_abs_diff_vs_numpy_reference=diff, finite_mismatch_vs_numpy_reference=mismatch),
+            C.rate_row(name, 'numpy_reference', 'baseline', total, times['numpy_reference'], grid_poses=total),
+            C.rate_row(name, 'previous_path', 'baseline', total, times['previous_path'], grid_poses=total)]
+    C.add_ratios(rows, 'sweep_workspace', ['numpy_reference', 'previous_path'])
+    return rows
 
 
 def bench_fixed(robot, repeats: int, loop_poses: int) -> dict:
@@ -141,7 +248,10 @@ def bench_planner(robot, n_poses: int, nm_poses: int, nm_fev: int) -> dict:
 
 def run(quick: bool) -> dict:
     repeats, loop_poses = (2, 150) if quick else (3, 400)
-    out = {'python': platform.python_version(), 'numpy': np.__version__, 'robots': {}}
+    out = {**C.header('bench_workspace'), 'python': platform.python_version(), 'numpy': np.__version__,
+           'robots': {}}
+    for name, robot in [(n, load_robot(n)) for n in ROBOTS] + [('bench_8cable', C.eight_cable_robot())]:
+        out['rows'].extend(bench_sweep_geometry(name, robot, 3 if quick else 5, 31 if quick else 61))
     for name in ROBOTS:
         robot = load_robot(name)
         out['robots'][name] = {
@@ -150,7 +260,10 @@ def run(quick: bool) -> dict:
             'planner': bench_planner(robot, 15 if quick else 40, 4 if quick else 8, 400),
         }
     lab = out['robots']['lab_4prpr']
+    ratio = min(r['ratio']['numpy_reference'] for r in out['rows'] if r['method'] == 'sweep_workspace')
     out['goals'] = {
+        'sweep_with_geometry_vs_numpy_reference_min': {'value': ratio, 'goal': SWEEP_REFERENCE_GOAL,
+                                                       'met': ratio >= SWEEP_REFERENCE_GOAL},
         'planner_p99_ms_lab_default': {'value': lab['planner']['default']['p99'], 'goal': PLANNER_P99_GOAL_MS,
                                        'met': lab['planner']['default']['p99'] <= PLANNER_P99_GOAL_MS},
         'sweep_fixed_speedup_min': {'value': min(r['sweep_fixed']['speedup'] for r in out['robots'].values()),
@@ -162,7 +275,10 @@ def run(quick: bool) -> dict:
 
 
 def print_table(out: dict) -> None:
-    print(f'python {out["python"]}, numpy {out["numpy"]}')
+    print(f'python {out["python"]}, numpy {out["numpy"]}, load average {out["load"]["loadavg_1m"]:.2f} '
+          f'on {out["load"]["cpus"]} cores')
+    print('\nfixed-slider sweeps with geometry included (poses/s over every grid pose; baselines of the same run)')
+    C.print_rows(out['rows'])
     print('\nworkspace sweeps (poses/s over evaluated poses; baseline: per-pose loop in the same run)')
     print(f'{"robot":<12} {"mode":<8} {"poses":>7} {"sweep s":>8} {"rate":>10} {"loop rate":>10} {"speed-up":>9}')
     for name, r in out['robots'].items():

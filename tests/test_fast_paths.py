@@ -127,3 +127,50 @@ def test_hot_cycle_equals_reference_cycle(robot_name):
         np.testing.assert_allclose(x_fast, x_ref, rtol=0, atol=1e-10)
         optimal += st_fast == 'optimal'
     assert optimal > 0
+
+
+@pytest.mark.parametrize('name', BUNDLED)
+def test_fused_statics_generators_equal_the_reference_functions(name):
+    from rcdpr_ros.core.kinematics import cable_geometry
+    from rcdpr_ros.core.reconfiguration import statics_generators
+    from rcdpr_ros.core.wrench import effective_tension_bounds, wrench_matrix
+    for mix in STATUS_MIXES:
+        robot = load_robot(name) if mix is None else load_robot(name).with_slider_status(mix)
+        poses, sliders = configurations(robot, 300, seed=5)
+        mats, lo, hi, lengths = statics_generators(robot, poses, sliders)
+        g = cable_geometry(robot, poses, sliders)
+        np.testing.assert_allclose(mats, wrench_matrix(robot, poses, sliders, 'platform', geometry=g), rtol=0,
+                                   atol=1e-14)
+        ref_lo, ref_hi = effective_tension_bounds(robot, g)
+        np.testing.assert_array_equal(np.isfinite(lo), np.isfinite(ref_lo))
+        np.testing.assert_array_equal(np.isfinite(hi), np.isfinite(ref_hi))
+        fin = np.isfinite(ref_lo) & np.isfinite(ref_hi)
+        np.testing.assert_allclose(lo[fin], ref_lo[fin], rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(hi[fin], ref_hi[fin], rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(lengths, g.lengths, rtol=1e-15)
+
+
+@pytest.mark.parametrize('formulation', ('statics', 'paper'))
+def test_sweep_margin_with_one_geometry_equals_the_reference_composition(formulation):
+    from rcdpr_ros.core.aws import robot_capacity_margin
+    from rcdpr_ros.core.reconfiguration import cable_lengths_ok, configuration_margin_and_lengths
+    for name in ('paper_4prpr', 'lab_4prpr', 'paper_3rpr_1prpr'):
+        robot = load_robot(name)
+        poses, sliders = configurations(robot, 400, seed=9)
+        # every 7th pose puts cable 1 at 5 mm (below its length limit; the paper robots' frames are too
+        # small for a cable beyond l_max)
+        for q in range(0, poses.shape[0], 7):
+            c, s = np.cos(poses[q, 2]), np.sin(poses[q, 2])
+            b = robot.attachments[:, 0]
+            exit0 = robot.rail_origins[:, 0] + (sliders[q, 0] if 0 in robot.slider_chains else 0.0) \
+                * robot.rail_directions[:, 0]
+            poses[q, :2] = exit0 - np.array([c * b[0] - s * b[1], s * b[0] + c * b[1]]) - [0.005, 0.0]
+        margin, ok = configuration_margin_and_lengths(robot, poses, sliders, formulation)
+        ref_ok = cable_lengths_ok(robot, poses, sliders)
+        np.testing.assert_array_equal(ok, ref_ok)
+        assert 0 < ok.sum() < ok.size
+        ref = np.full(ok.size, -np.inf)
+        ref[ref_ok] = robot_capacity_margin(robot, poses[ref_ok], sliders[ref_ok], formulation)
+        np.testing.assert_array_equal(np.isfinite(margin), np.isfinite(ref))
+        fin = np.isfinite(ref)
+        np.testing.assert_allclose(margin[fin], ref[fin], rtol=1e-9, atol=1e-12)

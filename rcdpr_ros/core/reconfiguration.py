@@ -56,11 +56,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .aws import (FEASIBILITY_RTOL, as_required, feasibility_threshold, is_zero_wrench,  # noqa: F401
-                  robot_capacity_margin, robot_feasibility_threshold)
+from .aws import (FEASIBILITY_RTOL, as_required, capacity_margin, feasibility_threshold,  # noqa: F401
+                  is_zero_wrench, robot_capacity_margin, robot_feasibility_threshold)
 from .errors import InputError
 from .kinematics import as_array, cable_geometry
-from .robot import MIN_LENGTH, PASSIVE, Robot
+from .robot import ACTIVE, MIN_LENGTH, PASSIVE, Robot
+from .wrench import FORMULATIONS, paper_wrench_matrix
 
 #: Default number of margin evaluations per pose.
 DEFAULT_BUDGET = 3000
@@ -221,6 +222,88 @@ def cable_lengths_ok(robot: Robot, poses: np.ndarray, sliders: np.ndarray) -> np
     return np.all((lengths >= np.maximum(robot.length_min, MIN_LENGTH)) & (lengths <= robot.length_max), axis=-1)
 
 
+def statics_generators(robot: Robot, poses: np.ndarray, sliders: np.ndarray) -> tuple:
+    r"""Platform-frame statics wrench matrices, effective tension bounds and cable lengths of a batch, fused.
+
+    The same quantities as :func:`~rcdpr_ros.core.wrench.wrench_matrix` (``frame='platform'``),
+    :func:`~rcdpr_ros.core.wrench.effective_tension_bounds` (zero slider accelerations) and the cable
+    lengths of :func:`~rcdpr_ros.core.kinematics.cable_geometry`, equal to round-off, from one pass
+    over the batch: the cable vector is taken to the platform frame once, ``q_i = R^T (a_i - p) - b_i``,
+    and every output is written into its final array (no intermediate geometry object, no stacking).
+    Inputs are not validated (callers have: this is the sweep's inner loop).
+
+    Parameters
+    ----------
+    poses : ndarray (B, 3)
+        ``(x, y, phi)`` (m, m, rad).
+    sliders : ndarray (B, k)
+        Slider coordinates (m).
+
+    Returns
+    -------
+    matrices : ndarray (B, 3, n)
+        Wrench per unit tension in ``{O}``.
+    lower, upper : ndarray (B, n)
+        Effective tension bounds (N); ``lower > upper`` where the slider limits leave no tension.
+    lengths : ndarray (B, n)
+        Cable lengths (m); a zero length gives NaN directions (callers exclude such poses by length).
+    """
+    bsz, n = poses.shape[0], robot.n_cables
+    c = np.cos(poses[:, 2])[:, None]
+    sn = np.sin(poses[:, 2])[:, None]
+    ex = np.broadcast_to(robot.rail_origins[0], (bsz, n)) - poses[:, 0, None]
+    ey = np.broadcast_to(robot.rail_origins[1], (bsz, n)) - poses[:, 1, None]
+    chains = list(robot.slider_chains)
+    if chains:
+        ex[:, chains] += sliders * robot.rail_directions[0, chains]
+        ey[:, chains] += sliders * robot.rail_directions[1, chains]
+    mats = np.empty((bsz, 3, n))
+    ux, uy, mz = mats[:, 0], mats[:, 1], mats[:, 2]
+    bx, by = robot.attachments
+    np.multiply(c, ex, out=ux)          # q = R^T (a - p) - b, then u = q / |q| (platform frame)
+    ux += sn * ey
+    ux -= bx
+    np.multiply(c, ey, out=uy)
+    uy -= sn * ex
+    uy -= by
+    lengths = np.hypot(ux, uy)
+    ux /= lengths
+    uy /= lengths
+    np.multiply(bx, uy, out=mz)         # b x u (the planar moment is frame-invariant)
+    mz -= by * ux
+    lo = np.repeat(robot.tension_min[None], bsz, axis=0)
+    hi = np.repeat(robot.tension_max[None], bsz, axis=0)
+    status = robot.slider_status
+    act = [j for j, st in enumerate(status) if st == ACTIVE]
+    pas = [j for j, st in enumerate(status) if st == PASSIVE]
+    if act or pas:
+        # rail projection u . d (world) = u_body . R^T d
+        d = robot.rail_directions
+        ci_all = {}
+        for j in act + pas:
+            i = robot.slider_chains[j]
+            ci_all[j] = ux[:, i] * (c[:, 0] * d[0, i] + sn[:, 0] * d[1, i]) \
+                + uy[:, i] * (c[:, 0] * d[1, i] - sn[:, 0] * d[0, i])
+        for j in act:
+            i, ci = robot.slider_chains[j], ci_all[j]
+            fmin, fmax = float(robot.slider_force_min[j]), float(robot.slider_force_max[j])
+            a = np.where(ci > 0, fmin / ci, np.where(ci < 0, fmax / ci, -np.inf))
+            b = np.where(ci > 0, fmax / ci, np.where(ci < 0, fmin / ci, np.inf))
+            zero = np.abs(ci) <= 1e-12
+            if zero.any():
+                feasible = fmin <= 0 <= fmax
+                a[zero] = -np.inf if feasible else np.inf
+                b[zero] = np.inf if feasible else -np.inf
+            np.maximum(lo[:, i], a, out=lo[:, i])
+            np.minimum(hi[:, i], b, out=hi[:, i])
+        for j in pas:
+            i, ci = robot.slider_chains[j], ci_all[j]
+            along = np.abs(ci) > 1e-9
+            lo[along, i] = np.maximum(lo[along, i], 0.0)
+            hi[along, i] = np.minimum(hi[along, i], 0.0)
+    return mats, lo, hi, lengths
+
+
 def configuration_margin(robot: Robot, poses: Any, sliders: Any, formulation: str = 'statics',
                          required: Any = None) -> np.ndarray:
     """Capacity margin at a batch of configurations, ``-inf`` where a cable length is out of its limits.
@@ -237,18 +320,55 @@ def configuration_margin(robot: Robot, poses: Any, sliders: Any, formulation: st
     ndarray (...)
         Margin (see :func:`~rcdpr_ros.core.aws.capacity_margin`).
     """
+    return configuration_margin_and_lengths(robot, poses, sliders, formulation, required)[0]
+
+
+def configuration_margin_and_lengths(robot: Robot, poses: Any, sliders: Any, formulation: str = 'statics',
+                                     required: Any = None) -> tuple:
+    """:func:`configuration_margin` and :func:`cable_lengths_ok` of the same configurations, from one
+    cable geometry per configuration (the length check, the wrench matrices and the effective tension
+    bounds all read it; the reference computes it once for each).
+
+    Returns
+    -------
+    margin : ndarray (...)
+        As :func:`configuration_margin`.
+    lengths_ok : ndarray of bool (...)
+        As :func:`cable_lengths_ok`.
+    """
+    if formulation not in FORMULATIONS:
+        raise InputError(f"formulation: {formulation!r} is not one of ('statics', 'paper')")
     poses = as_array(poses, 'pose', (3,))
     sliders = as_array(sliders, 'sliders', (robot.n_sliders,))
     shape = np.broadcast_shapes(poses.shape[:-1], sliders.shape[:-1])
     p = np.broadcast_to(poses, shape + (3,)).reshape(-1, 3)
     s = np.broadcast_to(sliders, shape + (robot.n_sliders,)).reshape(-1, robot.n_sliders)
     out = np.full(p.shape[0], -np.inf)
-    ok = cable_lengths_ok(robot, p, s)
-    idx = np.flatnonzero(ok)
-    for start in range(0, idx.size, _CONFIGS_PER_CALL):
-        sel = idx[start:start + _CONFIGS_PER_CALL]
-        out[sel] = robot_capacity_margin(robot, p[sel], s[sel], formulation, required)
-    return out.reshape(shape)
+    req = as_required(required)
+    ok = np.zeros(p.shape[0], dtype=bool)
+    lmin = np.maximum(robot.length_min, MIN_LENGTH)
+    for start in range(0, p.shape[0], _CONFIGS_PER_CALL):
+        ps, ss = p[start:start + _CONFIGS_PER_CALL], s[start:start + _CONFIGS_PER_CALL]
+        with np.errstate(invalid='ignore', divide='ignore'):
+            if formulation == 'statics':
+                mats, lo, hi, lengths = statics_generators(robot, ps, ss)
+            else:
+                g = cable_geometry(robot, ps, ss, check=False)
+                lengths = g.lengths
+            good = np.all((lengths >= lmin) & (lengths <= robot.length_max), axis=-1)
+            ok[start:start + ps.shape[0]] = good
+            idx = np.flatnonzero(good)
+            if idx.size == 0:
+                continue
+            if formulation == 'statics':
+                mats, lo, hi = mats[idx], lo[idx], hi[idx]
+            else:
+                mats = paper_wrench_matrix(robot, ps, None, geometry=g)[idx]
+                act = list(robot.active_sliders)
+                lo = np.concatenate([robot.tension_min, robot.slider_force_min[act]])
+                hi = np.concatenate([robot.tension_max, robot.slider_force_max[act]])
+        out[start + idx] = capacity_margin(mats, lo, hi, req)
+    return out.reshape(shape), ok.reshape(shape)
 
 
 # ======================================================================================================

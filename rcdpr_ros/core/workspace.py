@@ -44,8 +44,9 @@ import numpy as np
 from .aws import RequiredWrenchSet, as_required
 from .errors import InputError, RcdprError
 from .kinematics import as_array
-from .reconfiguration import (DEFAULT_TOLERANCE, FEASIBILITY_RTOL, cable_lengths_ok, configuration_margin,
-                              feasibility_threshold, plan_sliders_batch)
+from .reconfiguration import (DEFAULT_TOLERANCE, FEASIBILITY_RTOL, cable_lengths_ok,  # noqa: F401
+                              configuration_margin, configuration_margin_and_lengths, feasibility_threshold,
+                              plan_sliders_batch)
 from .robot import Robot
 
 #: Pose status codes stored in :attr:`WorkspaceMap.status`.
@@ -329,7 +330,9 @@ def _evaluate_chunk(job: _SweepJob, poses: np.ndarray) -> tuple:
     if idx.size == 0:
         return margin, status, sliders, evaluations
     if job.slider_mode == 'fixed':
-        m = configuration_margin(robot, poses[idx], sliders[idx], job.formulation, job.required)
+        # one cable geometry per pose serves the length check and the margin
+        m, lengths_ok = configuration_margin_and_lengths(robot, poses[idx], sliders[idx], job.formulation,
+                                                         job.required)
         evaluations = int(idx.size)
     else:
         plan = plan_sliders_batch(robot, poses[idx], job.fixed_sliders, job.formulation, job.required,
@@ -339,8 +342,8 @@ def _evaluate_chunk(job: _SweepJob, poses: np.ndarray) -> tuple:
         m = plan.margin
         sliders[idx] = plan.sliders
         evaluations = int(plan.evaluations.sum())
+        lengths_ok = cable_lengths_ok(robot, poses[idx], sliders[idx])
     # -inf from the length check (or an empty AWS): tell the two apart with the length test.
-    lengths_ok = cable_lengths_ok(robot, poses[idx], sliders[idx])
     status[idx] = np.where(lengths_ok, STATUS_EVALUATED, STATUS_CABLE_LENGTH)
     margin[idx] = np.where(lengths_ok, m, -np.inf)
     return margin, status, sliders, evaluations
