@@ -2,19 +2,25 @@
 
 Writes ``workspace_<mode>.npz`` / ``.csv`` and a heatmap PNG per run into ``--out``; with
 ``--sliders optimal`` the fixed-slider map is computed on the same grid too and the gain is reported.
+
+``--engine dask`` runs the sweep's chunks on Dask distributed (:func:`dask_runner`): on the cluster
+whose scheduler ``--scheduler ADDRESS`` names, or on a LocalCluster of ``--workers`` processes bound to
+127.0.0.1. The chunks and so the map are those of the local run (see docs/performance.md).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 import time
-from typing import Any, Sequence, TextIO
+import uuid
+from typing import Any, Callable, Sequence, TextIO
 
 import numpy as np
 
 from ..analysis.figures import MAX_SLICES
-from ..core.errors import InputError
+from ..core.errors import InputError, RcdprError
 from ..core.robot import load_robot
 from ..core.workspace import (SWEEP_PLAN_BUDGET, compare_workspaces, orientation_range, sweep_workspace,
                               workspace_grid)
@@ -45,6 +51,89 @@ class ProgressBar:
         if done >= total:
             self.stream.write('\n')
         self.stream.flush()
+
+
+#: Chunks kept in flight per Dask worker thread (bounds the memory the cluster holds for one sweep).
+DASK_CHUNKS_IN_FLIGHT = 4
+
+
+def dask_runner(scheduler: str | None = None, workers: int = 1, *, connect_timeout: float = 30.0,
+                in_flight: int | None = None) -> Callable:
+    """A ``runner`` for :func:`~rcdpr_ros.core.workspace.sweep_workspace` on Dask distributed.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://host:8786``, started with ``dask scheduler``). Default: a
+        LocalCluster of ``workers`` single-threaded processes bound to 127.0.0.1, closed after the sweep.
+    workers : int
+        Processes of the LocalCluster (ignored with ``scheduler``).
+    connect_timeout : float
+        Seconds to wait for the scheduler.
+    in_flight : int, optional
+        Chunks submitted and not yet delivered at any time; default :data:`DASK_CHUNKS_IN_FLIGHT` per
+        worker thread (at least 2). Each result is copied into the map and released as soon as it
+        arrives, so the cluster never holds more than this many results.
+
+    Notes
+    -----
+    A worker that dies mid-sweep loses its running chunks; the scheduler gives them to the remaining
+    workers (Dask's ``allowed-failures``, 3 by default, bounds how often one chunk may take a worker
+    down with it). Each chunk is a pure function of the job and its poses, so a recomputed chunk gives
+    the same numbers and the map equals the local one.
+    """
+    if scheduler is None and (not isinstance(workers, int) or workers < 1):
+        raise InputError(f'workers: must be an integer >= 1, got {workers!r}')
+
+    def run(evaluate: Callable, job: Any, chunks: list, deliver: Callable) -> None:
+        try:
+            from distributed import Client, LocalCluster, as_completed
+        except ImportError as exc:  # pragma: no cover - a pinned dependency
+            raise RcdprError('--engine dask: the packages dask and distributed are not installed') from exc
+        cluster = None
+        try:
+            if scheduler is None:
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host='127.0.0.1',
+                                       dashboard_address=None, silence_logs=logging.ERROR)
+                client = Client(cluster, timeout=connect_timeout)
+            else:
+                client = Client(scheduler, timeout=connect_timeout)
+        except (OSError, TimeoutError) as exc:
+            if cluster is not None:
+                cluster.close()
+            raise RcdprError(f'--scheduler: cannot reach the Dask scheduler {scheduler!r} ({exc})') from exc
+        try:
+            threads = max(1, sum(client.nthreads().values()))
+            window = in_flight if in_flight is not None else max(2, DASK_CHUNKS_IN_FLIGHT * threads)
+            token = uuid.uuid4().hex[:12]
+            todo = iter(chunks)
+            pending = as_completed()
+            where = {}
+
+            def submit_next() -> bool:
+                item = next(todo, None)
+                if item is None:
+                    return False
+                a, b, poses = item
+                fut = client.submit(evaluate, job, poses, key=f'rcdpr-sweep-{token}-{a}', pure=False)
+                where[fut.key] = (a, b)
+                pending.add(fut)
+                return True
+
+            for _ in range(window):
+                if not submit_next():
+                    break
+            for fut in pending:
+                a, b = where.pop(fut.key)
+                deliver(a, b, fut.result())
+                fut.release()
+                submit_next()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+    return run
 
 
 #: Help of ``--required`` (workspace, plan): what the default means for feasibility.
@@ -98,7 +187,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help='fixed (home) sliders, or optimal per pose compared with fixed (default fixed)')
     parser.add_argument('--formulation', choices=('statics', 'paper'), default='statics',
                         help='wrench model (default statics)')
-    parser.add_argument('--workers', type=int, default=1, help='processes for the sweep (default 1)')
+    parser.add_argument('--workers', type=int, default=1,
+                        help='processes for the sweep (default 1); with --engine dask and no --scheduler, the '
+                             'processes of the local Dask cluster')
+    parser.add_argument('--engine', choices=('local', 'dask'), default='local',
+                        help='local: this process or --workers processes (default); dask: the chunks run on Dask '
+                             'distributed, results identical to the local run')
+    parser.add_argument('--scheduler', metavar='ADDRESS',
+                        help='with --engine dask: address of a running Dask scheduler (e.g. tcp://10.0.0.5:8786); '
+                             'default a LocalCluster on 127.0.0.1')
     parser.add_argument('--out', default='rcdpr_workspace', metavar='DIR',
                         help='output folder (default ./rcdpr_workspace)')
     parser.add_argument('--formats', nargs='+', choices=('png', 'svg'), default=['png'],
@@ -143,6 +240,10 @@ def run(args: argparse.Namespace) -> int:
     required = required_from_args(args.required)
     opts = dict(budget=args.budget, min_gap=None if args.allow_crossing else args.min_gap, movable=args.movable,
                 seed=args.seed, workers=args.workers)
+    if args.scheduler is not None and args.engine != 'dask':
+        raise InputError('--scheduler: only with --engine dask')
+    if args.engine == 'dask':
+        opts['runner'] = dask_runner(args.scheduler, args.workers)
     show = not args.quiet
 
     def bar(label: str) -> ProgressBar | None:

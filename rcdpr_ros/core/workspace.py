@@ -349,6 +349,12 @@ def _evaluate_chunk(job: _SweepJob, poses: np.ndarray) -> tuple:
     return margin, status, sliders, evaluations
 
 
+def evaluate_chunk(job: _SweepJob, poses: np.ndarray) -> tuple:
+    """One chunk of a sweep, for an engine given to :func:`sweep_workspace` as ``runner``: the margins
+    (c,), status codes (c,), slider coordinates (c, k) and evaluations of the poses ``(c, 3)``."""
+    return _evaluate_chunk(job, poses)
+
+
 _WORKER_JOB: _SweepJob | None = None
 
 
@@ -372,7 +378,8 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
                     min_gap: float | None = 0.0, movable: Sequence[str] | None = None,
                     tolerance: float = DEFAULT_TOLERANCE, seed: int = 0, workers: int = 1,
                     chunk: int | None = None,
-                    progress: Callable[[int, int], None] | None = None) -> WorkspaceMap:
+                    progress: Callable[[int, int], None] | None = None,
+                    runner: Callable | None = None) -> WorkspaceMap:
     """Capacity margin of every pose of ``grid``.
 
     Parameters
@@ -397,6 +404,13 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
         Poses per chunk (default :data:`CHUNK_FIXED` or :data:`CHUNK_OPTIMAL`).
     progress : callable(done, total), optional
         Called after every chunk with the number of poses done.
+    runner : callable(evaluate, job, chunks, deliver), optional
+        Another engine for the chunks (e.g. a Dask cluster, see ``rcdpr workspace --engine dask``):
+        called once with :func:`evaluate_chunk`, the picklable job, the list of ``(start, stop, poses)``
+        chunks, and ``deliver(start, stop, result)``, which it calls once per chunk as that chunk
+        completes (in any order; each result is copied into the map at once, so the engine need not keep
+        it). The chunks and their results are those of the local run, so the map is identical.
+        ``workers`` is ignored then.
 
     Returns
     -------
@@ -431,14 +445,32 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
     evaluations = 0
     done = 0
     t0 = time.perf_counter()
-    if workers == 1 or len(bounds) == 1:
+    delivered = np.zeros(len(bounds), dtype=bool)
+    index_of = {a: q for q, (a, _) in enumerate(bounds)}
+
+    def deliver(a: int, b: int, result: tuple) -> None:
+        nonlocal evaluations, done
+        q = index_of.get(a)
+        if q is None or bounds[q][1] != b:
+            raise RcdprError(f'runner: delivered an unknown chunk [{a}, {b})')
+        if delivered[q]:        # a chunk computed twice (an engine retried it): same answer, count it once
+            return
+        m, st, sl, ev = result
+        margin[a:b], status[a:b], slider_out[a:b] = m, st, sl
+        delivered[q] = True
+        evaluations += ev
+        done += b - a
+        if progress is not None:
+            progress(done, total)
+
+    if runner is not None:
+        runner(evaluate_chunk, job, [(a, b, poses[a:b]) for a, b in bounds], deliver)
+        if not delivered.all():
+            missing = [bounds[q] for q in np.flatnonzero(~delivered)[:3]]
+            raise RcdprError(f'runner: {int((~delivered).sum())} chunk(s) never delivered, e.g. {missing}')
+    elif workers == 1 or len(bounds) == 1:
         for a, b in bounds:
-            m, st, sl, ev = _evaluate_chunk(job, poses[a:b])
-            margin[a:b], status[a:b], slider_out[a:b] = m, st, sl
-            evaluations += ev
-            done += b - a
-            if progress is not None:
-                progress(done, total)
+            deliver(a, b, _evaluate_chunk(job, poses[a:b]))
     else:
         try:
             with ProcessPoolExecutor(max_workers=int(workers), mp_context=_pool_context(),
@@ -446,12 +478,7 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
                 futures = {pool.submit(_worker_chunk, poses[a:b]): (a, b) for a, b in bounds}
                 for fut in as_completed(futures):
                     a, b = futures[fut]
-                    m, st, sl, ev = fut.result()
-                    margin[a:b], status[a:b], slider_out[a:b] = m, st, sl
-                    evaluations += ev
-                    done += b - a
-                    if progress is not None:
-                        progress(done, total)
+                    deliver(a, b, fut.result())
         except BrokenProcessPool as exc:
             raise RcdprError(f'workers: the process pool broke ({exc}); a script that sweeps with workers > 1 '
                              "must guard its entry point with `if __name__ == '__main__':`") from exc
