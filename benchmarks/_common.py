@@ -145,3 +145,41 @@ def eight_cable_robot():
             {'name': f'cable{k}', 'type': 'P', 'status': 'active', 'tension': [0.0, 1.0], 'length': [0.01, 1.5]},
             {'name': f'contact{k}', 'type': 'R', 'status': 'passive', 'attachment': attach}]})
     return robot_from_dict(raw, source='bench_8cable')
+
+
+def numpy_hyperplane_margin(generators: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Capacity margin of the zero wrench by hyperplane shifting in plain vectorised numpy (the reference a
+    user would write): every pair of generators spans a facet normal ``c = w_a x w_b``; the facet's
+    distance is ``(sum_k r_k |c . w_k| - |c . q|) / |c|`` with ``q`` the zonotope centre and ``r`` the
+    half ranges; the margin is the smallest over the pairs.
+
+    Parameters
+    ----------
+    generators : ndarray (P, 3, m)
+    lower, upper : ndarray (m,) or (P, m)
+
+    Returns
+    -------
+    ndarray (P,)
+        ``-inf`` where an interval is empty or no pair spans a facet.
+    """
+    W = np.swapaxes(generators, 1, 2)                       # (P, m, 3)
+    P, m = W.shape[:2]
+    lo = np.broadcast_to(lower, (P, m))
+    hi = np.broadcast_to(upper, (P, m))
+    empty = np.any(lo > hi, axis=-1)
+    with np.errstate(invalid='ignore'):
+        r, mid = 0.5 * (hi - lo), 0.5 * (hi + lo)
+    r = np.where(empty[:, None], 0.0, r)
+    mid = np.where(empty[:, None], 0.0, mid)
+    q = np.einsum('pkx,pk->px', W, mid)
+    ia, ib = np.triu_indices(m, 1)
+    c = np.cross(W[:, ia], W[:, ib])                        # (P, pairs, 3)
+    sup = np.einsum('pqk,pk->pq', np.abs(np.einsum('pqx,pkx->pqk', c, W)), r)
+    off = np.abs(np.einsum('pqx,px->pq', c, q))
+    norm = np.sqrt(np.einsum('pqx,pqx->pq', c, c))
+    scale = np.einsum('pkx,pkx,pk->p', W, W, r * r)[:, None] / m
+    valid = norm > 1e-10 * np.maximum(scale, 1e-300)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        margin = np.where(valid, (sup - off) / norm, np.inf).min(axis=-1)
+    return np.where(np.isinf(margin) | empty, -np.inf, margin)

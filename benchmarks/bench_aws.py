@@ -14,7 +14,11 @@ For each case, in the same run:
 * ``single``   one ``aws.capacity_margin`` call per pose (the per-call latency of a control loop);
 * ``hull``     ``aws.polytope(...).capacity_margin()`` per pose: qhull on the 2^m images, then the facet
   distances (the baseline, on a subset of the poses);
-* ``robot``    (robot cases) ``aws.robot_capacity_margin`` end to end, geometry included.
+* ``robot``    (robot cases) ``aws.robot_capacity_margin`` end to end, geometry included;
+* ``numpy_reference`` (baseline) plain vectorised numpy hyperplane shifting over every generator pair on
+  the whole batch (what a user would write instead; ``_common.numpy_hyperplane_margin``);
+* ``pycapacity`` (baseline, when installed from ``requirements-bench.txt``) pycapacity's
+  ``hyper_plane_shift_method`` per pose, then the zero wrench's margin ``min d_i / |H_i|``.
 
 It reports poses/s (from the median time), the best rate (fastest sample: on a shared machine the
 closest to the uncontended speed), p50 / p99 / max time per pose (us; for ``batched`` and ``robot``
@@ -55,6 +59,9 @@ try:  # optional: also pins BLAS libraries loaded before the environment took ef
     from threadpoolctl import threadpool_limits
 except ImportError:  # pragma: no cover - not a dependency
     threadpool_limits = None
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _common as C  # noqa: E402
 
 from rcdpr_ros.core import aws  # noqa: E402
 from rcdpr_ros.core.robot import load_robot  # noqa: E402
@@ -185,6 +192,62 @@ def robot_row(case: Case, repeats: int) -> dict:
             'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
 
 
+def numpy_reference_row(case: Case, repeats: int) -> tuple:
+    """Plain vectorised numpy hyperplane shifting on the whole batch (``_common.numpy_hyperplane_margin``),
+    in blocks of 20,000 poses (its (P, pairs, m) temporaries would not fit otherwise)."""
+    block = 20000
+
+    def fn():
+        return np.concatenate([C.numpy_hyperplane_margin(case.generators[a:a + block], *case.bounds(slice(a, a + block)))
+                               for a in range(0, case.n, block)])
+    margins = fn()
+    per_pose = [timed(fn) / case.n for _ in range(max(1, repeats // 2))]
+    row = {'case': case.name, 'method': 'numpy_reference', 'role': 'baseline', 'm': case.m,
+           'poses': case.n * len(per_pose), 'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
+    return row, margins
+
+
+#: Wall-time cap (s) of the pycapacity loop.
+PYCAPACITY_BUDGET_S = 3.0
+
+
+def pycapacity_row(case: Case, poses: int) -> tuple:
+    """pycapacity's ``hyper_plane_shift_method`` per pose (its half-spaces ``H w <= d``), then the margin of
+    the zero wrench ``min_i d_i / |H_i|``. ``None`` when pycapacity is not installed (requirements-bench.txt)."""
+    try:
+        from pycapacity.algorithms import hyper_plane_shift_method
+    except ImportError:
+        return None, None
+    per_pose, margins = [], []
+    stop = time.perf_counter() + PYCAPACITY_BUDGET_S
+
+    def one(k):
+        lo, hi = case.bounds(k)
+        if np.any(lo > hi):
+            return -np.inf
+        H, d = hyper_plane_shift_method(case.generators[k], lo, hi)
+        H, d = np.asarray(H, dtype=float), np.asarray(d, dtype=float).ravel()
+        if H.size == 0:
+            return -np.inf
+        return float(np.min(d / np.linalg.norm(H, axis=1)))
+
+    for k in range(poses):
+        if k >= 20 and time.perf_counter() > stop:
+            break
+        out = []
+        per_pose.append(timed(lambda: out.append(one(k))))
+        margins.append(out[0])
+    row = {'case': case.name, 'method': 'pycapacity', 'role': 'baseline', 'm': case.m, 'poses': len(per_pose),
+           'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
+    return row, np.array(margins)
+
+
+def _max_diff(a: np.ndarray, b: np.ndarray) -> float:
+    both_inf = np.isinf(a) & np.isinf(b) & (np.sign(a) == np.sign(b))
+    diff = np.where(both_inf, 0.0, np.abs(a - b))
+    return float(np.max(diff)) if diff.size else 0.0
+
+
 def exactness(case: Case, hull_margins: np.ndarray) -> float:
     """Largest |batched - hull| over the hull poses (both -inf for empty sets counts as 0)."""
     k = len(hull_margins)
@@ -197,17 +260,33 @@ def exactness(case: Case, hull_margins: np.ndarray) -> float:
 
 def case_rows(case: Case, repeats: int, single_calls: int, hull_poses: int) -> list:
     hull, hull_margins = hull_row(case, min(hull_poses, case.n))
-    rows = [batched_row(case, repeats), single_row(case, single_calls), hull]
+    batched = batched_row(case, repeats)
+    rows = [batched, single_row(case, single_calls), hull]
     if case.robot is not None:
         rows.append(robot_row(case, max(2, repeats // 2)))
     error = exactness(case, hull_margins)
     for row in rows:
-        row['ratio_to_hull'] = row['poses_per_s'] / hull['poses_per_s']
+        row['role'] = 'baseline' if row['method'] == 'hull' else 'project'
         row['max_abs_error_vs_hull'] = error
+    ours = aws.capacity_margin(case.generators, case.lower, case.upper)
+    ref, ref_margins = numpy_reference_row(case, repeats)
+    ref['max_abs_error_vs_hull'] = _max_diff(ref_margins[:len(hull_margins)], hull_margins)
+    ref['max_abs_diff_vs_batched'] = _max_diff(ref_margins, ours)
+    rows.append(ref)
+    pyc, pyc_margins = pycapacity_row(case, min(hull_poses, case.n))
+    if pyc is not None:
+        pyc['max_abs_diff_vs_batched'] = _max_diff(pyc_margins, ours[:len(pyc_margins)])
+        pyc['max_abs_error_vs_hull'] = _max_diff(pyc_margins[:len(hull_margins)], hull_margins[:len(pyc_margins)])
+        rows.append(pyc)
+    for row in rows:
+        row['ratio_to_hull'] = row['poses_per_s'] / hull['poses_per_s']
+        row['ratio_to_numpy_reference'] = row['poses_per_s'] / ref['poses_per_s']
+        if pyc is not None:
+            row['ratio_to_pycapacity'] = row['poses_per_s'] / pyc['poses_per_s']
     return rows
 
 
-ROW_KINDS = ('batched', 'single', 'hull', 'robot')
+ROW_KINDS = ('batched', 'single', 'hull', 'robot', 'numpy_reference', 'pycapacity')
 
 
 def build_cases(n: int, seed: int) -> list:
@@ -219,21 +298,31 @@ def build_cases(n: int, seed: int) -> list:
 
 
 def print_table(rows: list) -> None:
-    head = (f'{"case":<22}{"method":<9}{"m":>3}{"poses":>9}{"poses/s":>13}{"best/s":>13}{"p50 us":>10}'
-            f'{"p99 us":>10}{"max us":>10}{"x hull":>10}{"|err|":>10}')
+    head = (f'{"case":<22}{"method":<16}{"m":>3}{"poses":>9}{"poses/s":>13}{"best/s":>13}{"p50 us":>10}'
+            f'{"p99 us":>10}{"max us":>10}{"x hull":>10}{"x numpy":>9}{"x pycap":>9}{"|err|":>10}')
     print(head)
     print('-' * len(head))
     for r in rows:
-        print(f'{r["case"]:<22}{r["method"]:<9}{r["m"]:>3}{r["poses"]:>9}{r["poses_per_s"]:>13,.0f}'
-              f'{r["best_poses_per_s"]:>13,.0f}{r["p50_us"]:>10.3f}{r["p99_us"]:>10.3f}{r["max_us"]:>10.2f}{r["ratio_to_hull"]:>10.1f}'
-              f'{r["max_abs_error_vs_hull"]:>10.1e}')
+        pyc = r.get('ratio_to_pycapacity')
+        print(f'{r["case"]:<22}{r["method"]:<16}{r["m"]:>3}{r["poses"]:>9}{r["poses_per_s"]:>13,.0f}'
+              f'{r["best_poses_per_s"]:>13,.0f}{r["p50_us"]:>10.3f}{r["p99_us"]:>10.3f}{r["max_us"]:>10.2f}'
+              f'{r["ratio_to_hull"]:>10.1f}{r["ratio_to_numpy_reference"]:>9.2f}'
+              f'{"" if pyc is None else f"{pyc:.1f}":>9}{r["max_abs_error_vs_hull"]:>10.1e}')
 
 
 def goal_summary(rows: list) -> dict:
     batched = {r['case']: r['poses_per_s'] for r in rows if r['method'] == 'batched'}
+    project = [r for r in rows if r['role'] == 'project']
     return {'batched_goal_poses_per_s': BATCHED_GOAL, 'batched_min_poses_per_s': min(batched.values()),
             'batched_goal_met': all(v >= BATCHED_GOAL for v in batched.values()),
-            'max_abs_error_vs_hull': max(r['max_abs_error_vs_hull'] for r in rows)}
+            'max_abs_error_vs_hull': max(r['max_abs_error_vs_hull'] for r in project),
+            'batched_min_ratio_to_numpy_reference': min(r['ratio_to_numpy_reference'] for r in rows
+                                                        if r['method'] == 'batched'),
+            'robot_min_ratio_to_numpy_reference': min((r['ratio_to_numpy_reference'] for r in rows
+                                                       if r['method'] == 'robot'), default=None),
+            'single_min_ratio_to_pycapacity': min((r['ratio_to_pycapacity'] for r in rows
+                                                   if r['method'] == 'single' and 'ratio_to_pycapacity' in r),
+                                                  default=None)}
 
 
 def main(argv: list | None = None) -> int:
@@ -267,8 +356,7 @@ def main(argv: list | None = None) -> int:
     if limits is not None:
         limits.unregister()
     if args.json:
-        print(json.dumps({'benchmark': 'aws.capacity_margin', 'python': sys.version.split()[0],
-                          'numpy': np.__version__, 'machine': platform.machine(), 'rows': rows,
+        print(json.dumps({**C.header('bench_aws'), 'machine': platform.machine(), 'rows': rows,
                           'summary': summary, 'workspace': workspace}))
     else:
         print_table(rows)

@@ -99,21 +99,9 @@ def numpy_reference_sweep(robot, poses, sliders):
     mz = arm[:, 0] * u[:, 1] - arm[:, 1] * u[:, 0]
     fx = c[:, None] * u[:, 0] + s[:, None] * u[:, 1]
     fy = -s[:, None] * u[:, 0] + c[:, None] * u[:, 1]
-    W = np.stack([fx, fy, mz], 2)                      # (P, n, 3) generators
-    lo, hi = effective_tension_bounds(robot, _Projection(rail_projection=(u * robot.rail_directions[None]).sum(1)))
-    W, lo, hi = W[ok], lo[ok], hi[ok]
-    r, mid = 0.5 * (hi - lo), 0.5 * (hi + lo)
-    q = np.einsum('pkx,pk->px', W, mid)
-    ia, ib = np.triu_indices(robot.n_cables, 1)
-    cn = np.cross(W[:, ia], W[:, ib])                  # (P, pairs, 3)
-    sup = np.einsum('pqk,pk->pq', np.abs(np.einsum('pqx,pkx->pqk', cn, W)), r)
-    off = np.abs(np.einsum('pqx,px->pq', cn, q))
-    norm = np.sqrt((cn ** 2).sum(-1))
-    scale = (W ** 2).sum(-1).mean(-1, keepdims=True) * r.max(-1, keepdims=True) ** 2
-    valid = norm > 1e-12 * np.maximum(scale, 1e-300)
-    with np.errstate(invalid='ignore', divide='ignore'):
-        marg = np.where(valid, (sup - off) / norm, np.inf).min(-1)
-    marg = np.where(np.isinf(marg) | np.any(lo > hi, -1), -np.inf, marg)
+    W = np.stack([fx, fy, mz], 1)                      # (P, 3, n) generators
+    lo, hi = effective_tension_bounds(robot, _Projection((u * robot.rail_directions[None]).sum(1)))
+    marg = C.numpy_hyperplane_margin(W[ok], lo[ok], hi[ok])
     out = np.full(P, -np.inf)
     out[ok] = marg
     return out, ok
