@@ -13,6 +13,7 @@ CSTAMP := $(CVENV)/.installed
 PYTEST_ARGS ?=
 
 .PHONY: all venv test test-main test-ubuntu2404 demo bench clean
+.PHONY: mutation
 
 all: test
 
@@ -48,6 +49,21 @@ demo: $(STAMP)
 # Speed goals: each script prints p50/p99/max (or rates) and the ratio to a baseline of the same run.
 bench: $(STAMP)
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(VPY) $$b || exit 1; done
+
+# Mutation testing of rcdpr_ros/core/ (not part of make test or CI; see docs/testing.md).
+#   make mutation                       seeded sample of MUTATION_SAMPLE (100) mutants per module
+#   make mutation MUTATION_MODE=full    every mutant (for a release; hours)
+#   make mutation MUTATION_MODULES=wrench,aws
+MSTAMP := $(VENV)/.mutation-installed
+MUTATION_MODE ?= sample
+MUTATION_MODULES ?=
+MUTATION_ARGS ?=
+$(MSTAMP): requirements-mutation.txt $(STAMP)
+	$(VPY) -m pip install --disable-pip-version-check -q -r requirements-mutation.txt -c constraints.txt
+	@touch $(MSTAMP)
+
+mutation: $(MSTAMP)
+	MUTATION_MODE=$(MUTATION_MODE) MUTATION_MODULES=$(MUTATION_MODULES) nice -n 10 $(VPY) mutation/run.py $(MUTATION_ARGS)
 
 clean:
 	rm -rf $(VENV) $(CVENV) build *.egg-info .pytest_cache
