@@ -29,7 +29,7 @@ from .errors import ConfigError, InputError
 from .estimation import ConfigurationEstimate, ConfigurationEstimator
 from .robot import ACTIVE, Robot
 from .sim import HOLD_FRACTION
-from .wrench import FORMULATIONS, WrenchJacobian, wrench_jacobian
+from .wrench import FORMULATIONS, WrenchJacobian, rotate_wrench_rows, wrench_jacobian
 
 __all__ = ['SliderHoldGains', 'slider_hold_acceleration', 'hold_command', 'command_in_layout',
            'AllocationOutput', 'AllocationLoop', 'COMMAND_FRAMES', 'STATUS_HOLD', 'STATUS_LAST_SAFE']
@@ -344,9 +344,7 @@ class AllocationLoop:
         jac = wrench_jacobian(self.robot, est.pose, est.sliders, formulation=self.formulation, frame='world')
         band = 1e-9 * (1.0 + np.maximum(np.abs(jac.lower), np.abs(jac.upper)))
         self._low_band, self._high_band = jac.lower - band, jac.upper + band
-        c, s = math.cos(est.pose[2]), math.sin(est.pose[2])
-        m = jac.matrix
-        self._platform_matrix = np.ascontiguousarray(np.vstack([c * m[0] + s * m[1], -s * m[0] + c * m[1], m[2]]))
+        self._platform_matrix = rotate_wrench_rows(jac.matrix, est.pose[2], 'platform')
         self._jacobian = jac
 
     @property

@@ -47,7 +47,7 @@ from .errors import GeometryError, InputError
 from .kinematics import as_array, cable_geometry
 from .robot import Robot
 from .wrench import (FORMULATIONS, check_drivable_slider_accel, effective_tension_bounds, paper_wrench_matrix,
-                     slider_accelerations, wrench_matrix)
+                     rotate_wrench_rows, slider_accelerations, wrench_matrix)
 
 #: Largest number of actuators for which the 2^m extreme images are enumerated.
 MAX_ENUMERATED_ACTUATORS = 16
@@ -611,10 +611,7 @@ def aws_generators(robot: Robot, pose: Any, sliders: Any = None, formulation: st
     if formulation == 'paper':
         mats = paper_wrench_matrix(robot, pose, sliders, geometry=g)
         if frame == 'world':
-            phi = pose[..., 2, None]
-            c, s = np.cos(phi), np.sin(phi)
-            mats = np.stack([c * mats[..., 0, :] - s * mats[..., 1, :],
-                             s * mats[..., 0, :] + c * mats[..., 1, :], mats[..., 2, :]], -2)
+            mats = rotate_wrench_rows(mats, pose[..., 2], 'world')
         act = list(robot.active_sliders)
         lo = np.concatenate([robot.tension_min, robot.slider_force_min[act]])
         hi = np.concatenate([robot.tension_max, robot.slider_force_max[act]])

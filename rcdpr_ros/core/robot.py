@@ -27,7 +27,6 @@ The YAML layout is documented in ``config/robots/README.md``; :func:`load_robot`
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 from dataclasses import dataclass
 from functools import cached_property
@@ -37,6 +36,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 import yaml
 
+from .argcheck import as_number
 from .errors import ConfigError
 
 #: Joint status values.
@@ -288,26 +288,10 @@ def _field(d: Mapping, key: str, where: str, default: Any = ..., ) -> Any:
     return d[key]
 
 
-def _number(value: Any, where: str, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f'{where}: expected a number, got {type(value).__name__} {value!r}')
-    try:
-        v = float(value)
-    except OverflowError:  # a YAML integer with hundreds of digits
-        raise ConfigError(f'{where}: must be finite, got an integer of {len(str(abs(value)))} digits') from None
-    if not math.isfinite(v):
-        raise ConfigError(f'{where}: must be finite, got {value!r}')
-    if positive and v <= 0:
-        raise ConfigError(f'{where}: must be > 0, got {value!r}')
-    if nonneg and v < 0:
-        raise ConfigError(f'{where}: must be >= 0, got {value!r}')
-    return v
-
-
 def _vector(value: Any, where: str, size: int = 2) -> np.ndarray:
     if not isinstance(value, (list, tuple)) or len(value) != size:
         raise ConfigError(f'{where}: expected a list of {size} numbers, got {value!r}')
-    return np.array([_number(v, f'{where}[{k}]') for k, v in enumerate(value)], dtype=float)
+    return np.array([as_number(v, f'{where}[{k}]') for k, v in enumerate(value)], dtype=float)
 
 
 def _interval(value: Any, where: str, *, nonneg: bool = False) -> tuple:
@@ -368,7 +352,7 @@ def _parse_chain(raw: Mapping, where: str) -> Chain:
         travel = _interval(_field(rail_raw, 'travel', f'{jw}.rail'), f'{jw}.rail.travel')
         if travel[1] - travel[0] < MIN_LENGTH:
             raise ConfigError(f'{jw}.rail.travel: degenerate rail {list(travel)} (length < {MIN_LENGTH} m)')
-        home = _number(_field(rail_raw, 'home', f'{jw}.rail'), f'{jw}.rail.home')
+        home = as_number(_field(rail_raw, 'home', f'{jw}.rail'), f'{jw}.rail.home')
         if not travel[0] <= home <= travel[1]:
             raise ConfigError(f'{jw}.rail.home: {home} outside travel {list(travel)}')
         slider = Slider(
@@ -376,8 +360,8 @@ def _parse_chain(raw: Mapping, where: str) -> Chain:
             rail=Rail(origin=origin, direction=direction / norm, travel=travel, home=home),
             status=_status(_field(j, 'status', jw), f'{jw}.status'),
             force_limits=_interval(_field(j, 'force', jw), f'{jw}.force'),
-            mass=_number(_field(j, 'mass', jw, 0.1), f'{jw}.mass', positive=True),
-            damping=_number(_field(j, 'damping', jw, 0.0), f'{jw}.damping', nonneg=True),
+            mass=as_number(_field(j, 'mass', jw, 0.1), f'{jw}.mass', positive=True),
+            damping=as_number(_field(j, 'damping', jw, 0.0), f'{jw}.damping', nonnegative=True),
         )
         pivot_j, cable_j, contact_j, base = joints[1], joints[2], joints[3], 1
     else:
@@ -421,22 +405,22 @@ def robot_from_dict(raw: Mapping, source: str = 'robot') -> Robot:
     name = _name(_field(raw, 'name', source), f'{source}.name')
     frame = _field(raw, 'frame', source)
     _known_keys(frame, ('width', 'height'), f'{source}.frame')
-    frame_size = (_number(_field(frame, 'width', f'{source}.frame'), f'{source}.frame.width', positive=True),
-                  _number(_field(frame, 'height', f'{source}.frame'), f'{source}.frame.height', positive=True))
+    frame_size = (as_number(_field(frame, 'width', f'{source}.frame'), f'{source}.frame.width', positive=True),
+                  as_number(_field(frame, 'height', f'{source}.frame'), f'{source}.frame.height', positive=True))
     p = _field(raw, 'platform', source)
     _known_keys(p, ('width', 'height', 'mass', 'inertia', 'linear_damping', 'angular_damping'), f'{source}.platform')
     pw = f'{source}.platform'
-    width = _number(_field(p, 'width', pw), f'{pw}.width', positive=True)
-    height = _number(_field(p, 'height', pw), f'{pw}.height', positive=True)
-    mass = _number(_field(p, 'mass', pw, 1.0), f'{pw}.mass', positive=True)
+    width = as_number(_field(p, 'width', pw), f'{pw}.width', positive=True)
+    height = as_number(_field(p, 'height', pw), f'{pw}.height', positive=True)
+    mass = as_number(_field(p, 'mass', pw, 1.0), f'{pw}.mass', positive=True)
     # (products, not **: a float power overflows with an exception, a product gives inf, rejected below)
-    inertia = _number(_field(p, 'inertia', pw, mass * (width * width + height * height) / 12.0),
+    inertia = as_number(_field(p, 'inertia', pw, mass * (width * width + height * height) / 12.0),
                       f'{pw}.inertia', positive=True)
     platform = Platform(width=width, height=height, mass=mass, inertia=inertia,
-                        linear_damping=_number(_field(p, 'linear_damping', pw, 0.0), f'{pw}.linear_damping',
-                                               nonneg=True),
-                        angular_damping=_number(_field(p, 'angular_damping', pw, 0.0),
-                                                f'{pw}.angular_damping', nonneg=True))
+                        linear_damping=as_number(_field(p, 'linear_damping', pw, 0.0), f'{pw}.linear_damping',
+                                               nonnegative=True),
+                        angular_damping=as_number(_field(p, 'angular_damping', pw, 0.0),
+                                                f'{pw}.angular_damping', nonnegative=True))
     chains_raw = _field(raw, 'chains', source)
     if not isinstance(chains_raw, list) or len(chains_raw) < 1:
         raise ConfigError(f'{source}.chains: expected a non-empty list of chains, got {chains_raw!r}')

@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from .argcheck import as_number
 from .errors import ConfigError, GeometryError, InputError
 from .kinematics import as_array, cable_geometry
 from .robot import ACTIVE, LOCKED, MIN_LENGTH, Robot
@@ -56,19 +57,6 @@ DEFAULT_RATE_HZ = 1000.0
 HOLD_FRACTION = 0.1
 #: Default winch rate limit: this many times ``T_max`` per second.
 RATE_LIMIT_PER_TMAX = 10.0
-
-
-def _number(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f'{name}: expected a number, got {type(value).__name__} {value!r}')
-    return float(value)
-
-
-def _positive(value: float, name: str) -> float:
-    v = _number(value, name)
-    if not math.isfinite(v) or v <= 0:
-        raise ConfigError(f'{name}: must be finite and > 0, got {value!r}')
-    return v
 
 
 @dataclass(frozen=True)
@@ -99,16 +87,13 @@ class SimParameters:
     command_timeout: float = 0.5
 
     def __post_init__(self) -> None:
-        _positive(self.dt, 'dt')
-        tau = _number(self.winch_time_constant, 'winch_time_constant')
-        if not math.isfinite(tau) or tau < 0:
-            raise ConfigError(f'winch_time_constant: must be finite and >= 0, got {self.winch_time_constant!r}')
+        as_number(self.dt, 'dt', positive=True)
+        as_number(self.winch_time_constant, 'winch_time_constant', nonnegative=True)
         if self.winch_rate_limit is not None:
-            _positive(self.winch_rate_limit, 'winch_rate_limit')
-        if self.hold_tension is not None and (not math.isfinite(_number(self.hold_tension, 'hold_tension'))
-                                              or self.hold_tension < 0):
-            raise ConfigError(f'hold_tension: must be finite and >= 0, got {self.hold_tension!r}')
-        _positive(self.command_timeout, 'command_timeout')
+            as_number(self.winch_rate_limit, 'winch_rate_limit', positive=True)
+        if self.hold_tension is not None:
+            as_number(self.hold_tension, 'hold_tension', nonnegative=True)
+        as_number(self.command_timeout, 'command_timeout', positive=True)
 
     def hold_tensions(self, robot: Robot) -> np.ndarray:
         """Safe-hold tension of each cable (N), shape ``(n,)``."""

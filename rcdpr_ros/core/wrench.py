@@ -75,6 +75,20 @@ def _check_choice(value: str, allowed: tuple, name: str) -> str:
     return value
 
 
+def rotate_wrench_rows(matrices: Any, phi: Any, to: str) -> np.ndarray:
+    r"""Wrench matrices ``(..., 3, m)`` with their force rows in the other frame; the moment row is kept.
+
+    ``to='world'``: ``R(phi) f`` (platform -> world); ``to='platform'``: ``R(phi)^T f``. ``phi`` (rad)
+    has the batch shape ``(...)`` of ``matrices``.
+    """
+    phi = np.asarray(phi, dtype=float)[..., None]
+    c, s = np.cos(phi), np.sin(phi)
+    if to == 'platform':
+        s = -s
+    fx, fy = matrices[..., 0, :], matrices[..., 1, :]
+    return np.stack([c * fx - s * fy, s * fx + c * fy, matrices[..., 2, :]], -2)
+
+
 def wrench_matrix(robot: Robot, pose: Any, sliders: Any = None, frame: str = 'platform',
                   geometry: CableGeometry | None = None) -> np.ndarray:
     r"""Cable wrench matrix (statics), shape ``(..., 3, n)``.
@@ -85,12 +99,10 @@ def wrench_matrix(robot: Robot, pose: Any, sliders: Any = None, frame: str = 'pl
     """
     _check_choice(frame, FRAMES, 'frame')
     g = cable_geometry(robot, pose, sliders) if geometry is None else geometry
-    ux, uy = g.directions[..., 0, :], g.directions[..., 1, :]
+    mat = np.stack([g.directions[..., 0, :], g.directions[..., 1, :], g.moments], -2)
     if frame == 'platform':
-        phi = as_array(pose, 'pose', (3,))[..., 2, None]
-        c, s = np.cos(phi), np.sin(phi)
-        ux, uy = c * ux + s * uy, -s * ux + c * uy
-    return np.stack([ux, uy, g.moments], -2)
+        return rotate_wrench_rows(mat, as_array(pose, 'pose', (3,))[..., 2], 'platform')
+    return mat
 
 
 def effective_tension_bounds(robot: Robot, geometry: CableGeometry, slider_accel: Any = None,
@@ -344,8 +356,7 @@ def wrench_jacobian(robot: Robot, pose: Any, sliders: Any = None, formulation: s
     else:
         mat = paper_wrench_matrix(robot, pose, sliders, geometry=g)
         if frame == 'world':
-            c, s = np.cos(pose[2]), np.sin(pose[2])
-            mat = np.vstack([c * mat[0] - s * mat[1], s * mat[0] + c * mat[1], mat[2]])
+            mat = rotate_wrench_rows(mat, pose[2], 'world')
         eq, names, sl, mass = np.zeros((0, m)), [], [], []
     lower = np.concatenate([robot.tension_min, robot.slider_force_min[list(act)]])
     upper = np.concatenate([robot.tension_max, robot.slider_force_max[list(act)]])
