@@ -240,7 +240,6 @@ class AllocationLoop:
         self._jacobian: WrenchJacobian | None = None
         self._platform_matrix: np.ndarray | None = None
         self.last_safe: np.ndarray | None = None
-        self.last_output: AllocationOutput | None = None
 
     # ----- configuration -------------------------------------------------------------------------
     @property
@@ -251,11 +250,11 @@ class AllocationLoop:
     def carry_state_from(self, other: 'AllocationLoop') -> None:
         """Go on where ``other`` (same robot, other settings) was: its estimate and Jacobian, slider
         targets with their motion (a settings change during a slider move keeps the move's
-        feed-forward), and the last safe command and output."""
+        feed-forward), and the last safe command."""
         self.estimator.last = other.estimator.last
         for name in ('targets', 'target_velocities', 'target_times', 'reference', 'reference_velocity'):
             setattr(self, name, getattr(other, name).copy())
-        self._last_time, self.last_safe, self.last_output = other._last_time, other.last_safe, other.last_output
+        self._last_time, self.last_safe = other._last_time, other.last_safe
         if other.estimate is not None:
             self._build_jacobian(other.estimate)
 
@@ -431,7 +430,6 @@ class AllocationLoop:
         out = AllocationOutput(command=x, names=jac.columns, achieved=matrix @ x, requested=w, frame=frame,
                                status=status, solver=solver, solve_time=solve_time, slider_accel=acc,
                                n_cables=self.robot.n_cables, message=message)
-        self.last_output = out
         return out
 
     def _allocate(self, matrix: np.ndarray, w: np.ndarray, rhs: np.ndarray, jac: WrenchJacobian) -> tuple:

@@ -31,6 +31,10 @@ make negative margins too negative). A flat (rank-2) AWS has no interior: the pa
 give its plane normal, and the in-plane edge normals ``n x w_k`` are added, so the margin is ``<= 0``
 and is ``0`` exactly when ``R`` lies in the flat set. An AWS of rank <= 1 or with an empty interval
 (``lo_k > hi_k``) has margin ``-inf``.
+
+The same facet routine gives the H-representation ``A w <= b`` of the AWS
+(:func:`zonotope_halfspaces`), which the pose controller uses to scale its feedback into the set
+(:func:`scale_into_halfspaces`).
 """
 from __future__ import annotations
 

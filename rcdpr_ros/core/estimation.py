@@ -50,13 +50,20 @@ def twist_from_joint_rates(robot: Robot, pose: Any, sliders: Any, length_rates: 
     return _twist_from_geometry(robot, g, ldot, sdot)
 
 
+def _length_jacobian(g: Any) -> np.ndarray:
+    """``dl/dpose`` (n, 3) of one cable geometry: ``(-u_x, -u_y, -m)`` per cable (see
+    :func:`~rcdpr_ros.core.kinematics.length_jacobian`, which builds the geometry itself)."""
+    jac = np.empty((g.lengths.shape[-1], 3))
+    jac[:, 0], jac[:, 1], jac[:, 2] = -g.directions[0], -g.directions[1], -g.moments
+    return jac
+
+
 def _twist_from_geometry(robot: Robot, g: Any, ldot: np.ndarray, sdot: np.ndarray | None) -> np.ndarray:
     rhs = ldot.copy()
     if robot.n_sliders and sdot is not None:
         chains = list(robot.slider_chains)
         rhs[chains] -= g.rail_projection[chains] * sdot
-    jl = np.empty((robot.n_cables, 3))
-    jl[:, 0], jl[:, 1], jl[:, 2] = -g.directions[0], -g.directions[1], -g.moments
+    jl = _length_jacobian(g)
     if robot.n_cables == 3:
         return np.linalg.solve(jl, rhs)
     twist, *_ = np.linalg.lstsq(jl, rhs, rcond=None)
@@ -127,7 +134,6 @@ class ConfigurationEstimator:
         self.residual_limit = residual_limit
         self._initial = None if initial_pose is None else as_vector(initial_pose, 'initial_pose', 3)
         self.last: ConfigurationEstimate | None = None
-        self.failures = 0
 
     def set_robot(self, robot: Robot) -> None:
         """Switch to the same rig with other slider statuses (the estimate is kept as warm start)."""
@@ -163,7 +169,6 @@ class ConfigurationEstimator:
                 fk = forward_kinematics(r, l_meas, s, initial_pose=start, tolerance=self.tolerance,
                                         residual_limit=self.residual_limit)
             except KinematicsError:
-                self.failures += 1
                 if start is None:
                     raise
                 # a bad warm start (e.g. after a jump): retry once from a cold start (orientation scan)
@@ -195,8 +200,7 @@ class ConfigurationEstimator:
         g = cable_geometry(r, p, sliders, check=False)
         for it in range(1, self.FAST_ITERATIONS + 1):
             res = g.lengths - lengths
-            jac = np.empty((r.n_cables, 3))
-            jac[:, 0], jac[:, 1], jac[:, 2] = -g.directions[0], -g.directions[1], -g.moments
+            jac = _length_jacobian(g)
             try:
                 step = np.linalg.solve(jac.T @ jac, -(jac.T @ res))
             except np.linalg.LinAlgError:

@@ -119,13 +119,6 @@ class MinimumJerkMove:
         ddp = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / self.duration ** 2
         return self.start + delta * p, delta * dp, delta * ddp
 
-    def fraction(self, t: float) -> float:
-        """Progress ``p(t)`` in [0, 1] of the interpolation polynomial."""
-        if self.duration <= 0.0 or t >= self.duration:
-            return 1.0
-        s = max(0.0, float(t)) / self.duration
-        return float(s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s))
-
 
 @dataclass(frozen=True)
 class PdWrench:
