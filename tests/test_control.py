@@ -324,6 +324,49 @@ def test_step_scales_the_feedback_into_the_available_wrench_set():
     assert edge.scale > 0.0
 
 
+def test_the_integrator_winds_up_only_unsaturated_is_limited_and_restarts_with_a_goal():
+    gains = PC.PoseGains(kp=[50.0, 50.0, 1.5], kd=[18.0, 18.0, 0.45], ki=[100.0, 100.0, 1.0],
+                         integral_limit=[0.5, 0.5, 0.02])
+    ctl = PC.PoseControlLoop(ROBOT, dataclasses.replace(SETTINGS, gains=gains))
+    ctl.hold(np.zeros(3), HOME, 0.0)
+    pose = np.array([-0.01, 0.0, 0.0])                      # 1 cm short of the hold pose
+    first = ctl.step(pose, np.zeros(3), HOME, 0.0)          # first cycle: dt = 0, nothing integrated
+    assert first.scale == 1.0 and np.all(ctl.integral == 0.0)
+    ctl.step(pose, np.zeros(3), HOME, 0.01)
+    np.testing.assert_allclose(ctl.integral, [100.0 * 0.01 * 0.01, 0.0, 0.0], atol=1e-15)
+    out = ctl.step(pose, np.zeros(3), HOME, 0.02)           # the integral term is in the feedback
+    np.testing.assert_allclose(out.feedback[0], 50.0 * 0.01 + 1e-2, rtol=1e-12)
+    ctl.skip(5.0)                                           # no command for 5 s: the clock moves on
+    before = ctl.integral.copy()
+    ctl.step(pose, np.zeros(3), HOME, 5.01)
+    np.testing.assert_allclose(ctl.integral - before, [100.0 * 0.01 * 0.01, 0.0, 0.0], atol=1e-15)
+    for k in range(8):                                      # limited to integral_limit
+        ctl.step(pose, np.zeros(3), HOME, 5.02 + 0.1 * k)
+    np.testing.assert_allclose(ctl.integral, [0.5, 0.0, 0.0])
+    far = np.array([0.5, 0.5, 0.1])                         # feedback scaled down: no wind-up
+    stiff = dataclasses.replace(gains, kp=[150.0, 150.0, 4.0], kd=[30.0, 30.0, 0.6])
+    ctl.set_settings(dataclasses.replace(ctl.settings, gains=stiff, aws_refresh_s=0.0))
+    held = ctl.integral.copy()
+    assert ctl.step(far, np.zeros(3), HOME, 30.0).scale < 1.0
+    np.testing.assert_array_equal(ctl.integral, held)
+    assert ctl.set_goal([0.1, 0.0, 0.0], np.zeros(3), HOME, 31.0).accepted
+    assert np.all(ctl.integral == 0.0)
+
+
+def test_any_exception_of_the_allocator_ends_in_the_guard(monkeypatch):
+    loop = _loop()
+    good = loop.command([2.0, 0.0, 0.0], now=0.0)
+
+    def crash(*a, **k):
+        raise RuntimeError('driver library crashed')
+    monkeypatch.setattr(loop.allocator, 'solve_fast', crash)
+    out = loop.command([2.0, 0.0, 0.0], now=0.01)
+    assert out.status == AL.STATUS_LAST_SAFE and 'driver library crashed' in out.message
+    np.testing.assert_array_equal(out.command, good.command)
+    x, status, message = loop.guard(np.full(8, np.inf), 'optimal')
+    assert status == AL.STATUS_LAST_SAFE and 'not finite' in message
+
+
 # ----- the loop closed in-process ----------------------------------------------------------------------
 
 class InProcessLoop:
