@@ -31,6 +31,10 @@ make negative margins too negative). A flat (rank-2) AWS has no interior: the pa
 give its plane normal, and the in-plane edge normals ``n x w_k`` are added, so the margin is ``<= 0``
 and is ``0`` exactly when ``R`` lies in the flat set. An AWS of rank <= 1 or with an empty interval
 (``lo_k > hi_k``) has margin ``-inf``.
+
+The same facet routine gives the H-representation ``A w <= b`` of the AWS
+(:func:`zonotope_halfspaces`), which the pose controller uses to scale its feedback into the set
+(:func:`scale_into_halfspaces`).
 """
 from __future__ import annotations
 
@@ -47,7 +51,7 @@ from .errors import GeometryError, InputError
 from .kinematics import as_array, cable_geometry
 from .robot import Robot
 from .wrench import (FORMULATIONS, check_drivable_slider_accel, effective_tension_bounds, paper_wrench_matrix,
-                     slider_accelerations, wrench_matrix)
+                     rotate_wrench_rows, slider_accelerations, wrench_matrix)
 
 #: Largest number of actuators for which the 2^m extreme images are enumerated.
 MAX_ENUMERATED_ACTUATORS = 16
@@ -611,10 +615,7 @@ def aws_generators(robot: Robot, pose: Any, sliders: Any = None, formulation: st
     if formulation == 'paper':
         mats = paper_wrench_matrix(robot, pose, sliders, geometry=g)
         if frame == 'world':
-            phi = pose[..., 2, None]
-            c, s = np.cos(phi), np.sin(phi)
-            mats = np.stack([c * mats[..., 0, :] - s * mats[..., 1, :],
-                             s * mats[..., 0, :] + c * mats[..., 1, :], mats[..., 2, :]], -2)
+            mats = rotate_wrench_rows(mats, pose[..., 2], 'world')
         act = list(robot.active_sliders)
         lo = np.concatenate([robot.tension_min, robot.slider_force_min[act]])
         hi = np.concatenate([robot.tension_max, robot.slider_force_max[act]])
