@@ -18,16 +18,33 @@ Launch arguments:
 ``use_sim_hardware``
     ``true`` (default) starts the simulated rig; ``false`` starts only the control nodes, for real
     winch and slider drivers that honour the topic contract in ``msg_docs/``.
+``enclave``
+    SROS2 enclave of every node (passed as ``--enclave``; e.g. ``/rcdpr``), for a keystore made with
+    ``ros2 security`` (see ``msg_docs/security.md``). Empty (default): no enclave.
+``localhost``
+    ``true`` (default): DDS discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``),
+    right for a simulation; ``false``: the environment's settings (a rig on a network).
+
+Bring-up order (``sim_hardware`` and ``tension_allocator`` are managed nodes, started with
+``autostart: false`` and driven by this file): the rig is configured and activated first and sits in
+its safe hold; only when it reports ``active`` is the allocator configured, and only when the allocator
+is ``inactive`` (its topics exist, it has seen the rig) is it activated. So nothing can command the rig
+before it holds. With ``use_sim_hardware:=false`` the allocator is brought up as soon as it starts: the
+real driver is expected to be up (and in its own hold) already.
 
 Where ``launch_ros`` is not installed (pip/venv installs) use ``rcdpr sim``, which starts the same
 processes in the same way.
 """
 try:  # launch_ros exists in a ROS 2 install; keep this file importable (and testable) without it.
     from launch import LaunchDescription
-    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+    from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler, SetEnvironmentVariable
+    from launch.events import matches_action
     from launch.substitutions import LaunchConfiguration
-    from launch_ros.actions import Node
+    from launch_ros.actions import LifecycleNode, Node
+    from launch_ros.event_handlers import OnStateTransition
+    from launch_ros.events.lifecycle import ChangeState
     from launch_ros.substitutions import FindPackageShare
+    from lifecycle_msgs.msg import Transition
     HAVE_LAUNCH_ROS = True
 except ImportError:  # pragma: no cover - depends on the installation
     HAVE_LAUNCH_ROS = False
@@ -35,6 +52,8 @@ except ImportError:  # pragma: no cover - depends on the installation
 PACKAGE = 'rcdpr_ros'
 #: The closed loop, in start order: the hardware (simulated) first, the controller last.
 NODES = ('sim_hardware', 'model_node', 'tension_allocator', 'pose_controller')
+#: Managed (lifecycle) nodes, in bring-up order: the rig (in its hold) before the allocator.
+MANAGED = ('sim_hardware', 'tension_allocator')
 #: Parameter file of model_node, tension_allocator and pose_controller (loaded before params_file).
 CONTROL_PARAMS = 'control.yaml'
 #: (name, default, description) of each launch argument; '' default of params_file = package file.
@@ -44,6 +63,8 @@ ARGUMENTS = (
     ('namespace', '', 'ROS namespace of every node (e.g. rig1).'),
     ('params_file', '', 'Parameter file for the nodes; empty: share/rcdpr_ros/config/sim.yaml.'),
     ('use_sim_hardware', 'true', 'true: start the simulated rig; false: only the control nodes (real drivers).'),
+    ('enclave', '', 'SROS2 enclave of every node (passed as --enclave, e.g. /rcdpr); empty: none.'),
+    ('localhost', 'true', 'true: DDS discovery on this machine only (simulation); false: the environment\'s.'),
 )
 
 
@@ -52,19 +73,65 @@ def node_parameters(control_params: str, params_file: str, robot: str) -> list:
     return [control_params, params_file] + ([{'robot': robot}] if robot else [])
 
 
+def ros_arguments(enclave: str) -> list:
+    """``ros_arguments`` of every node: ``--enclave <enclave>`` when one is given."""
+    enclave = enclave.strip()
+    if enclave and not enclave.startswith('/'):
+        raise ValueError(f"enclave: must be an absolute enclave path such as '/rcdpr', got {enclave!r}")
+    return ['--enclave', enclave] if enclave else []
+
+
+def _flag(context, name: str) -> bool:
+    value = LaunchConfiguration(name).perform(context).strip().lower()
+    if value not in ('true', 'false'):
+        raise ValueError(f"{name}: must be 'true' or 'false', got {value!r}")
+    return value == 'true'
+
+
+def _transition(node, transition_id: int):
+    return EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(node), transition_id=transition_id))
+
+
+def _when(node, start_state: str, goal_state: str, then) -> 'RegisterEventHandler':
+    """Run ``then`` when ``node`` goes from ``start_state`` to ``goal_state`` (only then: a later
+    ``ros2 lifecycle set ... deactivate`` is not undone by this file)."""
+    return RegisterEventHandler(OnStateTransition(target_lifecycle_node=node, start_state=start_state,
+                                                  goal_state=goal_state, entities=[then]))
+
+
 def _nodes(context, *_args, **_kwargs) -> list:
     share = FindPackageShare(PACKAGE).perform(context)
     params_file = LaunchConfiguration('params_file').perform(context) or f'{share}/config/sim.yaml'
     robot = LaunchConfiguration('robot').perform(context).strip()
-    use_sim = LaunchConfiguration('use_sim_hardware').perform(context).strip().lower()
-    if use_sim not in ('true', 'false'):
-        raise ValueError(f"use_sim_hardware: must be 'true' or 'false', got {use_sim!r}")
-    names = NODES if use_sim == 'true' else NODES[1:]
+    use_sim = _flag(context, 'use_sim_hardware')
+    names = NODES if use_sim else NODES[1:]
     parameters = node_parameters(f'{share}/config/{CONTROL_PARAMS}', params_file, robot)
     namespace = LaunchConfiguration('namespace').perform(context)
-    return [Node(package=PACKAGE, executable=name, name=name, namespace=namespace, parameters=parameters,
-                 output='screen', emulate_tty=True)
-            for name in names]
+    args = ros_arguments(LaunchConfiguration('enclave').perform(context))
+    actions, managed = [], {}
+    for name in names:
+        if name in MANAGED:
+            node = LifecycleNode(package=PACKAGE, executable=name, name=name, namespace=namespace,
+                                 parameters=parameters + [{'autostart': False}], ros_arguments=args,
+                                 output='screen', emulate_tty=True)
+            managed[name] = node
+        else:
+            node = Node(package=PACKAGE, executable=name, name=name, namespace=namespace, parameters=parameters,
+                        ros_arguments=args, output='screen', emulate_tty=True)
+        actions.append(node)
+    alloc = managed['tension_allocator']
+    if use_sim:
+        rig = managed['sim_hardware']
+        # rig: configure -> (inactive) activate -> (active) allocator configure
+        actions += [_when(rig, 'configuring', 'inactive', _transition(rig, Transition.TRANSITION_ACTIVATE)),
+                    _when(rig, 'activating', 'active', _transition(alloc, Transition.TRANSITION_CONFIGURE)),
+                    _transition(rig, Transition.TRANSITION_CONFIGURE)]
+    else:
+        actions.append(_transition(alloc, Transition.TRANSITION_CONFIGURE))
+    actions.append(_when(alloc, 'configuring', 'inactive', _transition(alloc, Transition.TRANSITION_ACTIVATE)))
+    if _flag(context, 'localhost'):
+        actions.insert(0, SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'))
+    return actions
 
 
 def generate_launch_description():

@@ -131,7 +131,12 @@ def test_launch_file_declares_the_loop_and_its_arguments():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)  # importable without launch_ros
     assert module.NODES == launcher.NODES
-    assert [a[0] for a in module.ARGUMENTS] == ['robot', 'namespace', 'params_file', 'use_sim_hardware']
+    assert [a[0] for a in module.ARGUMENTS] == ['robot', 'namespace', 'params_file', 'use_sim_hardware', 'enclave',
+                                                'localhost']
+    assert module.MANAGED == ('sim_hardware', 'tension_allocator')
+    assert module.ros_arguments(' /rcdpr ') == ['--enclave', '/rcdpr'] and module.ros_arguments('') == []
+    with pytest.raises(ValueError, match='absolute enclave'):
+        module.ros_arguments('rcdpr')
     assert all(a[2] for a in module.ARGUMENTS)  # every argument has a description
     # a robot given on the command line wins; none given: the parameter files' robot is kept
     assert module.node_parameters('c.yaml', 'mine.yaml', 'paper_4rpr') == ['c.yaml', 'mine.yaml',

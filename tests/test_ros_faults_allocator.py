@@ -11,7 +11,6 @@ The helpers of this module are shared by the other ``test_ros_faults_*`` and ``t
 from __future__ import annotations
 
 import math
-import re
 import signal
 import threading
 import time
@@ -272,8 +271,11 @@ class FullLoop:
         self.goal = np.array(goal, dtype=float)
         assert self.probe.wait_for(lambda: self.goal_pub.get_subscription_count() > 0, 10.0)
         def names_this_goal(status) -> bool:
-            found = re.search(r'goal \(([^,]+), ([^,]+), ([^)]+)\) accepted', status.message)
-            return found is not None and np.allclose([float(v) for v in found.groups()], self.goal, atol=6e-4)
+            values = status_values(status)
+            if values.get('state') != 'accepted':
+                return False
+            goal = [float(v) for v in values.get('last_goal', '[]').strip('[]').split(',') if v.strip()]
+            return len(goal) == 3 and np.allclose(goal, self.goal, atol=6e-4)
 
         for _ in range(attempts):
             t = time.monotonic()

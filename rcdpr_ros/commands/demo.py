@@ -181,13 +181,14 @@ def _allocator_total(conductor, key: str, before: float | None = None) -> int:
 
 
 def _goal_feedback(conductor, t0: float) -> tuple:
-    """(accepted message, rejected reason) of the pose controller since ``t0``."""
+    """(accepted message, rejected reason) of the pose controller since ``t0``, from the ``state``
+    KeyValue of its ``pose_controller: goal`` status (the message is for people)."""
     for t, d in reversed(conductor.since('controller', t0)):
-        msg = d.get('message', '')
-        if 'rejected' in msg:
-            return '', msg
-        if 'accepted' in msg:
-            return msg, ''
+        state = d.get('state', '')
+        if state == 'rejected':
+            return '', d.get('message', '')
+        if state == 'accepted':
+            return d.get('message', ''), ''
     return '', ''
 
 

@@ -23,7 +23,9 @@ On a timer at ``aws_rate_hz`` (the heavier part, on the latest configuration onl
   by ``marker_scale`` (m per N, m per N, m per N m);
 * the same numbers on ``/diagnostics`` (``model_node: aws``), with ``model_node: estimate``.
 
-``slider_status`` may change at run time; the next sample uses the new model.
+``slider_status`` may change at run time; the next sample uses the new model. It is shared on the
+latched ``slider_status`` topic (:mod:`rcdpr_ros.ros.robot_node`): a change made on another node of the
+rig reaches this one, and a restarted node gets the run-time status back.
 """
 from __future__ import annotations
 
@@ -45,14 +47,13 @@ from rcdpr_ros.core.aws import aws_summary, available_wrench_set
 from rcdpr_ros.core.control import ConfigurationEstimate, ConfigurationEstimator
 from rcdpr_ros.core.errors import RcdprError
 from rcdpr_ros.core.kinematics import cable_length_problems
-from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import wrench_jacobian
 from rcdpr_ros.ros import conversions, hot_path, qos
-from rcdpr_ros.ros.callback_guard import CallbackGuard
 from rcdpr_ros.ros.node_main import run_node
-from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, frame_id_ok, one_of
-from rcdpr_ros.ros.robot_parameters import (PendingRobot, formulation_spec, required_wrench_box_spec,
-                                            required_wrench_set, robot_spec, slider_status_spec)
+from rcdpr_ros.ros.parameters import ParameterSpec, frame_id_ok, one_of
+from rcdpr_ros.ros.robot_node import SliderStatusLink, set_up_robot_node
+from rcdpr_ros.ros.robot_parameters import (formulation_spec, required_wrench_box_spec, required_wrench_set,
+                                            slider_status_spec)
 
 NODE_NAME = 'model_node'
 
@@ -96,13 +97,10 @@ class ModelNode(Node):
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
         self._log = hot_path.ThrottledLogger(self.get_logger())
-        self.robot_params = declare_parameters(self, [robot_spec()])
-        base = load_robot(self.robot_params.snapshot.robot)
-        self.guard = CallbackGuard(self.get_logger(), f'{NODE_NAME}: callbacks', base.name)
-        self.params = declare_parameters(self, ParameterTable(parameter_specs(base)))
+        self.setup = set_up_robot_node(self, NODE_NAME, parameter_specs, listener=self._on_parameters)
+        self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
+        self.model, base = self.setup.model, self.setup.base
         p = self.params.snapshot
-        self.model = PendingRobot(base, p.slider_status)
-        self.params.add_listener(self._on_parameters)
         self.estimator = ConfigurationEstimator(self.model.robot, p.fk_tolerance)
         self._fk_tolerance_dirty = False
 
@@ -139,13 +137,15 @@ class ModelNode(Node):
                                                   event_callbacks=quiet_sub)
         self.aws_timer = self.create_timer(1.0 / p.aws_rate_hz, self.guard.wrap(self._on_aws_timer, 'aws_timer'))
         self.diag_timer = self.create_timer(0.1, self.guard.wrap(self._on_diag_timer, 'diagnostics_timer'))
+        self.link = SliderStatusLink(self, self.setup)
         self.get_logger().info(f'modelling {base.name} ({p.formulation}), sliders {list(p.slider_status)}; '
                                f'AWS at {p.aws_rate_hz:g} Hz')
 
     # ----- parameters ------------------------------------------------------------------------------
     def _on_parameters(self, snapshot, changes) -> None:
+        # (the set-up's listener already recorded a slider_status change in self.model)
         if 'slider_status' in changes:
-            self.model.request(changes['slider_status'])
+            self.link.changed(changes['slider_status'])
         if 'fk_tolerance' in changes:
             self._fk_tolerance_dirty = True
         self._aws_dirty = True
@@ -209,7 +209,7 @@ class ModelNode(Node):
             self.last_error = f'wrench Jacobian failed: {exc}'
             self._log.warning(self.last_error, 1.0)
             return
-        rows = conversions.WRENCH_ROWS + tuple(f'equilibrium_{n.split(":", 1)[1]}' for n in jac.equality_names)
+        rows = conversions.WRENCH_ROWS + tuple(f'equilibrium_{robot.slider_names[j]}' for j in jac.equality_sliders)
         self.jacobian_pub.publish(conversions.matrix_to_msg(np.vstack([jac.matrix, jac.equality_matrix]), rows,
                                                             jac.columns))
         self._aws_dirty = True

@@ -6,10 +6,15 @@ A node lists its parameters once, as :class:`ParameterSpec` rows, and calls
 * declares every parameter with a ``ParameterDescriptor`` (description, ``read_only``,
   ``FloatingPointRange`` / ``IntegerRange``, ``additional_constraints``), so ``ros2 param describe``
   documents it;
-* installs an ``on_set_parameters`` callback that rejects an invalid update with
+* installs an ``on_set_parameters`` callback (rclpy's public ``add_on_set_parameters_callback`` /
+  ``add_post_set_parameters_callback``) that rejects an invalid update with
   ``SetParametersResult(successful=False, reason="parameter 'x' = 3.0 rejected: ...")`` naming the
   parameter and value (also for values given at start-up, which then raise
-  ``InvalidParameterValueException``);
+  ``InvalidParameterValueException``). The size is checked first: an array longer than
+  :data:`MAX_ARRAY_LENGTH` or a string longer than :data:`MAX_STRING_LENGTH` is refused before any
+  element is looked at, and a reason never repeats more than :data:`ECHO_CHARS` characters of a value;
+* refuses, while a managed node is active (:meth:`DeclaredParameters.refuse_weakening_while`), the
+  changes its specs mark as weakening safety (``weakens``: a longer timeout, a higher limit);
 * keeps a typed, immutable snapshot of the current values (:attr:`DeclaredParameters.snapshot`),
   replaced atomically after each accepted update, and calls listeners with what changed.
 
@@ -42,7 +47,15 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rcdpr_ros.core.errors import ConfigError
 
 __all__ = ['ParameterSpec', 'ParameterTable', 'ParameterSnapshot', 'DeclaredParameters',
-           'declare_parameters', 'one_of', 'frame_id_ok', 'TYPES']
+           'declare_parameters', 'one_of', 'frame_id_ok', 'TYPES', 'MAX_ARRAY_LENGTH', 'MAX_STRING_LENGTH',
+           'ECHO_CHARS', 'larger_weakens', 'zero_or_larger_weakens']
+
+#: Longest array value a parameter accepts (elements); longer ones are refused before being read.
+MAX_ARRAY_LENGTH = 256
+#: Longest string value (characters), e.g. a robot file path.
+MAX_STRING_LENGTH = 4096
+#: Most characters of a rejected value repeated in a reason.
+ECHO_CHARS = 60
 
 #: Parameter type names accepted by :class:`ParameterSpec` and their rcl_interfaces codes.
 TYPES = {
@@ -97,6 +110,43 @@ def _fmt(v: Any) -> str:
     return f'{v:g}' if isinstance(v, float) else str(v)
 
 
+def _echo(value: Any) -> str:
+    """A short ``repr`` of a value for a reason: at most :data:`ECHO_CHARS` characters, never the bulk."""
+    if isinstance(value, (list, tuple)) and len(value) > 16:
+        return f'<{len(value)} elements>'
+    text = repr(value)
+    return text if len(text) <= ECHO_CHARS else text[:ECHO_CHARS - 3] + '...'
+
+
+def _size_problem(value: Any) -> str | None:
+    """Reason a value is too big to look at (checked before its elements), else ``None``."""
+    if isinstance(value, (str, bytes)):
+        if len(value) > MAX_STRING_LENGTH:
+            return f'{len(value)} characters, more than the {MAX_STRING_LENGTH} allowed'
+        return None
+    try:
+        n = len(value)
+    except TypeError:
+        return None
+    if n > MAX_ARRAY_LENGTH:
+        return f'{n} elements, more than the {MAX_ARRAY_LENGTH} allowed'
+    return None
+
+
+#: ``weakens(old, new) -> bool``: whether a run-time change makes the node less safe.
+Weakens = Callable[[Any, Any], bool]
+
+
+def larger_weakens(old: Any, new: Any) -> bool:
+    """A larger value is less safe (a timeout, a speed or force limit, a tolerance)."""
+    return new > old
+
+
+def zero_or_larger_weakens(old: Any, new: Any) -> bool:
+    """A limit where 0 means "off": switching it off or raising it is less safe."""
+    return old > 0 and (new == 0 or new > old)
+
+
 @dataclass(frozen=True)
 class ParameterSpec:
     """One row of a node's parameter table.
@@ -123,6 +173,12 @@ class ParameterSpec:
         coerced Python value (arrays as tuples).
     constraints : str
         Extra text for ``ParameterDescriptor.additional_constraints`` (the range is added automatically).
+    owned : bool
+        With ``read_only``: written by the node itself (:meth:`DeclaredParameters.set_owned`), refused
+        from anyone else (rclpy's descriptor is then not read-only, so the node can write it).
+    weakens : callable, optional
+        ``weakens(old, new) -> bool`` for a change that weakens safety; refused while a managed node is
+        active (see :meth:`DeclaredParameters.refuse_weakening_while`).
     """
 
     name: str
@@ -133,6 +189,8 @@ class ParameterSpec:
     read_only: bool = False
     validator: Validator | None = None
     constraints: str = ''
+    owned: bool = False
+    weakens: Weakens | None = None
 
     def __post_init__(self) -> None:
         ptype = self.type if self.type is not None else _infer_type(self.default)
@@ -185,7 +243,14 @@ class ParameterSpec:
         return one(value)
 
     def check(self, value: Any) -> str | None:
-        """``None`` if ``value`` is acceptable for this parameter, else the reason (without the name)."""
+        """``None`` if ``value`` is acceptable for this parameter, else the reason (without the name).
+
+        The size comes first (:data:`MAX_ARRAY_LENGTH`, :data:`MAX_STRING_LENGTH`): a huge request
+        costs one ``len``.
+        """
+        too_big = _size_problem(value)
+        if too_big is not None:
+            return too_big
         try:
             v = self.coerce(value)
         except TypeError as exc:
@@ -208,8 +273,12 @@ class ParameterSpec:
     def descriptor(self) -> ParameterDescriptor:
         """``ParameterDescriptor`` with description, type, read-only flag and range."""
         d = ParameterDescriptor(name=self.name, type=TYPES[self.type], description=self.description,
-                                read_only=self.read_only)
+                                read_only=self.read_only and not self.owned)
         text = [self.constraints] if self.constraints else []
+        if self.owned:
+            text.append('read-only: set by the node')
+        if self.weakens is not None:
+            text.append('a change that weakens safety is refused while the node is active')
         if self.range is not None:
             lo, hi = self.range
             if self.type == 'double':
@@ -313,13 +382,13 @@ class ParameterTable:
                 return f'parameter {name!r} is read-only (set it at start-up)'
             reason = spec.check(value)
             if reason is not None:
-                return f'parameter {name!r} = {value!r} rejected: {reason}'
+                return f'parameter {name!r} = {_echo(value)} rejected: {reason}'
         if run_cross_check and self.cross_check is not None:
             base = dict(current if current is not None else self.defaults())
             base.update({n: self.specs[n].coerce(v) for n, v in updates.items() if n in self.specs})
             reason = self.cross_check(ParameterSnapshot(base))
             if reason is not None:
-                changed = ', '.join(f'{n}={v!r}' for n, v in updates.items() if n in self.specs)
+                changed = ', '.join(f'{n}={_echo(v)}' for n, v in updates.items() if n in self.specs)
                 return f'parameters {changed} rejected: {reason}'
         return None
 
@@ -349,6 +418,8 @@ class DeclaredParameters:
         self.node = node
         self.table = table
         self._declaring = True
+        self._writing_owned = False
+        self._active: Callable[[], bool] | None = None
         self._listeners: list = []
         self.snapshot = table.defaults()
         node.add_on_set_parameters_callback(self._on_set)
@@ -365,19 +436,27 @@ class DeclaredParameters:
         return cls(**{k: v for k, v in values.items() if k in fields})
 
     def set_owned(self, name: str, value: Any) -> None:
-        """Set a read-only parameter that the node itself owns (e.g. a value derived from others).
+        """Set a parameter that the node itself owns (spec ``owned``: read-only for everyone else).
 
-        Users cannot change a read-only parameter; the node can, through this method. The value still
-        goes through the validators. Raises :class:`ConfigError` when it is rejected.
+        The value still goes through the validators. Raises :class:`ConfigError` when it is rejected.
         """
         from rclpy.parameter import Parameter
         spec = self.table.specs[name]
-        v = self.table.specs[name].coerce(value)
+        if not spec.owned:
+            raise ConfigError(f'parameter {name!r} is not owned by the node (spec owned=False)')
+        v = spec.coerce(value)
         param = Parameter(name, Parameter.Type(TYPES[spec.type]), list(v) if spec.is_array else v)
-        # rclpy checks read-only only when no descriptor is passed; pass the spec's own descriptor.
-        result = self.node._set_parameters_atomically_common([param], {name: spec.descriptor()})
+        self._writing_owned = True
+        try:
+            result = self.node.set_parameters([param])[0]
+        finally:
+            self._writing_owned = False
         if not result.successful:
             raise ConfigError(result.reason)
+
+    def refuse_weakening_while(self, active: Callable[[], bool]) -> None:
+        """Refuse changes that weaken safety (specs with ``weakens``) while ``active()`` is true."""
+        self._active = active
 
     def add_listener(self, listener: Listener) -> None:
         """Call ``listener(snapshot, changes)`` after every accepted update of this table's parameters.
@@ -388,12 +467,30 @@ class DeclaredParameters:
         self._listeners.append(listener)
 
     # ----- rclpy callbacks -------------------------------------------------------------------------
+    def _weakening(self, updates: Mapping[str, Any]) -> str | None:
+        if self._declaring or self._active is None or not self._active():
+            return None
+        for name, value in updates.items():
+            spec = self.table.specs[name]
+            if spec.weakens is not None and spec.weakens(self.snapshot[name], spec.coerce(value)):
+                return (f'parameter {name!r} = {_echo(value)} rejected: it weakens safety (was '
+                        f'{_echo(self.snapshot[name])}) and the node is active; deactivate it first '
+                        f'(ros2 lifecycle set <node> deactivate)')
+        return None
+
     def _on_set(self, parameters: Sequence[Any]) -> SetParametersResult:
         # (a NOT_SET value is a declaration by type, completed right after by the default)
         updates = {p.name: p.value for p in parameters if p.name in self.table and p.value is not None}
         if not updates:
             return SetParametersResult(successful=True)
+        if not self._declaring and not self._writing_owned:
+            owned = [n for n in updates if self.table.specs[n].owned]
+            if owned:
+                return SetParametersResult(successful=False, reason=f'parameter {owned[0]!r} is read-only: '
+                                           'the node sets it (it is read back, not chosen)')
         reason = self.table.check(updates, self.snapshot, run_cross_check=not self._declaring)
+        if reason is None:
+            reason = self._weakening(updates)
         if reason is not None:
             return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
@@ -414,7 +511,9 @@ def _coerce_integer_overrides(node: Any, table: ParameterTable) -> None:
     """Let ``rate_hz: 1000`` (an integer in YAML) set a ``double`` parameter, as users expect.
 
     rclpy rejects an integer override of a double parameter with "Wrong parameter type"; convert such
-    overrides before declaring. (Uses rclpy's override table; harmless when it is absent.)
+    overrides before declaring. rclpy has no public accessor of the start-up overrides and runs no
+    pre-set callback at declaration, so this reads its override table (``Node._parameter_overrides``,
+    an attribute, not a method); harmless when it is absent.
     """
     overrides = getattr(node, '_parameter_overrides', None)
     if not isinstance(overrides, dict):
@@ -463,14 +562,16 @@ def declare_parameters(node: Any, specs: Iterable[ParameterSpec] | ParameterTabl
     for spec in table:
         default = spec.coerce(spec.default)
         if spec.is_array and len(default) == 0:
-            # rclpy cannot infer a type from an empty list: declare by type, then set the empty default.
-            node.declare_parameter(spec.name, Parameter.Type(TYPES[spec.type]), spec.descriptor())
+            # rclpy cannot infer a type from an empty list: declare by type (not read-only yet), set the
+            # empty default unless an override gave a value, then apply the spec's own descriptor.
+            writable = dataclasses.replace(spec, read_only=False).descriptor()
+            node.declare_parameter(spec.name, Parameter.Type(TYPES[spec.type]), writable)
             if node.get_parameter_or(spec.name).type_ == Parameter.Type.NOT_SET:
-                # (rclpy's own declaration path, with the descriptor, so read-only arrays work too)
-                result = node._set_parameters_atomically_common(
-                    [Parameter(spec.name, Parameter.Type(TYPES[spec.type]), [])], {spec.name: spec.descriptor()})
+                result = node.set_parameters([Parameter(spec.name, Parameter.Type(TYPES[spec.type]), [])])[0]
                 if not result.successful:  # pragma: no cover - an empty default passed spec.check
                     raise ConfigError(result.reason)
+            if spec.read_only and not spec.owned:
+                node.set_descriptor(spec.name, spec.descriptor())
         else:
             value = list(default) if spec.is_array else default
             node.declare_parameter(spec.name, value, spec.descriptor())

@@ -44,13 +44,12 @@ from std_msgs.msg import Float64MultiArray
 
 from rcdpr_ros.core.control import PoseControlLoop, PoseControlSettings, PoseGains
 from rcdpr_ros.core.errors import ConfigError, RcdprError
-from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.ros import conversions, hot_path, qos
-from rcdpr_ros.ros.callback_guard import CallbackGuard
 from rcdpr_ros.ros.node_main import run_node
-from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
-from rcdpr_ros.ros.robot_parameters import (PendingRobot, formulation_spec, required_wrench_box_spec,
-                                            required_wrench_set, robot_spec, slider_status_spec)
+from rcdpr_ros.ros.parameters import ParameterSpec, one_of
+from rcdpr_ros.ros.robot_node import SliderStatusLink, set_up_robot_node
+from rcdpr_ros.ros.robot_parameters import (formulation_spec, required_wrench_box_spec, required_wrench_set,
+                                            slider_status_spec)
 
 NODE_NAME = 'pose_controller'
 
@@ -108,14 +107,12 @@ class PoseController(Node):
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
         self._log = hot_path.ThrottledLogger(self.get_logger())
-        self.robot_params = declare_parameters(self, [robot_spec()])
-        base = load_robot(self.robot_params.snapshot.robot)
-        self.guard = CallbackGuard(self.get_logger(), f'{NODE_NAME}: callbacks', base.name)
-        self.params = declare_parameters(self, ParameterTable(parameter_specs(base), cross_check=_cross_check))
+        self.setup = set_up_robot_node(self, NODE_NAME, parameter_specs, cross_check=_cross_check,
+                                       listener=self._on_parameters)
+        self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
+        self.model, base = self.setup.model, self.setup.base
         p = self.params.snapshot
-        self.model = PendingRobot(base, p.slider_status)
         self.loop = PoseControlLoop(self.model.robot, self._settings(p))
-        self.params.add_listener(self._on_parameters)
         self._settings_dirty = False
 
         self.pose: np.ndarray | None = None
@@ -132,6 +129,8 @@ class PoseController(Node):
         self.goals_received = self.goals_rejected = 0
         self.last_goal_message = ''
         self.last_goal_level = 'OK'
+        self.last_goal_state = 'none'       # none | queued | accepted | rejected (the goal status' 'state')
+        self.last_goal: np.ndarray | None = None
         self.pending_goal: np.ndarray | None = None
         self.cycles = self.skipped = 0
         self.min_scale_window = 1.0
@@ -167,6 +166,7 @@ class PoseController(Node):
                                                 qos_overriding_options=overrides)
         self.timer = self.create_timer(1.0 / p.rate_hz if p.trigger == 'timer' else 0.1,
                                        self.guard.wrap(self._on_timer, 'timer'))
+        self.link = SliderStatusLink(self, self.setup)
         self.get_logger().info(f'controlling {base.name} at {p.rate_hz:g} Hz (kp {list(p.kp)}, kd {list(p.kd)})')
 
     # ----- parameters ------------------------------------------------------------------------------
@@ -180,8 +180,9 @@ class PoseController(Node):
                                    planner_budget=p.planner_budget, min_gap=p.min_gap)
 
     def _on_parameters(self, snapshot, changes) -> None:
+        # (the set-up's listener already recorded a slider_status change in self.model)
         if 'slider_status' in changes:
-            self.model.request(changes['slider_status'])
+            self.link.changed(changes['slider_status'])
         if changes.keys() - {'slider_status', 'estimate_timeout_s', 'diagnostics_period_s'}:
             self._settings_dirty = True
 
@@ -264,7 +265,7 @@ class PoseController(Node):
         if self.pose is None or self.sliders is None:
             self.pending_goal = goal
             self.last_goal_message = 'goal queued: waiting for the pose estimate and joint_states'
-            self.last_goal_level = 'OK'
+            self.last_goal_level, self.last_goal_state, self.last_goal = 'OK', 'queued', goal
             return
         self._start_goal(goal)
 
@@ -279,7 +280,7 @@ class PoseController(Node):
             self._reject(f'goal rejected: {decision.reason}')
             return
         self.integral[:] = 0.0
-        self.last_goal_level = 'OK'
+        self.last_goal_level, self.last_goal_state, self.last_goal = 'OK', 'accepted', goal
         self.last_goal_message = (f'goal ({goal[0]:.3f}, {goal[1]:.3f}, {goal[2]:.3f}) accepted: {decision.reason}; '
                                   f'{decision.duration:.2f} s move, path margin {decision.path_margin:.3g}')
         self.get_logger().info(self.last_goal_message)
@@ -287,7 +288,7 @@ class PoseController(Node):
 
     def _reject(self, reason: str) -> None:
         self.goals_rejected += 1
-        self.last_goal_level = 'WARN'
+        self.last_goal_level, self.last_goal_state = 'WARN', 'rejected'
         self.last_goal_message = reason
         self.get_logger().warning(reason)
         self._last_diag = -math.inf
@@ -368,7 +369,8 @@ class PoseController(Node):
             level, message = 'OK', 'tracking'
         d = self.loop.decision
         goal_values = {'received': self.goals_received, 'rejected': self.goals_rejected,
-                       'message': self.last_goal_message}
+                       'message': self.last_goal_message, 'state': self.last_goal_state,
+                       'last_goal': self.last_goal if self.last_goal is not None else []}
         if d is not None:
             goal_values.update({'goal': d.goal, 'reconfigure': d.reconfigure, 'strategy': d.strategy,
                                 'margin_current': d.margin_current, 'margin_planned': d.margin_planned,

@@ -1,10 +1,11 @@
 r"""Parameter specs shared by the nodes that model the robot (``model_node``, ``tension_allocator``,
-``pose_controller``): ``robot``, ``formulation``, ``slider_status``, ``required_wrench_box``.
+``pose_controller``, ``sim_hardware``): ``robot``, ``formulation``, ``slider_status``,
+``required_wrench_box``, ``autostart``.
 
 Each function returns :class:`~rcdpr_ros.ros.parameters.ParameterSpec` rows with descriptions and
-validators, so the three nodes declare the same names with the same meaning (and the same meaning as
-``sim_hardware``'s ``robot`` and ``slider_status``). ``slider_status`` is a runtime parameter: a node
-applies a change on its next cycle (see :class:`PendingRobot`).
+validators, so the nodes declare the same names with the same meaning. ``slider_status`` is a
+runtime parameter: a node applies a change on its next cycle (see :class:`PendingRobot`), and the
+rig shares it on the latched ``slider_status`` topic (:mod:`rcdpr_ros.ros.robot_node`).
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from rcdpr_ros.core.wrench import FORMULATIONS
 from rcdpr_ros.ros.parameters import ParameterSpec, one_of
 
 __all__ = ['robot_spec', 'formulation_spec', 'slider_status_spec', 'required_wrench_box_spec',
-           'required_wrench_set', 'PendingRobot']
+           'required_wrench_set', 'autostart_spec', 'PendingRobot']
 
 
 def robot_spec() -> ParameterSpec:
@@ -35,8 +36,11 @@ def formulation_spec(read_only: bool = False) -> ParameterSpec:
                          'wrench columns).', read_only=read_only, validator=one_of(*FORMULATIONS))
 
 
-def slider_status_spec(robot: Robot) -> ParameterSpec:
-    """``slider_status``: one of active|passive|locked per slider, default the robot file's."""
+def slider_status_spec(robot: Robot, effect: str = 'the model') -> ParameterSpec:
+    """``slider_status``: one of active|passive|locked per slider, default the robot file's.
+
+    ``effect`` says what a change switches on the next cycle (in the description).
+    """
     def status_ok(value: tuple) -> str | None:
         try:
             robot.with_slider_status(list(value))
@@ -45,8 +49,9 @@ def slider_status_spec(robot: Robot) -> ParameterSpec:
         return None
 
     return ParameterSpec('slider_status', list(robot.slider_status), 'Status of each slider in slider order '
-                         f'({", ".join(robot.slider_names)}): one of {list(STATUSES)}. Changing it switches the '
-                         'model on the next cycle (set the same value on every node of the rig).',
+                         f'({", ".join(robot.slider_names)}): one of {list(STATUSES)}. Changing it switches '
+                         f'{effect} on the next cycle; the change reaches every node of the rig through the '
+                         'latched slider_status topic.',
                          type='string_array', validator=status_ok)
 
 
@@ -64,6 +69,13 @@ def required_wrench_box_spec() -> ParameterSpec:
                          'frame (N, N, N m): [] the zero wrench, [fx, fy, mz] a point, or [fx_min, fy_min, '
                          'mz_min, fx_max, fy_max, mz_max] a box.', type='double_array', range=(-1e6, 1e6),
                          validator=box_ok)
+
+
+def autostart_spec() -> ParameterSpec:
+    """``autostart``: a managed (lifecycle) node configures and activates itself at start-up."""
+    return ParameterSpec('autostart', True, 'Managed node: configure and activate at start-up (true, so '
+                         '`ros2 run` works alone); false: wait in unconfigured for `ros2 lifecycle set` or the '
+                         'launch file.', read_only=True)
 
 
 def required_wrench_set(value: tuple) -> Any:
@@ -93,6 +105,11 @@ class PendingRobot:
     def request(self, status: Any) -> None:
         """Record a new status (already validated); :meth:`take` returns it once."""
         self._pending = self.base.with_slider_status(list(status))
+
+    @property
+    def latest(self) -> Robot:
+        """The robot of the newest accepted status (pending, else in force)."""
+        return self._pending if self._pending is not None else self.robot
 
     def take(self) -> Robot | None:
         """The new robot if a change is pending (and make it current), else ``None``."""

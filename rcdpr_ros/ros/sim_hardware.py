@@ -17,7 +17,15 @@ wall clock on each ``publish_rate_hz`` cycle) and
   command, and leaves it on the next good command.
 
 Changing ``slider_status`` at run time switches the model on the next cycle; ``actuator_names``
-(read-only, owned by the node) then lists the new command order. See ``msg_docs/`` for the contract.
+(read-only, owned by the node) then lists the new command order. The status is shared with the
+control nodes on the latched ``slider_status`` topic, so a restarted rig comes back with the
+run-time status. See ``msg_docs/`` for the contract.
+
+Managed node (``msg_docs/lifecycle.md``): from ``configure`` on the rig integrates and publishes its
+state in the safe hold; it follows ``actuator_commands`` only while **active** (inactive, commands are
+counted and ignored); ``deactivate`` puts it in the hold at once. ``autostart`` (default true)
+configures and activates at start-up. While active, a longer ``command_timeout_s`` is refused; its
+ceiling is :data:`COMMAND_TIMEOUT_CEILING_S`.
 """
 from __future__ import annotations
 
@@ -28,40 +36,30 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from rcdpr_ros.core.errors import ConfigError, GeometryError, InputError
-from rcdpr_ros.core.robot import STATUSES, Robot, load_robot
+from rcdpr_ros.core.errors import GeometryError, InputError
+from rcdpr_ros.core.robot import Robot
 from rcdpr_ros.core.sim import RigSimulator, SimParameters
 from rcdpr_ros.ros import conversions, qos
-from rcdpr_ros.ros.callback_guard import CallbackGuard
+from rcdpr_ros.ros.lifecycle import ManagedNode
 from rcdpr_ros.ros.node_main import run_node
-from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, frame_id_ok
+from rcdpr_ros.ros.parameters import ParameterSpec, declare_parameters, frame_id_ok, larger_weakens
+from rcdpr_ros.ros.robot_node import SliderStatusLink, set_up_robot_node
+from rcdpr_ros.ros.robot_parameters import autostart_spec, slider_status_spec
 
 NODE_NAME = 'sim_hardware'
 #: Largest wall-clock gap (s) one cycle catches up; a longer stall is dropped, not simulated.
 MAX_CATCH_UP_S = 0.1
-
-
-def _robot_spec() -> ParameterSpec:
-    return ParameterSpec('robot', 'lab_4prpr', 'Robot description: a bundled name (lab_4prpr, paper_4prpr, '
-                         'paper_3rpr_1prpr, paper_4rpr) or a path to a robot YAML file.', read_only=True,
-                         validator=lambda v: None if v.strip() else 'must not be empty')
+#: Safety ceiling of ``command_timeout_s`` (s): a rig follows a silent controller's last command no longer.
+COMMAND_TIMEOUT_CEILING_S = 5.0
 
 
 def parameter_specs(robot: Robot) -> list:
     """The parameters of ``sim_hardware`` besides ``robot`` (defaults depend on the robot)."""
     k = robot.n_sliders
-
-    def status_ok(value: tuple) -> str | None:
-        try:
-            robot.with_slider_status(list(value))
-        except ConfigError as exc:
-            return str(exc)
-        return None
 
     def sliders_ok(value: tuple) -> str | None:
         if len(value) not in (0, k):
@@ -77,7 +75,8 @@ def parameter_specs(robot: Robot) -> list:
         ParameterSpec('publish_rate_hz', 100.0, 'Rate (Hz) of joint_states and platform_pose; the physics '
                       'catches up to the wall clock on each cycle.', range=(1.0, 1000.0), read_only=True),
         ParameterSpec('command_timeout_s', 0.5, 'Watchdog: without a good command for this long (s) the rig '
-                      'goes to the safe hold.', range=(0.001, 60.0)),
+                      f'goes to the safe hold; safety ceiling {COMMAND_TIMEOUT_CEILING_S:g} s.',
+                      range=(0.001, COMMAND_TIMEOUT_CEILING_S), weakens=larger_weakens),
         ParameterSpec('hold_tension', -1.0, 'Cable tension (N) of the safe hold, clamped to each cable\'s '
                       'limits; negative: T_min + 10 % of (T_max - T_min).', range=(-1.0, 1e6)),
         ParameterSpec('winch_time_constant_s', 0.02, 'First-order time constant (s) of the winch tension '
@@ -89,13 +88,11 @@ def parameter_specs(robot: Robot) -> list:
                       validator=lambda v: None if len(v) == 3 else f'expected 3 values (x, y, phi), got {len(v)}'),
         ParameterSpec('initial_sliders', [], 'Initial slider positions (m) in slider order; []: home.',
                       type='double_array', read_only=True, validator=sliders_ok),
-        ParameterSpec('slider_status', list(robot.slider_status), 'Status of each slider in slider order '
-                      f'({", ".join(robot.slider_names)}): one of {list(STATUSES)}. Changing it switches the '
-                      'model (and the command order, see actuator_names) on the next cycle.',
-                      type='string_array', validator=status_ok),
+        slider_status_spec(robot, 'the model (and the command order, see actuator_names)'),
         ParameterSpec('frame_id', 'world', 'Frame of platform_pose.', read_only=True, validator=frame_id_ok),
         ParameterSpec('diagnostics_period_s', 1.0, 'Period (s) of /diagnostics (also sent on watchdog changes).',
                       range=(0.05, 60.0)),
+        autostart_spec(),
     ]
 
 
@@ -110,39 +107,48 @@ def _actuator_spec(node: 'SimHardware') -> ParameterSpec:
                          'Command order of actuator_commands (cables, then active sliders); read-only, '
                          'updated by the node when slider_status changes. Set it in a parameter file to '
                          'assert the order a controller was written for.', type='string_array', read_only=True,
+                         owned=True,
                          validator=lambda v: None if tuple(v) == tuple(node.expected_actuator_names) else
-                         (f'the command order for slider_status {list(node.pending_status)} is '
+                         (f'the command order for slider_status {list(node.model.latest.slider_status)} is '
                           f'{list(node.expected_actuator_names)}; this parameter is read back, not chosen'))
 
 
-class SimHardware(Node):
-    """The simulated rig node (see the module docstring)."""
+class SimHardware(ManagedNode):
+    """The simulated rig node (see the module docstring): a managed (lifecycle) node."""
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **kwargs)
-        self.robot_params = declare_parameters(self, [_robot_spec()])
-        self.base_robot = load_robot(self.robot_params.snapshot.robot)
-        self.guard = CallbackGuard(self.get_logger(), f'{NODE_NAME}: callbacks', self.base_robot.name)
-        self.pending_status = tuple(self.base_robot.slider_status)
-        self.params = declare_parameters(self, ParameterTable(parameter_specs(self.base_robot),
-                                                                    cross_check=_rates_consistent))
+        self.setup = set_up_robot_node(self, NODE_NAME, parameter_specs, cross_check=_rates_consistent,
+                                       listener=self._on_parameters)
+        self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
+        self.model, self.base_robot = self.setup.model, self.setup.base
         p = self.params.snapshot
-        self.pending_status = tuple(p.slider_status)
-        robot = self.base_robot.with_slider_status(list(p.slider_status))
+        robot = self.model.robot
         self.owned = declare_parameters(self, [_actuator_spec(self)])
-        self.params.add_listener(self._on_parameters)
 
         self.sim = RigSimulator(robot, self._sim_parameters(p), pose=p.initial_pose,
                                 sliders=p.initial_sliders if p.initial_sliders else None)
-        self._pending_robot: Robot | None = None
         self._params_dirty = False
         self.rejected = 0
+        self.ignored_inactive = 0
         self.last_rejection = ''
         self.failure = ''
         self._was_in_hold = True
         self._step_time_s = 0.0
         self._steps = 0
+        self._last_diag = -math.inf
+        self.link: SliderStatusLink | None = None
+        self.params.refuse_weakening_while(lambda: self.is_active)
+        self.get_logger().info(
+            f'simulating {robot.name} at {p.rate_hz:g} Hz, publishing at {p.publish_rate_hz:g} Hz; '
+            f'command order {list(robot.actuator_names)}; safe hold until the first command')
+        if p.autostart:
+            self.autostart()
 
+    # ----- lifecycle -------------------------------------------------------------------------------
+    def create_entities(self) -> None:
+        """Publishers of the rig state (also while inactive: the rig measures in its hold), the command
+        subscription (commands are followed only while active), the physics timer, the slider_status link."""
         overrides = QoSOverridingOptions.with_default_policies()
         self.joint_pub = self.create_publisher(JointState, 'joint_states', qos.sensor_data(),
                                                qos_overriding_options=overrides)
@@ -154,16 +160,28 @@ class SimHardware(Node):
                                                     qos.commands(), qos_overriding_options=overrides)
         self._last_wall = time.monotonic()
         self._last_diag = -math.inf
-        self.timer = self.create_timer(1.0 / p.publish_rate_hz, self.guard.wrap(self._on_cycle, 'cycle'))
-        self.get_logger().info(
-            f'simulating {robot.name} at {p.rate_hz:g} Hz, publishing at {p.publish_rate_hz:g} Hz; '
-            f'command order {list(robot.actuator_names)}; safe hold until the first command')
+        self.timer = self.create_timer(1.0 / self.params.snapshot.publish_rate_hz,
+                                       self.guard.wrap(self._on_cycle, 'cycle'))
+        self.link = SliderStatusLink(self, self.setup)
+
+    def destroy_entities(self) -> None:
+        self.link.close()
+        self.link = None
+        self.destroy_timer(self.timer)
+        self.destroy_subscription(self.command_sub)
+        for pub in (self.joint_pub, self.pose_pub, self.diag_pub):
+            self.destroy_publisher(pub)
+
+    def deactivating(self) -> None:
+        """Leaving active: the rig goes to its safe hold at once (not after the watchdog timeout)."""
+        self.sim.command = None
+        self._last_diag = -math.inf
 
     # ----- parameters ------------------------------------------------------------------------------
     @property
     def expected_actuator_names(self) -> tuple:
         """Command order for the slider status in force (or accepted for the next cycle)."""
-        return self.base_robot.with_slider_status(list(self.pending_status)).actuator_names
+        return self.model.latest.actuator_names
 
     @staticmethod
     def _sim_parameters(p) -> SimParameters:
@@ -173,16 +191,16 @@ class SimHardware(Node):
                              command_timeout=p.command_timeout_s)
 
     def _on_parameters(self, snapshot, changes) -> None:
-        # Runs in the parameter service callback: record, apply on the next cycle.
-        if 'slider_status' in changes:
-            self.pending_status = tuple(changes['slider_status'])
-            self._pending_robot = self.base_robot.with_slider_status(list(self.pending_status))
+        # Runs in the parameter service callback: record, apply on the next cycle (the set-up's
+        # listener already recorded a slider_status change in self.model).
+        if 'slider_status' in changes and self.link is not None:
+            self.link.changed(changes['slider_status'])
         if changes.keys() & {'command_timeout_s', 'hold_tension', 'winch_time_constant_s', 'winch_rate_limit'}:
             self._params_dirty = True
 
     def _apply_pending(self) -> None:
-        if self._pending_robot is not None:
-            robot, self._pending_robot = self._pending_robot, None
+        robot = self.model.take()
+        if robot is not None:
             old = self.sim.robot.actuator_names
             self.sim.set_robot(robot)
             self.owned.set_owned('actuator_names', list(robot.actuator_names))
@@ -195,6 +213,9 @@ class SimHardware(Node):
 
     # ----- callbacks -------------------------------------------------------------------------------
     def _on_command(self, msg: Float64MultiArray) -> None:
+        if not self.is_active:      # configured but not active: the rig stays in its hold
+            self.ignored_inactive += 1
+            return
         try:
             values = conversions.actuator_command_from_msg(msg, self.sim.robot.actuator_names)
             self.sim.set_command(values)
@@ -255,6 +276,13 @@ class SimHardware(Node):
         if self.failure:
             watchdog = conversions.diagnostic_status(f'{NODE_NAME}: watchdog', 'ERROR', self.failure,
                                                      hardware_id=hw)
+        elif not self.is_active:
+            watchdog = conversions.diagnostic_status(
+                f'{NODE_NAME}: watchdog', 'WARN', f'safe hold: {self.lifecycle_state}, commands ignored',
+                {'in_hold': True, 'lifecycle_state': self.lifecycle_state,
+                 'command_timeout_s': sim.params.command_timeout, 'hold_tensions': sim.params.hold_tensions(robot),
+                 'commands_ignored_inactive': self.ignored_inactive,
+                 'commands_received': sim.commands_received}, hardware_id=hw)
         elif sim.command is None:
             watchdog = conversions.diagnostic_status(
                 f'{NODE_NAME}: watchdog', 'WARN', 'safe hold: waiting for the first command',
@@ -289,7 +317,8 @@ class SimHardware(Node):
         model = conversions.diagnostic_status(
             f'{NODE_NAME}: model', 'OK', f'{robot.name}, sliders {list(robot.slider_status)}',
             {'robot': robot.name, 'slider_status': list(robot.slider_status), 'rate_hz': 1.0 / sim.params.dt,
-             'sim_time_s': sim.state.time, 'mean_step_us': step_us}, hardware_id=hw)
+             'sim_time_s': sim.state.time, 'mean_step_us': step_us, 'lifecycle_state': self.lifecycle_state,
+             'slider_status_adopted': self.link.adopted if self.link is not None else 0}, hardware_id=hw)
         return [watchdog, commands, saturation, model]
 
     def _publish_diagnostics(self) -> None:

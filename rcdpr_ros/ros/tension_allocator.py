@@ -35,6 +35,13 @@ cable's rail pull) goes out instead. An infeasible wrench gives the least-violat
 WARN diagnostic. Without a usable ``joint_states`` sample for ``state_timeout_s`` the node **stops
 publishing commands** (the driver's watchdog then brakes the sliders and holds the cables, the safe
 state of the rig), says why on ``/diagnostics``, and resumes on the next good sample.
+
+Managed node (``msg_docs/lifecycle.md``): topics exist from ``configure`` on; commands and
+``achieved_wrench`` go out only while **active** (inactive, wrench commands are counted as
+``inactive`` and not answered). ``autostart`` (default true) configures and activates at start-up.
+While active, parameter changes that weaken safety are refused. ``slider_status`` follows the latched
+``slider_status`` topic of the rig (:mod:`rcdpr_ros.ros.robot_node`), so a restarted allocator comes
+back with the run-time status.
 """
 from __future__ import annotations
 
@@ -48,7 +55,6 @@ import numpy as np
 import scipy.optimize  # noqa: F401 - the least-violation fallback: imported at start-up, not in a command
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -58,12 +64,12 @@ from rcdpr_ros.core.control import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAF
                                     SliderHoldGains, command_in_layout)
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.kinematics import cable_length_problems
-from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.ros import conversions, hot_path, qos
-from rcdpr_ros.ros.callback_guard import CallbackGuard
 from rcdpr_ros.ros.node_main import run_node
-from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
-from rcdpr_ros.ros.robot_parameters import PendingRobot, formulation_spec, robot_spec, slider_status_spec
+from rcdpr_ros.ros.lifecycle import ManagedNode
+from rcdpr_ros.ros.parameters import ParameterSpec, larger_weakens, one_of, zero_or_larger_weakens
+from rcdpr_ros.ros.robot_node import SliderStatusLink, set_up_robot_node
+from rcdpr_ros.ros.robot_parameters import autostart_spec, formulation_spec, slider_status_spec
 
 NODE_NAME = 'tension_allocator'
 #: Solve times kept for the percentiles of one diagnostics period.
@@ -79,7 +85,11 @@ def _solver_ok(value: str) -> str | None:
 
 
 def parameter_specs(robot) -> list:
-    """Parameters of ``tension_allocator`` besides ``robot``."""
+    """Parameters of ``tension_allocator`` besides ``robot``.
+
+    Changes marked ``weakens`` (longer timeouts, higher slider limits, a looser stamp check, the rate
+    limit raised or switched off) are refused while the node is active.
+    """
     return [
         formulation_spec(),
         ParameterSpec('solver', 'daqp', 'QP backend: daqp (persistent, warm-started), quadprog, osqp, nullspace, '
@@ -92,21 +102,24 @@ def parameter_specs(robot) -> list:
         ParameterSpec('rate_weight', 0.0, 'Weight of ||x - x_prev||^2 (smoothness between commands).',
                       range=(0.0, 1e9)),
         ParameterSpec('max_step', 0.0, 'Rate limit: largest change of any actuator force between two commands (N); '
-                      '0 disables it.', range=(0.0, 1e6)),
+                      '0 disables it.', range=(0.0, 1e6), weakens=zero_or_larger_weakens),
         ParameterSpec('slider_kp', 25.0, 'Slider hold stiffness kp (1/s^2) of a_des = clip(kp (s_t - s) - kd v).',
                       range=(0.0, 1e5)),
         ParameterSpec('slider_kd', 9.0, 'Slider hold damping kd (1/s).', range=(0.0, 1e4)),
-        ParameterSpec('slider_max_accel', 4.0, 'a_max (m/s^2) of the slider hold law.', range=(1e-3, 100.0)),
+        ParameterSpec('slider_max_accel', 4.0, 'a_max (m/s^2) of the slider hold law.', range=(1e-3, 100.0),
+                      weakens=larger_weakens),
         ParameterSpec('slider_max_speed', 0.2, 'Speed (m/s) at which a slider\'s hold reference moves to a new '
-                      'target.', range=(1e-3, 10.0)),
+                      'target.', range=(1e-3, 10.0), weakens=larger_weakens),
         ParameterSpec('state_timeout_s', 0.2, 'Without a usable joint_states sample for this long (s) the node '
-                      'stops publishing commands (the driver\'s watchdog takes over).', range=(0.005, 60.0)),
+                      'stops publishing commands (the driver\'s watchdog takes over).', range=(0.005, 60.0),
+                      weakens=larger_weakens),
         ParameterSpec('stamp_tolerance_s', 1.0, 'joint_states stamps further than this from the clock (s) are '
-                      'stale (replayed, frozen or skewed sensor data; see stale_stamps).', range=(0.001, 1e6)),
+                      'stale (replayed, frozen or skewed sensor data; see stale_stamps).', range=(0.001, 1e6),
+                      weakens=larger_weakens),
         ParameterSpec('stale_stamps', 'reject', 'joint_states samples with a stale stamp or one older than the '
                       'previous sample: reject (not used; the state watchdog then stops the commands) or report '
                       '(used, with a warning; for drivers whose clock is not synchronised).',
-                      validator=one_of(*STAMP_POLICIES)),
+                      validator=one_of(*STAMP_POLICIES), weakens=lambda old, new: old == 'reject' != new),
         ParameterSpec('hold_tension', -1.0, 'Cable tension (N) of the safe hold command; negative: T_min + 10 % '
                       'of the range.', range=(-1.0, 1e6)),
         ParameterSpec('command_layout', 'actuator_names', 'actuator_commands layout: actuator_names (cables then '
@@ -115,13 +128,14 @@ def parameter_specs(robot) -> list:
         ParameterSpec('fk_tolerance', 1e-9, 'Forward kinematics stops when the pose step is below this (m, rad).',
                       range=(1e-14, 1e-3)),
         ParameterSpec('diagnostics_period_s', 0.5, 'Period (s) of the aggregated /diagnostics.', range=(0.05, 60.0)),
+        autostart_spec(),
     ]
 
 
 class _Stats:
     """Counters of one diagnostics period and of the whole run."""
 
-    KEYS = ('commands', 'optimal', 'infeasible', 'last_safe', 'safe_hold', 'rejected', 'stale')
+    KEYS = ('commands', 'optimal', 'infeasible', 'last_safe', 'safe_hold', 'rejected', 'stale', 'inactive')
 
     def __init__(self) -> None:
         self.total = dict.fromkeys(self.KEYS, 0)
@@ -144,21 +158,24 @@ class _Stats:
         return window, times, cycles, ages
 
 
-class TensionAllocatorNode(Node):
-    """The allocator node (see the module docstring)."""
+class TensionAllocatorNode(ManagedNode):
+    """The allocator node (see the module docstring): a managed (lifecycle) node.
+
+    Parameters are declared and the robot loaded at construction; topics, the diagnostics timer and the
+    ``slider_status`` link are created in ``on_configure`` and destroyed in ``on_cleanup``. Commands go
+    out only while active; inactive, wrench commands are counted and not answered (the rig's watchdog
+    holds). With ``autostart`` (default) the node configures and activates itself.
+    """
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
         self._log = hot_path.ThrottledLogger(self.get_logger())
-        self.robot_params = declare_parameters(self, [robot_spec()])
-        base = load_robot(self.robot_params.snapshot.robot)
-        self.guard = CallbackGuard(self.get_logger(), f'{NODE_NAME}: callbacks', base.name)
-        self.params = declare_parameters(self, ParameterTable(parameter_specs(base)))
+        self.setup = set_up_robot_node(self, NODE_NAME, parameter_specs, listener=self._on_parameters)
+        self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
+        self.model, base = self.setup.model, self.setup.base
         p = self.params.snapshot
-        self.model = PendingRobot(base, p.slider_status)
         self.loop = AllocationLoop(self.model.robot, p.formulation, p.solver, self._settings(p), self._hold(p),
                                    p.hold_tension if p.hold_tension >= 0 else None, p.fk_tolerance)
-        self.params.add_listener(self._on_parameters)
         self._rebuild = False
         self.stats = _Stats()
         self.last_state_time = -math.inf
@@ -175,14 +192,24 @@ class TensionAllocatorNode(Node):
         self._last_output = None
         self._writer: conversions.ActuatorCommandWriter | None = None
         self._achieved_msg = WrenchStamped()    # reused: publish() serialises it at once
+        self.link: SliderStatusLink | None = None
+        self.params.refuse_weakening_while(lambda: self.is_active)
+        self.get_logger().info(f'allocating for {base.name} ({p.formulation}, {p.solver}); command order '
+                               f'{list(self._layout_names(self.model.robot))}')
+        if p.autostart:
+            self.autostart()
 
+    # ----- lifecycle -------------------------------------------------------------------------------
+    def create_entities(self) -> None:
         overrides = QoSOverridingOptions.with_default_policies()
         # hot-path entities without polled QoS event handlers (see rcdpr_ros.ros.hot_path)
         quiet_pub, quiet_sub = hot_path.quiet_publisher(), hot_path.quiet_subscription()
-        self.command_pub = self.create_publisher(Float64MultiArray, 'actuator_commands', qos.commands(),
-                                                 qos_overriding_options=overrides, event_callbacks=quiet_pub)
-        self.achieved_pub = self.create_publisher(WrenchStamped, 'achieved_wrench', qos.commands(),
-                                                  qos_overriding_options=overrides, event_callbacks=quiet_pub)
+        self.command_pub = self.create_lifecycle_publisher(Float64MultiArray, 'actuator_commands', qos.commands(),
+                                                           qos_overriding_options=overrides,
+                                                           event_callbacks=quiet_pub)
+        self.achieved_pub = self.create_lifecycle_publisher(WrenchStamped, 'achieved_wrench', qos.commands(),
+                                                            qos_overriding_options=overrides,
+                                                            event_callbacks=quiet_pub)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
         guarded = self.guard.wrap
         self.joint_sub = self.create_subscription(JointState, 'joint_states',
@@ -197,8 +224,18 @@ class TensionAllocatorNode(Node):
                                                    guarded(self._on_targets, 'slider_targets'),
                                                    qos.commands(), qos_overriding_options=overrides)
         self.diag_timer = self.create_timer(0.05, guarded(self._on_diag_timer, 'diagnostics_timer'))
-        self.get_logger().info(f'allocating for {base.name} ({p.formulation}, {p.solver}); command order '
-                               f'{list(self._layout_names(self.model.robot))}')
+        self.link = SliderStatusLink(self, self.setup)
+
+    def destroy_entities(self) -> None:
+        self.link.close()
+        self.link = None
+        self.destroy_timer(self.diag_timer)
+        for sub in (self.joint_sub, self.wrench_sub, self.target_sub):
+            self.destroy_subscription(sub)
+        self.destroy_lifecycle_publisher(self.command_pub)
+        self.destroy_lifecycle_publisher(self.achieved_pub)
+        self.destroy_publisher(self.diag_pub)
+        self._pending_state, self.stale, self._writer = None, True, None
 
     # ----- parameters ------------------------------------------------------------------------------
     @staticmethod
@@ -213,9 +250,10 @@ class TensionAllocatorNode(Node):
                                max_speed=p.slider_max_speed)
 
     def _on_parameters(self, snapshot, changes) -> None:
-        # Runs in the parameter service callback: record, apply on the next cycle.
-        if 'slider_status' in changes:
-            self.model.request(changes['slider_status'])
+        # Runs in the parameter service callback: record, apply on the next cycle (the set-up's
+        # listener already recorded a slider_status change in self.model).
+        if 'slider_status' in changes and self.link is not None:
+            self.link.changed(changes['slider_status'])
         if changes.keys() - {'slider_status', 'state_timeout_s', 'diagnostics_period_s'}:
             self._rebuild = True
 
@@ -314,6 +352,9 @@ class TensionAllocatorNode(Node):
             self._log.warning(f'slider_targets: {self.last_target_problem}', 1.0)
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
+        if not self.is_active:      # configured but not active: no command goes out
+            self.stats.count('inactive')
+            return
         t_start = time.perf_counter()
         self._apply_pending()
         self._refresh_state()
@@ -413,8 +454,13 @@ class TensionAllocatorNode(Node):
             values['last_status'] = self._last_output.status
         values.update({'state_stamp_age_s': self.stamps.age, 'state_stamp_backwards': self.stamps.backwards,
                        'cable_length_problem': self.length_problem, 'ignored_joints': self.extra_joints.extra})
+        values.update({'lifecycle_state': self.lifecycle_state, 'inactive': window['inactive'],
+                       'slider_status_adopted': self.link.adopted if self.link is not None else 0})
         stale = self.stale or values['state_age_s'] > self.params.snapshot.state_timeout_s
-        if stale:
+        if not self.is_active:
+            level, message = 'WARN', (f'{self.lifecycle_state}: not commanding ({window["inactive"]} wrench '
+                                      f'command(s) not answered)')
+        elif stale:
             why = 'waiting for joint_states' if self.loop.estimate is None else \
                 f'not commanding: no usable joint_states for {values["state_age_s"]:.2f} s'
             if self.last_state_error:
