@@ -156,3 +156,32 @@ def test_invalid_start_up_override_raises_naming_the_parameter(ros_context):
             declare_parameters(node, TABLE)
     finally:
         node.destroy_node()
+
+
+def test_size_is_checked_first_and_reasons_never_repeat_a_big_value():
+    import array
+    spec = ParameterSpec('scale', [1.0, 1.0, 1.0], 'Scale.', range=(0.0, 10.0))
+    big = array.array('d', [math.nan] * 1_000_000)
+    reason = ParameterTable([spec]).check({'scale': big})
+    assert reason == "parameter 'scale' = <1000000 elements> rejected: 1000000 elements, more than the 256 allowed"
+    long_path = ParameterSpec('robot', 'lab_4prpr', 'Robot.')
+    assert 'more than the 4096 allowed' in long_path.check('x' * 5000)
+    reason = ParameterTable([spec]).check({'scale': [1.0] * 20 + [11.0]})
+    assert reason.startswith("parameter 'scale' = <21 elements> rejected: must be in [0, 10]"), reason
+    assert len(ParameterTable([long_path]).check({'robot': 'y' * 5000})) < 200
+
+
+def test_weakening_changes_are_told_apart_from_safe_ones():
+    from rcdpr_ros.ros.parameters import larger_weakens, zero_or_larger_weakens
+    assert larger_weakens(0.2, 0.5) and not larger_weakens(0.2, 0.1)
+    assert zero_or_larger_weakens(5.0, 0.0) and zero_or_larger_weakens(5.0, 6.0)
+    assert not zero_or_larger_weakens(0.0, 5.0) and not zero_or_larger_weakens(5.0, 4.0)
+
+
+def test_command_line_parameters_are_read_from_the_ros_args_only():
+    from rcdpr_ros.ros.node_main import command_line_parameters
+    args = ['prog', '-p', 'ignored:=1', '--ros-args', '--params-file', 'a.yaml', '-p', 'rate_hz:=500',
+            '--param', 'slider_status:=[locked, active]', '-p', 'model_node:frame_id:=map', '-p', 'name:=\'1\'',
+            '-r', 'a:=b', '--', '-p', 'after:=2']
+    got = {p.name: p.value for p in command_line_parameters(args)}
+    assert got == {'rate_hz': 500, 'slider_status': ['locked', 'active'], 'name': '1'}

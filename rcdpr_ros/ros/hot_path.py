@@ -30,9 +30,12 @@ def quiet_subscription() -> SubscriptionEventCallbacks:
 
 def without_type_description_service(kwargs: dict) -> dict:
     """Node keyword arguments that start the node without the type-description service (unless the
-    caller passed its own ``parameter_overrides``)."""
+    caller's ``parameter_overrides`` set ``start_type_description_service`` themselves)."""
     out = dict(kwargs)
-    out.setdefault('parameter_overrides', [Parameter('start_type_description_service', value=False)])
+    given = list(out.get('parameter_overrides') or [])
+    if not any(p.name == 'start_type_description_service' for p in given):
+        given.append(Parameter('start_type_description_service', value=False))
+    out['parameter_overrides'] = given
     return out
 
 

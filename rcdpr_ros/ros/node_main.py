@@ -35,9 +35,38 @@ from rclpy.executors import ExternalShutdownException
 
 from rcdpr_ros.core.errors import RcdprError
 
-__all__ = ['run_node', 'EXIT_OK', 'EXIT_ERROR', 'EXIT_CONFIG']
+__all__ = ['run_node', 'command_line_parameters', 'EXIT_OK', 'EXIT_ERROR', 'EXIT_CONFIG']
 
 EXIT_OK, EXIT_ERROR, EXIT_CONFIG = 0, 1, 2
+
+
+def command_line_parameters(args: Sequence[str]) -> list:
+    """The ``-p name:=value`` / ``--param name:=value`` overrides of ``args`` (inside ``--ros-args``).
+
+    rcl files a bare ``-p`` under the ``/**`` wildcard, so a ``/**/<node>:`` section of a parameter
+    file wins over it; a user who types ``-p name:=value`` means it to win. :func:`run_node` passes
+    these to the node as ``parameter_overrides``, which rclpy applies after rcl's. Node-qualified
+    rules (``-p node:name:=value``) are left to rcl (they already win). Values are YAML, as for rcl.
+    """
+    import yaml
+    from rclpy.parameter import Parameter
+    out, inside, it = {}, False, iter(args)
+    for token in it:
+        if token == '--ros-args':
+            inside = True
+        elif token == '--':
+            inside = False
+        elif inside and token in ('-p', '--param'):
+            rule = next(it, '')
+            name, sep, text = rule.partition(':=')
+            if not sep or ':' in name or not name:
+                continue
+            try:
+                value = yaml.safe_load(text) if text else ''
+                out[name] = Parameter(name, value=value)
+            except (yaml.YAMLError, TypeError, ValueError):
+                continue    # rcl parsed it already; a value rclpy cannot type stays rcl's
+    return list(out.values())
 
 
 def run_node(node_factory: Callable[[], 'rclpy.node.Node'], args: Sequence[str] | None = None) -> int:
@@ -53,7 +82,8 @@ def run_node(node_factory: Callable[[], 'rclpy.node.Node'], args: Sequence[str] 
     rclpy.init(args=list(args) if args is not None else None)
     node = None
     try:
-        node = node_factory()
+        overrides = command_line_parameters(sys.argv if args is None else args)
+        node = node_factory(parameter_overrides=overrides) if overrides else node_factory()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -112,7 +112,10 @@ def _fmt(v: Any) -> str:
 
 def _echo(value: Any) -> str:
     """A short ``repr`` of a value for a reason: at most :data:`ECHO_CHARS` characters, never the bulk."""
-    if isinstance(value, (list, tuple)) and len(value) > 16:
+    if isinstance(value, str):
+        if len(value) > ECHO_CHARS:
+            return repr(value[:ECHO_CHARS - 5]) + '...'
+    elif hasattr(value, '__len__') and len(value) > 16:     # list, tuple, array.array: never repr the bulk
         return f'<{len(value)} elements>'
     text = repr(value)
     return text if len(text) <= ECHO_CHARS else text[:ECHO_CHARS - 3] + '...'
