@@ -48,7 +48,7 @@ from .kinematics import as_array, cable_geometry
 from .robot import ACTIVE, LOCKED, MIN_LENGTH, Robot
 
 __all__ = ['SimParameters', 'SimState', 'SimCommand', 'SimMeasurement', 'Saturation', 'step', 'measure',
-           'saturation', 'mechanical_energy', 'RigSimulator', 'DEFAULT_RATE_HZ']
+           'saturation', 'end_stop_loads', 'mechanical_energy', 'RigSimulator', 'DEFAULT_RATE_HZ']
 
 #: Default integration rate (Hz).
 DEFAULT_RATE_HZ = 1000.0
@@ -459,6 +459,22 @@ def saturation(robot: Robot, state: SimState, command: SimCommand) -> Saturation
     out = (lengths < robot.length_min) | (lengths > robot.length_max)
     return Saturation(tension_clamped=t_clamped, slider_force_clamped=f_clamped, at_end_stop=stop,
                       length_out_of_range=out)
+
+
+def end_stop_loads(robot: Robot, state: SimState, command: SimCommand) -> np.ndarray:
+    """Force (N) each slider's end stop carries, shape ``(k,)``: 0 away from the stops and for braked
+    sliders (the brake takes the load), else the net carriage force (cable pull, gravity, actuator)
+    that pushes into the stop. A carriage resting at its stop with no net force carries 0.
+    """
+    if not robot.n_sliders:
+        return np.zeros(0)
+    model = _Model.of(robot, _DEFAULT_PARAMS)
+    g = _geometry(robot, state.pose, state.sliders)
+    net = _slider_loads(model, state.tensions, g) + _actuator_forces(model, command)
+    tol = 1e-12
+    into = np.where(state.sliders >= robot.slider_travel_max - tol, np.maximum(net, 0.0), 0.0) + \
+        np.where(state.sliders <= robot.slider_travel_min + tol, np.maximum(-net, 0.0), 0.0)
+    return np.where(_braked(model, command), 0.0, into)
 
 
 def mechanical_energy(robot: Robot, state: SimState) -> float:

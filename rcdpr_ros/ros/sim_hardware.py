@@ -42,7 +42,7 @@ from std_msgs.msg import Float64MultiArray
 
 from rcdpr_ros.core.errors import GeometryError, InputError
 from rcdpr_ros.core.robot import Robot
-from rcdpr_ros.core.sim import RigSimulator, SimParameters
+from rcdpr_ros.core.sim import RigSimulator, SimParameters, end_stop_loads
 from rcdpr_ros.ros import conversions, qos
 from rcdpr_ros.ros.lifecycle import ManagedNode
 from rcdpr_ros.ros.node_main import run_node
@@ -53,6 +53,8 @@ from rcdpr_ros.ros.robot_parameters import autostart_spec, slider_status_spec
 NODE_NAME = 'sim_hardware'
 #: Largest wall-clock gap (s) one cycle catches up; a longer stall is dropped, not simulated.
 MAX_CATCH_UP_S = 0.1
+#: Load (N) on an end stop above which a slider counts as driven into it (``saturation`` WARN).
+END_STOP_LOAD_N = 0.5
 #: Safety ceiling of ``command_timeout_s`` (s): a rig follows a silent controller's last command no longer.
 COMMAND_TIMEOUT_CEILING_S = 5.0
 
@@ -300,19 +302,7 @@ class SimHardware(ManagedNode):
             f'{self.rejected} command(s) rejected; last: {self.last_rejection}' if self.rejected
             else 'no command rejected', {'rejected': self.rejected, 'last_rejection': self.last_rejection,
                                          'actuator_names': list(robot.actuator_names)}, hardware_id=hw)
-        sat = sim.saturation()
-        problems = []
-        for label, mask, names in (('tension clamped', sat.tension_clamped, robot.cable_names),
-                                   ('slider force clamped', sat.slider_force_clamped, robot.slider_names),
-                                   ('at end stop', sat.at_end_stop, robot.slider_names),
-                                   ('cable length out of range', sat.length_out_of_range, robot.cable_names)):
-            hit = [n for n, flag in zip(names, mask) if flag]
-            if hit:
-                problems.append(f'{label}: {", ".join(hit)}')
-        saturation = conversions.diagnostic_status(
-            f'{NODE_NAME}: saturation', 'WARN' if problems else 'OK', '; '.join(problems) or 'within limits',
-            {'tensions': sim.state.tensions, 'tension_min': robot.tension_min, 'tension_max': robot.tension_max,
-             'sliders': sim.state.sliders}, hardware_id=hw)
+        saturation = self._saturation_status(robot, sim, hw)
         step_us = 1e6 * self._step_time_s / self._steps if self._steps else 0.0
         model = conversions.diagnostic_status(
             f'{NODE_NAME}: model', 'OK', f'{robot.name}, sliders {list(robot.slider_status)}',
@@ -320,6 +310,30 @@ class SimHardware(ManagedNode):
              'sim_time_s': sim.state.time, 'mean_step_us': step_us, 'lifecycle_state': self.lifecycle_state,
              'slider_status_adopted': self.link.adopted if self.link is not None else 0}, hardware_id=hw)
         return [watchdog, commands, saturation, model]
+
+    @staticmethod
+    def _saturation_status(robot: Robot, sim: RigSimulator, hw: str):
+        """``saturation``: WARN for a clamped command, a cable length out of range, or an end stop that
+        carries load (a slider driven into it); a slider merely resting at its stop (e.g. homed there,
+        braked or held in place) is listed in ``at_end_stop`` but is not a saturation."""
+        sat = sim.saturation()
+        loads = end_stop_loads(robot, sim.state, sim.applied_command)
+        pushed = loads > END_STOP_LOAD_N
+        problems = []
+        for label, mask, names in (('tension clamped', sat.tension_clamped, robot.cable_names),
+                                   ('slider force clamped', sat.slider_force_clamped, robot.slider_names),
+                                   ('driven into its end stop', pushed, robot.slider_names),
+                                   ('cable length out of range', sat.length_out_of_range, robot.cable_names)):
+            hit = [n for n, flag in zip(names, mask) if flag]
+            if hit:
+                problems.append(f'{label}: {", ".join(hit)}')
+        resting = [n for n, at in zip(robot.slider_names, sat.at_end_stop) if at]
+        message = '; '.join(problems) or 'within limits' + (f' (resting at an end stop: {", ".join(resting)})'
+                                                            if resting else '')
+        return conversions.diagnostic_status(
+            f'{NODE_NAME}: saturation', 'WARN' if problems else 'OK', message,
+            {'tensions': sim.state.tensions, 'tension_min': robot.tension_min, 'tension_max': robot.tension_max,
+             'sliders': sim.state.sliders, 'at_end_stop': resting, 'end_stop_load_n': loads}, hardware_id=hw)
 
     def _publish_diagnostics(self) -> None:
         self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses() + [self.guard.status()],
