@@ -2,7 +2,7 @@
 
 Starts ``sim_hardware``, ``model_node``, ``tension_allocator`` and ``pose_controller`` as separate
 processes (loopback-only DDS; inside a private network namespace when run as root, so nothing reaches
-a real network), then an in-process conductor node sends goal poses in turn: a translation, a second
+a real network; the rig first, and the others only once it is active and in its safe hold), then an in-process conductor node sends goal poses in turn: a translation, a second
 one, an orientation outside the wrench-closure interval of the home sliders (``pose_controller``
 re-plans the sliders), a goal with two sliders locked at run time (``slider_status`` set on every
 node), and a return home with the sliders active again. For each goal it waits until the ground-truth
@@ -408,14 +408,24 @@ def run(args: argparse.Namespace) -> int:
     n_goals = sum(s.is_goal for s in steps)
     params_files = launcher.default_params_files()
     try:
-        for name in NODES:
+        from ..ros.lifecycle import bring_up_first
+
+        def start(name: str):
             cmd = launcher.node_command(name, params_files=params_files, parameters={'robot': args.robot})
-            group.start(name, cmd, env)
-        say('started ' + ', '.join(f'{p.name} (pid {p.pid})' for p in group.processes))
+            return group.start(name, cmd, env)
+
+        # the rig first, active and in its safe hold; only then the nodes that can command it
+        rig_s = bring_up_first(start, NODES, START_TIMEOUT_S)
+        say('started ' + ', '.join(f'{p.name} (pid {p.pid})' for p in group.processes)
+            + (f'; sim_hardware active (safe hold) {rig_s:.1f} s before the control nodes started'
+               if rig_s is not None else ''))
         from ..ros.conductor import Conductor
         conductor = Conductor(robot, domain)
-        ready = conductor.wait_for(lambda: _steady(conductor) or bool(group.exited()), START_TIMEOUT_S, 0.1)
-        if not ready or group.exited():
+        ready = rig_s is not None and \
+            conductor.wait_for(lambda: _steady(conductor) or bool(group.exited()), START_TIMEOUT_S, 0.1)
+        if rig_s is None:
+            failure = f'the suite did not start: sim_hardware not active within {START_TIMEOUT_S:g} s'
+        elif not ready or group.exited():
             exited = '; '.join(f'{p.name} exited {p.returncode}' for p in group.exited())
             failure = 'the suite did not start: ' + (exited or f'no actuator commands within {START_TIMEOUT_S:g} s')
         else:

@@ -6,7 +6,8 @@ parameter files ``config/control.yaml`` then ``config/sim.yaml`` (or ``--params-
 ``robot:=ROBOT`` when ``--robot`` is given (as ``launch/sim.launch.py`` does; ``--nodes model_node
 tension_allocator pose_controller`` is its ``use_sim_hardware:=false``), prefixes and forwards their output, and
 stops them with SIGINT, then SIGTERM, then SIGKILL on Ctrl-C, at the end of ``--duration``, or when a
-node exits on its own.
+node exits on its own. ``sim_hardware`` is started first and the other nodes only once it is active
+(in its safe hold), so nothing can command the rig before it holds.
 
 By default DDS traffic stays on 127.0.0.1 (``--localhost``): the nodes get the Fast DDS profile
 ``config/dds/fastdds_localhost.xml``. To watch them from another shell, export the same
@@ -102,14 +103,22 @@ def run(args: argparse.Namespace) -> int:
     reason = 'duration elapsed'
     t0 = time.monotonic()
     try:
-        for name in start:
+        from ..ros.lifecycle import bring_up_first
+
+        def start_one(name: str):
             cmd = launcher.node_command(name, namespace=args.namespace or None, params_files=params_files,
                                         parameters={'robot': args.robot} if args.robot else {},
                                         log_level=args.log_level)
-            group.start(name, cmd, env)
-        print(f'rcdpr sim: started {", ".join(f"{p.name} (pid {p.pid})" for p in group.processes)}'
-              + (' with loopback-only DDS' if args.localhost else ''), flush=True)
-        while args.duration is None or time.monotonic() - t0 < args.duration:
+            return group.start(name, cmd, env)
+
+        # the rig first, active and in its safe hold; only then the nodes that can command it
+        rig_up = bring_up_first(start_one, start, 60.0) is not None
+        if not rig_up:
+            early, reason = [group['sim_hardware']], 'sim_hardware did not become active'
+        else:
+            print(f'rcdpr sim: started {", ".join(f"{p.name} (pid {p.pid})" for p in group.processes)}'
+                  + (' with loopback-only DDS' if args.localhost else ''), flush=True)
+        while rig_up and (args.duration is None or time.monotonic() - t0 < args.duration):
             early = group.exited()
             if early:
                 reason = f'{early[0].name} exited with code {early[0].returncode}'

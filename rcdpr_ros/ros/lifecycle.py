@@ -29,7 +29,31 @@ from typing import Callable
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-__all__ = ['ManagedNode']
+__all__ = ['ManagedNode', 'ACTIVE_LOG', 'bring_up_first']
+
+#: The log line of a managed node that became active (``rcdpr sim`` and ``rcdpr demo`` wait for it).
+ACTIVE_LOG = 'lifecycle: activate -> active'
+#: The managed node that must be active before the others start: the rig, which then sits in its hold.
+RIG = 'sim_hardware'
+
+
+def bring_up_first(start: Callable[[str], object], names, timeout: float) -> float | None:
+    """Start ``names`` in order; after the rig (``sim_hardware``) wait until it is active (in its hold).
+
+    ``start(name)`` starts one node and returns its :class:`~rcdpr_ros.launcher.ManagedProcess`.
+    Returns the seconds the rig took to become active (0.0 if it is not among ``names``), or ``None``
+    if it did not within ``timeout``: then nothing after it is started.
+    """
+    import time
+    took = 0.0
+    for name in names:
+        t0 = time.monotonic()
+        proc = start(name)
+        if name == RIG:
+            if not proc.wait_for_output(ACTIVE_LOG, timeout):
+                return None
+            took = time.monotonic() - t0
+    return took
 
 
 class ManagedNode(LifecycleNode):
@@ -88,7 +112,7 @@ class ManagedNode(LifecycleNode):
             self.get_logger().error(f'{what} failed:\n{traceback.format_exc()}')
             return TransitionCallbackReturn.ERROR
         self.lifecycle_state = new_state
-        self.get_logger().info(f'lifecycle: {what} -> {new_state}')
+        self.get_logger().info(f'lifecycle: {what} -> {new_state}')   # (see ACTIVE_LOG)
         return TransitionCallbackReturn.SUCCESS
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
