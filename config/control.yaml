@@ -9,8 +9,9 @@
   ros__parameters:
     # robot comes from config/sim.yaml (or `robot:=`); it is not repeated here so a custom file wins.
     formulation: statics            # statics | paper (the same on every node of a rig)
-    # slider_status defaults to the robot file; change it at run time on every node of the rig
-    # (sim_hardware first), e.g. `ros2 param set /tension_allocator slider_status "[locked, active, locked, active]"`
+    # slider_status defaults to the robot file; change it at run time on one node of the rig (the rig
+    # first), e.g. `ros2 param set /sim_hardware slider_status "[locked, active, locked, active]"`: the
+    # others adopt it from the latched slider_status topic (msg_docs/slider_status.md)
     # required_wrench_box (default []: the zero wrench) | [fx, fy, mz] | [fx_min, fy_min, mz_min, fx_max, fy_max, mz_max]
 
 /**/model_node:
@@ -46,6 +47,9 @@
     command_layout: actuator_names  # actuator_names (cables + active sliders) | all_sliders
     fk_tolerance: 1.0e-9
     diagnostics_period_s: 0.5       # 2 Hz aggregated status, solve-time percentiles
+    # autostart (default true): managed node, configures and activates itself (msg_docs/lifecycle.md);
+    # the launch file sets it false and brings the rig up first
+    # while active, changes that weaken safety (longer state_timeout_s, higher slider limits, ...) are refused
 
 /**/pose_controller:
   ros__parameters:

@@ -11,13 +11,15 @@
   ros__parameters:
     rate_hz: 1000.0               # physics step rate (Hz), fixed step 1 ms
     publish_rate_hz: 100.0        # joint_states / platform_pose rate (Hz)
-    command_timeout_s: 0.5        # watchdog: safe hold after this long without a good command (s)
+    command_timeout_s: 0.5        # watchdog: safe hold after this long without a good command (s); ceiling 5 s
     hold_tension: -1.0            # safe-hold tension (N); negative: T_min + 10 % of the range
     winch_time_constant_s: 0.02   # winch tension loop lag (s)
     winch_rate_limit: 0.0         # winch tension slew limit (N/s); 0: 10 T_max per second
     initial_pose: [0.0, 0.0, 0.0] # x (m), y (m), phi (rad) in the world frame
     frame_id: world
     diagnostics_period_s: 1.0
+    # autostart (default true): managed node, configures and activates itself (msg_docs/lifecycle.md);
+    # the launch file sets it false and brings the rig up first
     # slider_status defaults to the robot file; e.g. [locked, locked, locked, active]
     # actuator_names is read back (the command order); set it here only to assert an order.
 
