@@ -37,7 +37,8 @@ processes in the same way.
 """
 try:  # launch_ros exists in a ROS 2 install; keep this file importable (and testable) without it.
     from launch import LaunchDescription
-    from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler, SetEnvironmentVariable
+    from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler,
+                                SetEnvironmentVariable)
     from launch.events import matches_action
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import LifecycleNode, Node

@@ -214,9 +214,9 @@ def test_a_huge_parameter_request_is_refused_from_its_size_and_the_node_keeps_it
         reply = probe._call(SetParameters, '/model_node/set_parameters', request, 20.0).results[0]
         took = time.monotonic() - t_req
         assert not reply.successful and '1000000 elements' in reply.reason and len(reply.reason) < 200, reply.reason
-        # (rclpy itself turns the 8 MB request into a Parameter before any node code runs, ~0.5-1 s on a
-        # loaded 2-core machine; the node's own check is a len(): see docs/robustness.md)
-        assert took < 5.0, took
+        # (the round trip carries 8 MB over loopback, and rclpy itself turns the request into a Parameter
+        # before any node code runs, ~0.5-1 s on a loaded 2-core machine; the node's own check is a len())
+        assert took < 8.0, took
         t_after = time.monotonic()
         assert probe.wait_for(lambda: sum(1 for t in list(estimates) if t > t_after) >= 20, 3.0)
         gaps = np.diff([t for t in list(estimates) if t > t_req - 1.0])

@@ -22,6 +22,7 @@ starting with the robot file's.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable
 
@@ -182,7 +183,9 @@ class SliderStatusLink:
         if self._adopting is not None and self._adopting[0] == status:
             stamp, source = self._adopting[1], self._adopting[2]
         else:
-            stamp, source = self.node.get_clock().now().nanoseconds, self.node.get_fully_qualified_name()
+            # system time, not the node's ROS clock: a node with use_sim_time and no /clock still orders
+            # its changes (the nodes of a rig share a machine or a synchronised clock)
+            stamp, source = time.time_ns(), self.node.get_fully_qualified_name()
         self._adopting = None
         self.stamp_ns = max(self.stamp_ns, stamp)
         self.pub.publish(slider_status_msg(self.setup.base, status, stamp, source))
