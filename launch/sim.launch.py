@@ -121,6 +121,8 @@ def _nodes(context, *_args, **_kwargs) -> list:
                         ros_arguments=args, output='screen', emulate_tty=True)
         actions.append(node)
     alloc = managed['tension_allocator']
+    # handlers first, then the events that start the chain
+    actions.append(_when(alloc, 'configuring', 'inactive', _transition(alloc, Transition.TRANSITION_ACTIVATE)))
     if use_sim:
         rig = managed['sim_hardware']
         # rig: configure -> (inactive) activate -> (active) allocator configure
@@ -129,7 +131,6 @@ def _nodes(context, *_args, **_kwargs) -> list:
                     _transition(rig, Transition.TRANSITION_CONFIGURE)]
     else:
         actions.append(_transition(alloc, Transition.TRANSITION_CONFIGURE))
-    actions.append(_when(alloc, 'configuring', 'inactive', _transition(alloc, Transition.TRANSITION_ACTIVATE)))
     if _flag(context, 'localhost'):
         actions.insert(0, SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'))
     return actions
