@@ -1,4 +1,4 @@
-"""The shared slider_status sample: built and read by data (no DDS)."""
+"""Links by data: the shared slider_status sample and the goal state the demo reads (no DDS)."""
 import pytest
 
 from rcdpr_ros.core.errors import ConfigError
@@ -27,3 +27,21 @@ def test_samples_of_another_robot_or_with_bad_statuses_are_refused():
     del short.status[0].values[0]
     with pytest.raises(ConfigError, match='sliders'):
         slider_status_from_msg(short, ROBOT)
+
+
+def test_the_demo_reads_the_goal_state_key_not_the_message_text():
+    from rcdpr_ros.commands.demo import _goal_feedback
+
+    class Conductor:
+        def __init__(self, items):
+            self.items = items
+
+        def since(self, kind, t0):
+            return [i for i in self.items if i[0] >= t0]
+
+    # a message that mentions 'rejected' but a state that says accepted, and the other way round
+    accepted = {'state': 'accepted', 'message': 'goal accepted: earlier goal was rejected'}
+    rejected = {'state': 'rejected', 'message': 'goal could not be accepted: outside the frame'}
+    assert _goal_feedback(Conductor([(1.0, accepted)]), 0.0) == (accepted['message'], '')
+    assert _goal_feedback(Conductor([(1.0, accepted), (2.0, rejected)]), 0.0) == ('', rejected['message'])
+    assert _goal_feedback(Conductor([(1.0, {'state': 'queued', 'message': 'goal accepted?'})]), 0.0) == ('', '')
