@@ -417,7 +417,8 @@ def capacity_margin(wrench_matrices: Any, lower: Any, upper: Any, required: Any 
     Parameters
     ----------
     wrench_matrices : array_like, (..., 3, m)
-        Wrench Jacobians (columns are generators, rows ``(f_x, f_y, m_z)``).
+        Wrench Jacobians (columns are generators, rows ``(f_x, f_y, m_z)``). Six rows (a spatial robot)
+        go to :func:`~rcdpr_ros.core.spatial_statics.capacity_margin6` (``required`` as it takes it).
     lower, upper : array_like, (..., m) or (m,)
         Actuator bounds (N); ``lower > upper`` anywhere means an empty AWS (margin ``-inf``). Bounds
         shared by the whole batch (shape ``(m,)``) take a faster path.
@@ -440,6 +441,9 @@ def capacity_margin(wrench_matrices: Any, lower: Any, upper: Any, required: Any 
         Wrong shapes, non-finite generators or non-finite bounds of a non-empty interval.
     """
     w = np.asarray(wrench_matrices, dtype=float)
+    if w.ndim >= 2 and w.shape[-2] == 6:  # a spatial robot's wrench set
+        from .spatial_statics import capacity_margin6
+        return capacity_margin6(w, lower, upper, required)
     if w.ndim < 2 or w.shape[-2] != 3:
         raise InputError(f'wrench_matrices: expected shape (..., 3, m), got {w.shape}')
     m = w.shape[-1]

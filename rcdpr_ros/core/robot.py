@@ -152,10 +152,11 @@ class Robot:
         n = len(self.chains)
         slider_chains = tuple(i for i, c in enumerate(self.chains) if c.slider is not None)
         object.__setattr__(self, 'slider_chains', slider_chains)
-        attach = np.array([c.attachment for c in self.chains], dtype=float).T.reshape(2, n)
+        dim = len(self.chains[0].attachment) if n else 2  # 2 (planar), 3 for a SpatialRobot
+        attach = np.array([c.attachment for c in self.chains], dtype=float).T.reshape(dim, n)
         object.__setattr__(self, 'attachments', attach)
-        rail_o = np.zeros((2, n))
-        rail_d = np.zeros((2, n))
+        rail_o = np.zeros((dim, n))
+        rail_d = np.zeros((dim, n))
         for i, c in enumerate(self.chains):
             if c.slider is None:
                 rail_o[:, i] = c.anchor
@@ -506,14 +507,23 @@ def resolve_robot_path(robot: str | os.PathLike) -> Path:
 def load_robot(robot: str | os.PathLike) -> Robot:
     """Load and validate a robot from a YAML file path or a bundled robot name.
 
+    A description with ``dof: 6`` is a spatial robot (:mod:`rcdpr_ros.core.spatial`), a ``.wcrfx``
+    path a WireX design (:mod:`rcdpr_ros.core.wirex`); both return a ``SpatialRobot``.
+
     Raises
     ------
     ConfigError
         Unknown robot, unreadable YAML, or an invalid description (the message names the field).
     """
+    if isinstance(robot, (str, os.PathLike)) and Path(robot).suffix == '.wcrfx':  # a WireX design
+        from .wirex import load_wcrfx
+        return load_wcrfx(robot)
     path = resolve_robot_path(robot)
     try:
         raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise ConfigError(f'robot file {path.name}: not valid YAML ({exc})') from exc
+    if isinstance(raw, Mapping) and 'dof' in raw:  # a spatial (6-DOF) description
+        from .spatial import spatial_robot_from_dict
+        return spatial_robot_from_dict(raw, source=path.stem)
     return robot_from_dict(raw, source=path.stem)

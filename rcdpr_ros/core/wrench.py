@@ -236,6 +236,48 @@ def paper_wrench_matrix(robot: Robot, pose: Any, sliders: Any = None,
     return np.concatenate(cols, axis=-1)
 
 
+def slider_equality_rows(robot: Any, rail_projection: np.ndarray) -> tuple:
+    r"""Slider-equilibrium rows of the statics model at one configuration (planar or spatial robot).
+
+    Parameters
+    ----------
+    robot : Robot or SpatialRobot
+    rail_projection : ndarray, (n,)
+        ``c_i = u_i . d_i`` per cable.
+
+    Returns
+    -------
+    matrix : ndarray, (r, n + k_active)
+        One row per active slider (``F_j - c_i T_i``) or passive slider (``c_i T_i``); locked ones have none.
+    names : list of str
+        ``'active:<slider>'`` or ``'passive:<slider>'``.
+    sliders : list of int
+        Slider index of each row.
+    mass : list of float
+        Carriage mass of an active row, 0 for a passive one (kg).
+    """
+    n = robot.n_cables
+    act = robot.active_sliders
+    m = n + len(act)
+    rows, names, sl, mass = [], [], [], []
+    col_of = {j: n + a for a, j in enumerate(act)}
+    for j, (i, status) in enumerate(zip(robot.slider_chains, robot.slider_status)):
+        if status == LOCKED:
+            continue
+        row = np.zeros(m)
+        if status == ACTIVE:
+            row[col_of[j]] = 1.0
+            row[i] = -rail_projection[i]
+            mass.append(robot.slider_mass[j])
+        else:
+            row[i] = rail_projection[i]
+            mass.append(0.0)
+        rows.append(row)
+        names.append(f'{status}:{robot.slider_names[j]}')
+        sl.append(j)
+    return np.array(rows).reshape(len(rows), m), names, sl, mass
+
+
 @dataclass(frozen=True)
 class WrenchJacobian:
     r"""Wrench Jacobian of one configuration, with everything an allocator needs.
@@ -324,23 +366,7 @@ def wrench_jacobian(robot: Robot, pose: Any, sliders: Any = None, formulation: s
     if formulation == 'statics':
         mat = np.zeros((3, m))
         mat[:, :n] = wrench_matrix(robot, pose, sliders, frame, geometry=g)
-        rows, names, sl, mass = [], [], [], []
-        col_of = {j: n + a for a, j in enumerate(act)}
-        for j, (i, status) in enumerate(zip(robot.slider_chains, robot.slider_status)):
-            if status == LOCKED:
-                continue
-            row = np.zeros(m)
-            if status == ACTIVE:
-                row[col_of[j]] = 1.0
-                row[i] = -g.rail_projection[i]
-                mass.append(robot.slider_mass[j])
-            else:
-                row[i] = g.rail_projection[i]
-                mass.append(0.0)
-            rows.append(row)
-            names.append(f'{status}:{robot.slider_names[j]}')
-            sl.append(j)
-        eq = np.array(rows).reshape(len(rows), m)
+        eq, names, sl, mass = slider_equality_rows(robot, g.rail_projection)
     else:
         mat = paper_wrench_matrix(robot, pose, sliders, geometry=g)
         if frame == 'world':
