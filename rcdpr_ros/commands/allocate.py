@@ -15,6 +15,8 @@ from typing import Any
 from ..core.allocation import SOLVERS, AllocationSettings, TensionAllocator, allocation_problem
 from ..core.kinematics import limit_problems
 from ..core.robot import Robot, load_robot
+from ..core.spatial import is_spatial
+from . import spatial_cli
 
 
 def limit_fields(command: str, robot: Robot, pose: Any, sliders: Any) -> dict:
@@ -32,11 +34,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description='Solve the tension-distribution QP at one configuration: x = [T; F] with J x = w, '
                     'slider equilibrium rows (statics) and actuator bounds. Exit code 0: wrench met; '
                     '1: infeasible, least-violation answer; 2: invalid input.')
-    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. paper_4prpr) or YAML path')
-    parser.add_argument('--pose', nargs=3, type=float, metavar=('X', 'Y', 'PHI'), required=True,
-                        help='platform pose (m, m, rad)')
-    parser.add_argument('--wrench', nargs=3, type=float, metavar=('FX', 'FY', 'MZ'), required=True,
-                        help='desired platform wrench (N, N, N m) in --frame')
+    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. paper_4prpr), YAML or .wcrfx path')
+    spatial_cli.add_pose_option(parser)
+    parser.add_argument('--wrench', nargs='+', type=float, metavar='W', required=True,
+                        help='desired platform wrench in --frame: FX FY MZ (N, N, N m) for a planar robot, '
+                             'FX FY FZ MX MY MZ (N, N m) for a spatial one')
     parser.add_argument('--sliders', nargs='+', type=float, metavar='S',
                         help='slider coordinates (m), one per slider; default: the robot home')
     parser.add_argument('--slider-accel', nargs='+', type=float, metavar='A',
@@ -44,8 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              'sliders (statics) can be accelerated: a nonzero value for another is an error')
     parser.add_argument('--formulation', choices=('statics', 'paper'), default='statics',
                         help='wrench model (default: statics)')
-    parser.add_argument('--frame', choices=('platform', 'world'), default='platform',
-                        help='frame of --wrench and of the achieved wrench (default: platform)')
+    parser.add_argument('--frame', choices=('platform', 'world'),
+                        help='frame of --wrench and of the achieved wrench (default: platform; world for a '
+                             'spatial robot)')
     parser.add_argument('--solver', default='daqp',
                         help=f'one of {", ".join(SOLVERS)} or qpsolvers:<name> (default: daqp)')
     parser.add_argument('--tension-reference', type=float, metavar='T',
@@ -56,6 +59,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot)
+    if is_spatial(robot):
+        return spatial_cli.run_allocate(args, robot)
+    spatial_cli.planar_pose(args)
+    spatial_cli.planar_frame(args)
+    spatial_cli.planar_values(args.wrench, '--wrench', 3, 'FX FY MZ')
     settings = AllocationSettings(tension_reference=args.tension_reference)
     problem = allocation_problem(robot, args.pose, args.sliders, args.wrench, frame=args.frame,
                                  formulation=args.formulation, slider_accel=args.slider_accel)

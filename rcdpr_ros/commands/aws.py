@@ -17,7 +17,9 @@ import numpy as np
 from ..core.aws import RequiredWrenchSet, available_wrench_set, aws_summary
 from ..core.errors import InputError
 from ..core.robot import load_robot
+from ..core.spatial import is_spatial
 from ..core.wrench import FRAMES
+from . import spatial_cli
 from .allocate import limit_fields
 from .jacobian import add_configuration_options
 
@@ -28,18 +30,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description='Available wrench set (zonotope of the actuator bounds) at one configuration: capacity '
                     'margin of a required wrench set (hyperplane shifting; >= 0 when it is available), wrench '
                     'closure, and the polytope counts (2^m images, hull and internal vertices, facets, volume).')
-    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. paper_4rpr) or YAML path')
+    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. paper_4rpr), YAML or .wcrfx path')
     add_configuration_options(parser)
-    parser.add_argument('--frame', choices=FRAMES, default='platform',
-                        help='frame of the wrench space and of the required set (default: platform)')
+    parser.add_argument('--frame', choices=FRAMES,
+                        help='frame of the wrench space and of the required set (default: platform; world for a '
+                             'spatial robot)')
     parser.add_argument('--slider-accel', nargs='+', type=float, metavar='A',
                         help='desired slider accelerations (m/s^2), one per slider; default 0. Only active '
                              'sliders (statics) can be accelerated: a nonzero value for another is an error')
     req = parser.add_mutually_exclusive_group()
-    req.add_argument('--required', nargs=3, type=float, metavar=('FX', 'FY', 'MZ'),
-                     help='required wrench (N, N, N m); default: the zero wrench')
-    req.add_argument('--required-box', nargs=6, type=float, metavar=('FXLO', 'FYLO', 'MZLO', 'FXHI', 'FYHI', 'MZHI'),
-                     help='required wrench box, lower then upper corner')
+    req.add_argument('--required', nargs='+', type=float, metavar='W',
+                     help='required wrench: FX FY MZ (N, N, N m), or FX FY FZ MX MY MZ for a spatial robot; '
+                          'default: the zero wrench')
+    req.add_argument('--required-box', nargs='+', type=float, metavar='W',
+                     help='required wrench box, lower then upper corner (6 numbers, 12 for a spatial robot)')
     parser.add_argument('--vertices', action='store_true', help='also output the hull vertices and facets (A w <= b)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.set_defaults(func=run)
@@ -66,6 +70,12 @@ def json_numbers(values) -> list:
 
 def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot)
+    if is_spatial(robot):
+        return spatial_cli.run_aws(args, robot)
+    spatial_cli.planar_pose(args)
+    spatial_cli.planar_frame(args)
+    spatial_cli.planar_values(args.required, '--required', 3, 'FX FY MZ')
+    spatial_cli.planar_values(args.required_box, '--required-box', 6, 'FXLO FYLO MZLO FXHI FYHI MZHI')
     required = required_set(args)
     poly = available_wrench_set(robot, args.pose, args.sliders, args.formulation, args.frame, args.slider_accel)
     summary = aws_summary(robot, args.pose, args.sliders, args.formulation, required, args.frame,

@@ -10,14 +10,16 @@ import json
 from typing import Sequence
 
 from ..core.robot import load_robot
+from ..core.spatial import is_spatial
 from ..core.wrench import FORMULATIONS, FRAMES, wrench_jacobian
+from . import spatial_cli
 from .allocate import limit_fields
 
 
 def add_configuration_options(parser: argparse.ArgumentParser) -> None:
-    """``--pose X Y PHI`` (required), ``--sliders S ..`` and ``--formulation`` (shared with ``rcdpr aws``)."""
-    parser.add_argument('--pose', nargs=3, type=float, metavar=('X', 'Y', 'PHI'), required=True,
-                        help='platform pose (m, m, rad)')
+    """``--pose X Y PHI`` (or a spatial pose, with ``--quaternion``), ``--sliders S ..`` and ``--formulation``
+    (shared with ``rcdpr aws``)."""
+    spatial_cli.add_pose_option(parser)
     parser.add_argument('--sliders', nargs='+', type=float, metavar='S',
                         help='slider coordinates (m), one per slider; default: the robot home')
     parser.add_argument('--formulation', choices=FORMULATIONS, default='statics',
@@ -30,10 +32,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description='Wrench Jacobian at one configuration: columns are the actuators (cables, then active '
                     'sliders), rows the platform wrench (f_x, f_y, m_z) per unit tension or slider force. '
                     'The statics model adds one slider-equilibrium row per active or passive slider.')
-    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. paper_4prpr) or YAML path')
+    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. paper_4prpr), YAML or .wcrfx path')
     add_configuration_options(parser)
-    parser.add_argument('--frame', choices=FRAMES, default='platform',
-                        help='frame of the wrench rows (default: platform)')
+    parser.add_argument('--frame', choices=FRAMES,
+                        help='frame of the wrench rows (default: platform; world for a spatial robot)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.set_defaults(func=run)
 
@@ -48,6 +50,10 @@ def format_table(row_names: Sequence[str], columns: Sequence[str], matrix, width
 
 def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot)
+    if is_spatial(robot):
+        return spatial_cli.run_jacobian(args, robot)
+    spatial_cli.planar_pose(args)
+    spatial_cli.planar_frame(args)
     jac = wrench_jacobian(robot, args.pose, args.sliders, formulation=args.formulation, frame=args.frame)
     sliders = robot.home_sliders() if args.sliders is None else args.sliders
     out = jac.as_dict()

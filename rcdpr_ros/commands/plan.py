@@ -30,6 +30,8 @@ from ..core.errors import InputError
 from ..core.reconfiguration import (DEFAULT_BUDGET, FAST_BUDGET, OBJECTIVES, plan_sliders_batch,
                                     robot_feasibility_threshold)
 from ..core.robot import load_robot
+from ..core.spatial import is_spatial
+from . import spatial_cli
 from .workspace import REQUIRED_HELP, add_planner_options, required_from_args
 
 
@@ -44,9 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     'configuration is wrench-feasible: with --required, the box lies in the AWS (margin >= '
                     '-tol); with the default zero wrench, the cables have wrench closure (margin > 0, above a '
                     'tolerance of 1e-9 x the largest cable tension); --target-margin replaces this goal.')
-    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. lab_4prpr) or YAML path')
-    parser.add_argument('--pose', nargs=3, type=float, action='append', metavar=('X', 'Y', 'PHI'),
-                        help='platform pose (m, m, rad); repeat for several poses')
+    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. lab_4prpr), YAML or .wcrfx path')
+    spatial_cli.add_pose_option(parser, required=False, append=True)
     parser.add_argument('--poses', metavar='FILE',
                         help='CSV file of poses, one "x,y,phi" row each (m, m, rad); an optional header row and '
                              '# comments are skipped')
@@ -57,8 +58,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--target-margin', type=float, metavar='M',
                         help='margin to reach with min_travel, and the margin "reached" is judged by (default: '
                              'wrench-feasible, see above)')
-    parser.add_argument('--required', nargs=6, type=float,
-                        metavar=('FXLO', 'FYLO', 'MZLO', 'FXHI', 'FYHI', 'MZHI'), help=REQUIRED_HELP)
+    parser.add_argument('--required', nargs='+', type=float, metavar='W',
+                        help=REQUIRED_HELP + '. FXLO FYLO MZLO FXHI FYHI MZHI; 12 numbers for a spatial robot')
     parser.add_argument('--formulation', choices=('statics', 'paper'), default='statics',
                         help='wrench model (default statics)')
     parser.add_argument('--fast', action='store_true',
@@ -119,6 +120,13 @@ def _gather_poses(single: Sequence[Sequence[float]] | None, file: str | None) ->
 
 def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot)
+    if is_spatial(robot):
+        return spatial_cli.run_plan(args, robot)
+    if args.pose:
+        spatial_cli.planar_pose(args)
+    elif args.quaternion is not None:
+        raise InputError('--quaternion: only for spatial robots; a planar pose is X Y PHI')
+    spatial_cli.planar_values(args.required, '--required', 6, 'FXLO FYLO MZLO FXHI FYHI MZHI')
     budget = FAST_BUDGET if args.fast else args.budget
     poses = _gather_poses(args.pose, args.poses)
     required = required_from_args(args.required)

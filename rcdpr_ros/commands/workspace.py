@@ -16,6 +16,7 @@ import numpy as np
 from ..analysis.figures import MAX_SLICES
 from ..core.errors import InputError
 from ..core.robot import load_robot
+from ..core.spatial import is_spatial
 from ..core.workspace import (SWEEP_PLAN_BUDGET, compare_workspaces, orientation_range, sweep_workspace,
                               workspace_grid)
 
@@ -84,16 +85,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     'or, with the default zero wrench, when the cables have wrench closure (margin > 0 above '
                     'tol = 1e-9 x the largest cable tension). --sliders optimal places the sliders per pose '
                     'with the planner and compares with fixed (home) sliders on the same grid.')
-    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. paper_4rpr) or YAML path')
+    parser.add_argument('robot', metavar='ROBOT', help='robot name (e.g. paper_4rpr), YAML or .wcrfx path')
     parser.add_argument('--grid', nargs=2, type=int, default=(41, 41), metavar=('NX', 'NY'),
                         help='cells along x and y (default 41 41)')
+    parser.add_argument('--grid3', nargs=3, type=int, metavar=('NX', 'NY', 'NZ'),
+                        help='spatial robots: cells along x, y and z of the frame box (default 9 7 5)')
+    parser.add_argument('--rotations', nargs='+', type=float, metavar='R',
+                        help='spatial robots: platform orientations as rotation vectors RX RY RZ ... (rad); '
+                             'default the identity')
     phi = parser.add_mutually_exclusive_group()
     phi.add_argument('--orientations', nargs='+', type=float, metavar='PHI',
                      help='platform orientations (rad); default 0')
     phi.add_argument('--phi-range', nargs=3, type=float, metavar=('LO', 'HI', 'N'),
                      help='N orientations from LO to HI (rad)')
-    parser.add_argument('--required', nargs=6, type=float,
-                        metavar=('FXLO', 'FYLO', 'MZLO', 'FXHI', 'FYHI', 'MZHI'), help=REQUIRED_HELP)
+    parser.add_argument('--required', nargs='+', type=float, metavar='W',
+                        help=REQUIRED_HELP + '. FXLO FYLO MZLO FXHI FYHI MZHI; 12 numbers (lower then upper '
+                                             'corner of fx fy fz mx my mz, world frame) for a spatial robot')
     parser.add_argument('--sliders', choices=('fixed', 'optimal'), default='fixed',
                         help='fixed (home) sliders, or optimal per pose compared with fixed (default fixed)')
     parser.add_argument('--formulation', choices=('statics', 'paper'), default='statics',
@@ -130,6 +137,12 @@ def _print_summary(s: dict, stream: TextIO) -> None:
 
 def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot)
+    if is_spatial(robot):
+        from . import spatial_cli
+        return spatial_cli.run_workspace(args, robot)
+    if args.required is not None and len(args.required) != 6:
+        raise InputError(f'--required: a planar robot takes 6 numbers (FXLO FYLO MZLO FXHI FYHI MZHI), got '
+                         f'{len(args.required)}')
     if args.phi_range is not None:
         lo, hi, n = args.phi_range
         if n != int(n):
