@@ -494,3 +494,17 @@ def test_allocation_least_violation_for_an_infeasible_wrench(ipanema):
     assert np.all(x >= jac.lower - 1e-9) and np.all(x <= jac.upper + 1e-9)
     # every cable pulls its hardest upwards-relevant share: the achieved fz is the largest available
     assert (jac.matrix @ x)[2] > 0.9 * float(np.sum(np.maximum(jac.matrix[2], 0) * jac.upper[:8]))
+
+
+@pytest.mark.parametrize('solver', ['daqp', 'quadprog', 'osqp', 'nullspace', 'closed_form'])
+def test_every_solver_path_allocates_6xn_with_slider_rows(rails, solver):
+    """The 6 x 16 problem of the rail robot (8 slider rows) through each solver of TensionAllocator."""
+    pose = np.array([0.2, 0.1, 1.05, 0.02, -0.03, 0.01])
+    jac = ss.spatial_wrench_jacobian(rails, pose)
+    wrench = -ss.gravity_wrench(rails, pose)
+    result = TensionAllocator(solver).solve(AllocationProblem.from_jacobian(jac, wrench))
+    assert result.ok, (solver, result.status, result.message)
+    x = np.asarray(result.x)
+    np.testing.assert_allclose(jac.matrix @ x, wrench, atol=1e-5)
+    np.testing.assert_allclose(jac.equality_matrix @ x, 0.0, atol=1e-6)
+    assert np.all(x >= jac.lower - 1e-7) and np.all(x <= jac.upper + 1e-7)

@@ -31,6 +31,7 @@ import numpy as np
 from .. import launcher
 from ..core.errors import ConfigError
 from ..core.robot import Robot, load_robot, resolve_robot_path
+from ..core.spatial import refuse_spatial
 
 #: Node start order (hardware first).
 NODES = ('sim_hardware', 'model_node', 'tension_allocator', 'pose_controller')
@@ -379,6 +380,7 @@ def run(args: argparse.Namespace) -> int:
     if args.domain_id is not None and not 0 <= args.domain_id <= launcher.MAX_DOMAIN_ID:
         raise ConfigError(f'--domain-id: must be in 0..{launcher.MAX_DOMAIN_ID}, got {args.domain_id}')
     robot = load_robot(args.robot)
+    refuse_spatial(robot, 'rcdpr demo')
     out = sys.stdout if not args.json else sys.stderr
 
     def say(text: str) -> None:

@@ -115,6 +115,9 @@ def cable_geometry(robot: Robot, pose: Any, sliders: Any = None, *, check: bool 
     GeometryError
         A cable of (near) zero length: its direction is undefined.
     """
+    if robot.attachments.shape[0] != 2:  # planar code given a spatial robot would broadcast silently
+        raise InputError(f'robot: {robot.name!r} is a spatial (6-DOF) robot; this computation is planar '
+                         f'(use rcdpr_ros.core.se3 and spatial_statics)')
     if check:
         pose = as_array(pose, 'pose', (3,))
         s = sliders_or_home(robot, sliders)
