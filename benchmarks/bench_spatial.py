@@ -30,10 +30,11 @@ from itertools import combinations  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from rcdpr_ros.core.allocation import AllocationProblem, TensionAllocator  # noqa: E402
+from rcdpr_ros.core.allocation import TensionAllocator  # noqa: E402
 from rcdpr_ros.core.robot import load_robot  # noqa: E402
 from rcdpr_ros.core.se3 import spatial_geometry  # noqa: E402
-from rcdpr_ros.core.spatial_statics import (capacity_margin6, gravity_wrench, spatial_aws_generators,  # noqa: E402
+from rcdpr_ros.core.spatial_statics import (capacity_margin6, gravity_wrench,  # noqa: E402
+                                            spatial_allocation_problem, spatial_aws_generators,
                                             spatial_aws_summary, spatial_feasible, spatial_wrench_jacobian)
 
 REPORT_POSES = {'home': [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
@@ -138,7 +139,7 @@ def section_allocation(robot_name: str, iterations: int) -> dict:
                      0.03 * np.sin(t), 0.03 * np.cos(t), 0.02 * np.sin(3 * t)], 1)
     jacs = [spatial_wrench_jacobian(robot, p) for p in path]
     wrenches = [-gravity_wrench(robot, p) for p in path]
-    probs = [AllocationProblem.from_jacobian(j, w) for j, w in zip(jacs, wrenches)]
+    probs = [spatial_allocation_problem(robot, p, None, w) for p, w in zip(path, wrenches)]
     out = {'robot': robot_name, 'shape': f'6 x {jacs[0].matrix.shape[1]}',
            'equality_rows': int(jacs[0].equality_matrix.shape[0])}
     for label in ('fast', 'full'):
@@ -149,14 +150,15 @@ def section_allocation(robot_name: str, iterations: int) -> dict:
             t0 = time.perf_counter()
             if label == 'fast':
                 x, status = alloc.solve_fast(j.matrix, w, j.lower, j.upper, robot.n_cables, j.equality_matrix,
-                                             np.zeros(j.equality_matrix.shape[0]))
+                                             prob.equality_rhs)
             else:
                 res = alloc.solve(prob)
                 x, status = np.asarray(res.x), res.status
             times.append(time.perf_counter() - t0)
             optimal += status == 'optimal'
             werr.append(float(np.max(np.abs(j.matrix @ x - w))))
-            eqerr.append(float(np.max(np.abs(j.equality_matrix @ x))) if j.equality_matrix.size else 0.0)
+            eqerr.append(float(np.max(np.abs(j.equality_matrix @ x - prob.equality_rhs)))
+                         if j.equality_matrix.size else 0.0)
             viol += int(np.sum((x < j.lower) | (x > j.upper)))
         gc.enable()
         out[label] = {**percentiles(times[1:]), 'optimal': int(optimal), 'solves': len(times),

@@ -458,9 +458,12 @@ def test_sliders_narrow_tensions_and_move_the_margin(raw_rails):
     _, lo, hi, _ = ss.spatial_aws_generators(rails, pose)
     g = se3.spatial_geometry(rails, pose)
     c = g.rail_projection
-    # Each cable pulls its carriage along the rail with c T (|c| = 1 / 2.61 at home): |c| T <= 100 N caps T.
+    # Each cable pulls its carriage along the rail with c T (|c| = 1 / 2.61 at home), and the 2 kg carriage
+    # weighs 19.62 N down the vertical rail: F = c T + 19.62 N within +-100 N caps T.
     np.testing.assert_allclose(np.abs(c), 1.0 / np.linalg.norm([1.94, 1.44, 1.0]))
-    np.testing.assert_allclose(hi, np.minimum(720.0, 100.0 / np.abs(c)))
+    np.testing.assert_allclose(ss.carriage_gravity(rails), -9.81)
+    weight = 2.0 * 9.81
+    np.testing.assert_allclose(hi, np.minimum(720.0, np.where(c > 0, 100.0 - weight, 100.0 + weight) / np.abs(c)))
     assert np.all(hi < 720.0)
     locked = rails.with_slider_status(['locked'] * 8)
     assert float(ss.spatial_capacity_margin(locked, pose)) > float(ss.spatial_capacity_margin(rails, pose))
@@ -476,12 +479,13 @@ def test_allocation_holds_gravity(robot_name):
     pose = np.array([0.3, -0.2, 1.1, 0.05, 0.0, 0.1])
     jac = ss.spatial_wrench_jacobian(robot, pose)
     wrench = -ss.gravity_wrench(robot, pose)
-    problem = AllocationProblem.from_jacobian(jac, wrench)
+    problem = ss.spatial_allocation_problem(robot, pose, None, wrench)
     result = TensionAllocator().solve(problem)
     assert result.ok, result.status
     x = np.asarray(result.x)
     np.testing.assert_allclose(jac.matrix @ x, wrench, atol=1e-6)
-    np.testing.assert_allclose(jac.equality_matrix @ x, 0.0, atol=1e-6)
+    # Slider rows: F_j - c_i T_i = m_j (a_j - g . d) = 2 kg * 9.81 m/s^2 on the vertical rails.
+    np.testing.assert_allclose(jac.equality_matrix @ x, 19.62 if robot.n_sliders else 0.0, atol=1e-6)
     assert np.all(x >= jac.lower - 1e-9) and np.all(x <= jac.upper + 1e-9)
 
 
@@ -502,9 +506,10 @@ def test_every_solver_path_allocates_6xn_with_slider_rows(rails, solver):
     pose = np.array([0.2, 0.1, 1.05, 0.02, -0.03, 0.01])
     jac = ss.spatial_wrench_jacobian(rails, pose)
     wrench = -ss.gravity_wrench(rails, pose)
-    result = TensionAllocator(solver).solve(AllocationProblem.from_jacobian(jac, wrench))
+    problem = ss.spatial_allocation_problem(rails, pose, None, wrench)
+    result = TensionAllocator(solver).solve(problem)
     assert result.ok, (solver, result.status, result.message)
     x = np.asarray(result.x)
     np.testing.assert_allclose(jac.matrix @ x, wrench, atol=1e-5)
-    np.testing.assert_allclose(jac.equality_matrix @ x, 0.0, atol=1e-6)
+    np.testing.assert_allclose(jac.equality_matrix @ x, problem.equality_rhs, atol=1e-6)
     assert np.all(x >= jac.lower - 1e-7) and np.all(x <= jac.upper + 1e-7)

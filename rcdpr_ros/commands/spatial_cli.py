@@ -15,11 +15,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..core.allocation import AllocationProblem, AllocationSettings, TensionAllocator
+from ..core.allocation import AllocationSettings, TensionAllocator
 from ..core.errors import InputError
 from ..core.se3 import as_pose, spatial_geometry
-from ..core.spatial_statics import (ROWS6, check_formulation, gravity_wrench, spatial_aws_summary,
-                                    spatial_wrench_jacobian)
+from ..core.spatial_statics import (ROWS6, check_formulation, gravity_wrench, spatial_allocation_problem,
+                                    spatial_aws_summary, spatial_wrench_jacobian)
 from ..core.spatial_workspace import plan_spatial_sliders, spatial_limit_problems, sweep_spatial_workspace
 
 POSE_HELP = ('platform pose: X Y PHI (m, m, rad) for a planar robot; X Y Z RX RY RZ (m, rotation vector in rad) '
@@ -183,8 +183,7 @@ def run_allocate(args: argparse.Namespace, robot) -> int:
     if len(args.wrench) != 6:
         raise InputError(f'--wrench: a spatial robot takes FX FY FZ MX MY MZ, got {len(args.wrench)} numbers')
     frame = _frame(args)
-    jac = spatial_wrench_jacobian(robot, pose, s, frame=frame)
-    problem = AllocationProblem.from_jacobian(jac, args.wrench, slider_accel=args.slider_accel)
+    problem = spatial_allocation_problem(robot, pose, s, args.wrench, frame=frame, slider_accel=args.slider_accel)
     settings = AllocationSettings(tension_reference=args.tension_reference)
     result = TensionAllocator(args.solver, settings).solve(problem)
     out = result.as_dict()

@@ -8,10 +8,13 @@ wrench a unit tension in cable ``i`` exerts on the platform (``u_i`` from the at
 exit point, :mod:`rcdpr_ros.core.se3`). Virtual work: ``W = -(dl/dV)^T`` for platform twists about the
 origin (tested by finite differences). The cables must produce ``w = -w_gravity - w_external``.
 
-Slider equilibrium is the planar model's (:mod:`rcdpr_ros.core.wrench`): the carriage of slider ``j``
-on chain ``i`` feels ``-T_i u_i`` from its cable, so along the rail ``F_j = c_i T_i + m_j a_j`` with
+Slider equilibrium is the planar model's (:mod:`rcdpr_ros.core.wrench`) plus the carriage's weight
+along its rail (vertical pillar rails carry it): the carriage of slider ``j`` on chain ``i`` feels
+``-T_i u_i`` from its cable and ``m_j g``, so along the rail ``F_j = c_i T_i + m_j (a_j - g . d_i)`` with
 ``c_i = u_i . d_i``. A slider force adds no platform wrench; it caps its cable's tension
-(:func:`~rcdpr_ros.core.wrench.effective_tension_bounds`, which is dimension-free and reused as is).
+(:func:`~rcdpr_ros.core.wrench.effective_tension_bounds`, dimension-free, reused with the acceleration
+``a_j - g . d_i``). :func:`spatial_allocation_problem` puts the weight on the right-hand side of the
+slider rows.
 
 The paper formulation (SNRW) in 6D
 ----------------------------------
@@ -129,6 +132,27 @@ def spatial_wrench_jacobian(robot: SpatialRobot, pose: Any, sliders: Any = None,
                           matrix=mat, equality_matrix=eq,
                           equality_names=tuple(names), equality_sliders=np.array(sl, dtype=int),
                           equality_mass=np.array(mass, dtype=float), lower=lower, upper=upper, geometry=g)
+
+
+def spatial_allocation_problem(robot: SpatialRobot, pose: Any, sliders: Any, wrench: Any, frame: str = 'world',
+                               slider_accel: Any = None, x_prev: Any = None):
+    """Allocation problem (6 x m, slider rows) at one configuration, carriage weights included.
+
+    The slider rows read ``F_j - c_i T_i = m_j (a_j - g . d_i)`` (active) and ``c_i T_i = 0`` (passive);
+    ``slider_accel`` (k,) defaults to zero and may be nonzero only for active sliders.
+    """
+    from .allocation import AllocationProblem
+    from .wrench import check_drivable_slider_accel, slider_accelerations
+
+    jac = spatial_wrench_jacobian(robot, pose, sliders, frame=frame)
+    acc = np.zeros(robot.n_sliders) if slider_accel is None else slider_accelerations(robot, slider_accel)
+    check_drivable_slider_accel(acc, 'statics', robot.slider_status)
+    eff = acc - carriage_gravity(robot)
+    rhs = jac.equality_mass * eff[jac.equality_sliders] if jac.equality_sliders.size else np.zeros(0)
+    return AllocationProblem(matrix=jac.matrix, wrench=wrench, lower=jac.lower, upper=jac.upper,
+                             n_cables=robot.n_cables, equality_matrix=jac.equality_matrix, equality_rhs=rhs,
+                             columns=tuple(jac.columns), equality_names=tuple(jac.equality_names), x_prev=x_prev,
+                             formulation='statics', frame=frame)
 
 
 # ======================================================================================================
@@ -365,16 +389,22 @@ def wrench_closure6(wrench_matrices: Any, lower: Any, upper: Any, tol: float = 1
 # Robot level
 # ======================================================================================================
 
+def carriage_gravity(robot: SpatialRobot) -> np.ndarray:
+    """Gravity along each slider's rail, ``g . d`` (m/s^2), shape (k,)."""
+    return np.array([robot.gravity @ robot.rail_directions[:, i] for i in robot.slider_chains], dtype=float)
+
+
 def spatial_aws_generators(robot: SpatialRobot, pose: Any, sliders: Any = None, frame: str = 'world',
                            slider_accel: Any = None) -> tuple:
     """Generators (..., 6, n) and effective tension bounds (..., n) of the AWS for a batch of configurations.
 
-    Slider equilibrium narrows each cable's interval (active: ``F_min <= c_i T_i + m_j a_j <= F_max``;
-    passive: ``c_i T_i = 0``), exactly as for planar robots.
+    Slider equilibrium narrows each cable's interval (active: ``F_min <= c_i T_i + m_j (a_j - g . d_i) <=
+    F_max``; passive: ``c_i T_i = 0``), as for planar robots with the carriage weight added.
     """
     g = spatial_geometry(robot, pose, sliders)
     mats = wrench_matrix6(robot, pose, sliders, frame, geometry=g)
-    lo, hi = effective_tension_bounds(robot, g, slider_accel)
+    acc = np.zeros(robot.n_sliders) if slider_accel is None else np.asarray(slider_accel, dtype=float)
+    lo, hi = effective_tension_bounds(robot, g, acc - carriage_gravity(robot))
     return mats, lo, hi, robot.cable_names
 
 
