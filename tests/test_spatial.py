@@ -217,17 +217,23 @@ def test_pulley_geometry_wraps_and_is_tangent(ipanema):
     assert np.all(np.abs(g.lengths - bare) < np.pi * 0.1)
 
 
-def test_pulley_wrap_is_zero_straight_down_the_axis(ipanema):
+def test_pulley_wrap_by_hand(ipanema):
+    """Two hand-solved cases of a pulley of radius r = 0.05 m with a vertical swivel axis at A."""
     raw = spatial_robot_to_dict(ipanema)
-    raw['chains'][0]['joints'][0]['pulley'] = {'radius': 0.05, 'axis': [0, 0, 1]}
+    r = 0.05
+    raw['chains'][0]['joints'][0]['pulley'] = {'radius': r, 'axis': [0, 0, 1]}
     robot = spatial_robot_from_dict(raw, 'p')
-    a = robot.rail_origins[:, 0]
-    # Platform origin right below the pivot offset by -r: the cable hangs straight down the axis... wrap 0 at
-    # the point below A shifted by the pulley radius towards the platform side is the tangent limit.
-    b = robot.attachments[:, 0]
-    pose = np.concatenate([a - b + np.array([0.05 * 1e-9, 0.0, -1.0]), np.zeros(3)])
-    g = se3.spatial_geometry(robot, pose)
-    assert g.wrap[0] < 1e-6 or g.wrap[0] > 2 * np.pi - 1e-6
+    a, b = robot.rail_origins[:, 0], robot.attachments[:, 0]
+    # Attachment 1 m straight below A (pulley facing +x): the cable leaves at once, wrap 0, length 1 m.
+    g = se3.spatial_geometry(robot, np.concatenate([a - b + [1e-12, 0.0, -1.0], np.zeros(3)]))
+    assert g.wrap[0] == pytest.approx(0.0, abs=1e-9) and g.lengths[0] == pytest.approx(1.0, abs=1e-9)
+    # Attachment level with A, L = 1 m along +x: the cable, arriving down the axis, wraps a quarter turn
+    # and a bit more under the pulley, beta = pi - atan(l_f / r) with l_f = sqrt((L - r)^2 - r^2).
+    g = se3.spatial_geometry(robot, np.concatenate([a - b + [1.0, 0.0, 0.0], np.zeros(3)]))
+    lf = np.sqrt((1.0 - r) ** 2 - r ** 2)
+    assert g.wrap[0] == pytest.approx(np.pi - np.arctan(lf / r), abs=1e-12)
+    assert g.lengths[0] == pytest.approx(r * (np.pi - np.arctan(lf / r)) + lf, abs=1e-12)
+    np.testing.assert_allclose(g.swivel[0], 0.0, atol=1e-12)
 
 
 def test_slider_length_jacobian_by_finite_differences(rails):
