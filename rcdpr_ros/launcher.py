@@ -475,11 +475,12 @@ class Interrupt:
         self.interrupted = True
         if self.armed:
             self.armed = False
-            raise self.exception()
+            if self.exception is not None:
+                raise self.exception()
 
 
 @contextlib.contextmanager
-def interrupt_once(signals: Sequence[int] = (signal.SIGINT,), exception: type = KeyboardInterrupt, *,
+def interrupt_once(signals: Sequence[int] = (signal.SIGINT,), exception: type | None = KeyboardInterrupt, *,
                    restore: bool = True) -> Iterator[Interrupt]:
     """Within the block, the first of ``signals`` raises ``exception``; every later one is absorbed.
 
@@ -494,8 +495,10 @@ def interrupt_once(signals: Sequence[int] = (signal.SIGINT,), exception: type = 
     ----------
     signals : sequence of int
         The signals to handle (SIGINT by default).
-    exception : type
-        Raised by the first signal (``KeyboardInterrupt`` by default).
+    exception : type or None
+        Raised by the first signal (``KeyboardInterrupt`` by default). ``None`` raises nothing: the
+        block polls :attr:`Interrupt.interrupted` and stops at a point of its choosing (the node
+        ``main`` does, between two executor cycles).
     restore : bool
         Restore the previous handlers at the end of the block (default). ``False`` ignores the signals
         from then on (``SIG_IGN``, which also holds during interpreter shutdown, where Python would
