@@ -291,20 +291,27 @@ def test_the_node_list_has_one_source():
 
 
 @pytest.mark.ros
-def test_a_node_ends_with_exit_0_and_no_traceback_on_two_quick_sigints_to_its_group():
-    """A terminal Ctrl-C on ``ros2 launch``: SIGINT to the process group, then launch's own SIGINT."""
+def test_nodes_end_with_exit_0_and_no_traceback_on_two_quick_sigints_to_their_group():
+    """A terminal Ctrl-C on ``ros2 launch``: SIGINT to the process group, then launch's own SIGINT.
+
+    model_node is busy with sim_hardware's joint_states when the signals come (a stop inside a
+    callback is where the shutdown used to go wrong: exit -2, or a traceback from a publish on a
+    context shut down under it)."""
     env = launcher.localhost_env(launcher.domain_id_for(offset=502))
-    cmd = launcher.node_command('model_node', parameters={'robot': 'lab_4prpr'})
-    proc = launcher.ManagedProcess('model_node', cmd, env, sink=None)
-    try:
-        assert proc.wait_for_output('modelling lab_4prpr', 30.0), proc.output()
-        os.killpg(proc.pid, signal.SIGINT)
-        time.sleep(0.005)
-        os.killpg(proc.pid, signal.SIGINT)
-        assert proc.wait(10.0) == 0, proc.output()
-        assert 'Traceback' not in proc.output() and 'KeyboardInterrupt' not in proc.output(), proc.output()
-    finally:
-        proc.stop(2.0, 2.0)
+    with launcher.ProcessGroup(sink=None) as group:
+        for name in ('sim_hardware', 'model_node'):
+            group.start(name, launcher.node_command(name, parameters={'robot': 'lab_4prpr'}), env)
+        assert group['sim_hardware'].wait_for_output('simulating lab_4prpr', 30.0), group['sim_hardware'].output()
+        assert group['model_node'].wait_for_output('modelling lab_4prpr', 30.0), group['model_node'].output()
+        time.sleep(1.0)                          # joint_states flowing into model_node
+        for _ in range(2):
+            for proc in group.processes:
+                os.killpg(proc.pid, signal.SIGINT)
+            time.sleep(0.005)
+        codes = {proc.name: proc.wait(10.0) for proc in group.processes}
+        assert codes == {'sim_hardware': 0, 'model_node': 0}, [p.output() for p in group.processes]
+        for proc in group.processes:
+            assert 'Traceback' not in proc.output() and 'KeyboardInterrupt' not in proc.output(), proc.output()
 
 
 def _started_pids(output: str) -> dict:
