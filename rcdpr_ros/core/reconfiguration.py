@@ -251,12 +251,17 @@ def statics_generators(robot: Robot, poses: np.ndarray, sliders: np.ndarray) -> 
     bsz, n = poses.shape[0], robot.n_cables
     c = np.cos(poses[:, 2])[:, None]
     sn = np.sin(poses[:, 2])[:, None]
-    ex = np.broadcast_to(robot.rail_origins[0], (bsz, n)) - poses[:, 0, None]
-    ey = np.broadcast_to(robot.rail_origins[1], (bsz, n)) - poses[:, 1, None]
     chains = list(robot.slider_chains)
-    if chains:
-        ex[:, chains] += sliders * robot.rail_directions[0, chains]
-        ey[:, chains] += sliders * robot.rail_directions[1, chains]
+    if chains:      # exit points: rail origin + s_j d_i, as one (B, k) @ (k, n) product per axis
+        place = np.zeros((2, len(chains), n))
+        place[:, np.arange(len(chains)), chains] = robot.rail_directions[:, chains]
+        ex = sliders @ place[0]
+        ey = sliders @ place[1]
+        ex += robot.rail_origins[0] - poses[:, 0, None]
+        ey += robot.rail_origins[1] - poses[:, 1, None]
+    else:
+        ex = robot.rail_origins[0] - poses[:, 0, None]
+        ey = robot.rail_origins[1] - poses[:, 1, None]
     mats = np.empty((bsz, 3, n))
     ux, uy, mz = mats[:, 0], mats[:, 1], mats[:, 2]
     bx, by = robot.attachments
@@ -277,30 +282,31 @@ def statics_generators(robot: Robot, poses: np.ndarray, sliders: np.ndarray) -> 
     act = [j for j, st in enumerate(status) if st == ACTIVE]
     pas = [j for j, st in enumerate(status) if st == PASSIVE]
     if act or pas:
-        # rail projection u . d (world) = u_body . R^T d
-        d = robot.rail_directions
-        ci_all = {}
-        for j in act + pas:
-            i = robot.slider_chains[j]
-            ci_all[j] = ux[:, i] * (c[:, 0] * d[0, i] + sn[:, 0] * d[1, i]) \
-                + uy[:, i] * (c[:, 0] * d[1, i] - sn[:, 0] * d[0, i])
-        for j in act:
-            i, ci = robot.slider_chains[j], ci_all[j]
-            fmin, fmax = float(robot.slider_force_min[j]), float(robot.slider_force_max[j])
-            a = np.where(ci > 0, fmin / ci, np.where(ci < 0, fmax / ci, -np.inf))
-            b = np.where(ci > 0, fmax / ci, np.where(ci < 0, fmin / ci, np.inf))
-            zero = np.abs(ci) <= 1e-12
+        # rail projection u . d (world) = u_body . R^T d, for every slider chain at once
+        js = act + pas
+        ii = [robot.slider_chains[j] for j in js]
+        dx, dy = robot.rail_directions[0, ii], robot.rail_directions[1, ii]
+        uxi, uyi = ux[:, ii], uy[:, ii]
+        ci = uxi * (c * dx + sn * dy) + uyi * (c * dy - sn * dx)       # (B, len(js))
+        na = len(act)
+        if na:
+            ca, ia = ci[:, :na], ii[:na]
+            fmin, fmax = robot.slider_force_min[act], robot.slider_force_max[act]
+            pos, neg = ca > 0, ca < 0
+            a = np.where(pos, fmin / ca, np.where(neg, fmax / ca, -np.inf))
+            b = np.where(pos, fmax / ca, np.where(neg, fmin / ca, np.inf))
+            zero = np.abs(ca) <= 1e-12
             if zero.any():
-                feasible = fmin <= 0 <= fmax
-                a[zero] = -np.inf if feasible else np.inf
-                b[zero] = np.inf if feasible else -np.inf
-            np.maximum(lo[:, i], a, out=lo[:, i])
-            np.minimum(hi[:, i], b, out=hi[:, i])
-        for j in pas:
-            i, ci = robot.slider_chains[j], ci_all[j]
-            along = np.abs(ci) > 1e-9
-            lo[along, i] = np.maximum(lo[along, i], 0.0)
-            hi[along, i] = np.minimum(hi[along, i], 0.0)
+                feasible = np.broadcast_to((fmin <= 0) & (fmax >= 0), ca.shape)
+                a[zero] = np.where(feasible[zero], -np.inf, np.inf)
+                b[zero] = np.where(feasible[zero], np.inf, -np.inf)
+            lo[:, ia] = np.maximum(lo[:, ia], a)
+            hi[:, ia] = np.minimum(hi[:, ia], b)
+        if pas:
+            ip = ii[na:]
+            along = np.abs(ci[:, na:]) > 1e-9
+            lo[:, ip] = np.where(along, np.maximum(lo[:, ip], 0.0), lo[:, ip])
+            hi[:, ip] = np.where(along, np.minimum(hi[:, ip], 0.0), hi[:, ip])
     return mats, lo, hi, lengths
 
 
