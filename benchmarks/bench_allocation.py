@@ -369,7 +369,9 @@ def time_qpsolvers_osqp(problems: list, weights_from: TensionAllocator, **osqp_s
 
 def run(iterations: int, baseline_iterations: int, passes: int) -> dict:
     started = time.perf_counter()
-    out = {'python': platform.python_version(), 'numpy': np.__version__, 'machine': platform.machine(),
+    out = {'benchmark': 'bench_allocation', 'schema': 1,
+           'load': {'loadavg_1m': os.getloadavg()[0], 'cpus': os.cpu_count()} if hasattr(os, 'getloadavg') else None,
+           'python': platform.python_version(), 'numpy': np.__version__, 'machine': platform.machine(),
            'load_average': list(os.getloadavg()) if hasattr(os, 'getloadavg') else None,
            'iterations': iterations, 'passes': passes, 'baseline_iterations': baseline_iterations,
            'goals': {'p99_us': P99_GOAL_US, 'speedup': SPEEDUP_GOAL, 'equality_residual': RESIDUAL_GOAL},
@@ -400,6 +402,9 @@ def run(iterations: int, baseline_iterations: int, passes: int) -> dict:
         row['osqp_tight'] = {**percentiles(times), **accuracy(base, xs), 'optimal': optimal, 'solves': len(base)}
         row['speedup_p50'] = row['osqp']['p50_us'] / row['fast']['p50_us']
         row['speedup_p99'] = row['osqp']['p99_us'] / row['fast']['p99_us']
+        # against the limit: a direct daqp.solve of the same QP (> 1 would mean faster than the bare call)
+        row['ratio_to_daqp_solve_p50'] = row['daqp_solve_raw']['p50_us'] / row['fast']['p50_us']
+        row['ratio_to_daqp_floor_p50'] = row['daqp_floor']['p50_us'] / row['fast']['p50_us']
         f = row['fast']
         row['goals_met'] = {'p99': f['p99_us'] <= P99_GOAL_US,
                             'p99_quietest_pass': f['p99_us_quietest_pass'] <= P99_GOAL_US,
@@ -440,7 +445,7 @@ def print_table(out: dict) -> None:
                   f"{r['optimal']:>4}/{r['solves']:<4}")
         goals = ', '.join(f"{k} {'ok' if v else 'MISSED'}" for k, v in row['goals_met'].items())
         print(f"{'':<28}    speed-up fast vs osqp: p50 {row['speedup_p50']:.0f}x, p99 {row['speedup_p99']:.0f}x;"
-              f" goals: {goals}")
+              f" fast vs the limit (direct daqp.solve): {row['ratio_to_daqp_solve_p50']:.2f}x; goals: {goals}")
     print("p99q: p99 of the quietest of the passes over the sequence (the machine's other load shows up in "
           "p99 and max)")
     print()

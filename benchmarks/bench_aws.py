@@ -211,7 +211,7 @@ def numpy_reference_row(case: Case, repeats: int) -> tuple:
 PYCAPACITY_BUDGET_S = 3.0
 
 
-def pycapacity_row(case: Case, poses: int) -> tuple:
+def pycapacity_row(case: Case, poses: int, budget_s: float = PYCAPACITY_BUDGET_S) -> tuple:
     """pycapacity's ``hyper_plane_shift_method`` per pose (its half-spaces ``H w <= d``), then the margin of
     the zero wrench ``min_i d_i / |H_i|``. ``None`` when pycapacity is not installed (requirements-bench.txt)."""
     try:
@@ -219,7 +219,7 @@ def pycapacity_row(case: Case, poses: int) -> tuple:
     except ImportError:
         return None, None
     per_pose, margins = [], []
-    stop = time.perf_counter() + PYCAPACITY_BUDGET_S
+    stop = time.perf_counter() + budget_s
 
     def one(k):
         lo, hi = case.bounds(k)
@@ -232,7 +232,7 @@ def pycapacity_row(case: Case, poses: int) -> tuple:
         return float(np.min(d / np.linalg.norm(H, axis=1)))
 
     for k in range(poses):
-        if k >= 20 and time.perf_counter() > stop:
+        if k >= 10 and time.perf_counter() > stop:
             break
         out = []
         per_pose.append(timed(lambda: out.append(one(k))))
@@ -258,7 +258,7 @@ def exactness(case: Case, hull_margins: np.ndarray) -> float:
     return float(np.max(diff)) if diff.size else 0.0
 
 
-def case_rows(case: Case, repeats: int, single_calls: int, hull_poses: int) -> list:
+def case_rows(case: Case, repeats: int, single_calls: int, hull_poses: int, quick: bool = False) -> list:
     hull, hull_margins = hull_row(case, min(hull_poses, case.n))
     batched = batched_row(case, repeats)
     rows = [batched, single_row(case, single_calls), hull]
@@ -273,7 +273,7 @@ def case_rows(case: Case, repeats: int, single_calls: int, hull_poses: int) -> l
     ref['max_abs_error_vs_hull'] = _max_diff(ref_margins[:len(hull_margins)], hull_margins)
     ref['max_abs_diff_vs_batched'] = _max_diff(ref_margins, ours)
     rows.append(ref)
-    pyc, pyc_margins = pycapacity_row(case, min(hull_poses, case.n))
+    pyc, pyc_margins = pycapacity_row(case, min(hull_poses, case.n), 1.0 if quick else PYCAPACITY_BUDGET_S)
     if pyc is not None:
         pyc['max_abs_diff_vs_batched'] = _max_diff(pyc_margins, ours[:len(pyc_margins)])
         pyc['max_abs_error_vs_hull'] = _max_diff(pyc_margins[:len(hull_margins)], hull_margins[:len(pyc_margins)])
@@ -344,7 +344,7 @@ def main(argv: list | None = None) -> int:
     started = time.perf_counter()
     rows = []
     for case in build_cases(args.poses, args.seed):
-        rows += case_rows(case, args.repeats, args.single_calls, args.hull_poses)
+        rows += case_rows(case, args.repeats, args.single_calls, args.hull_poses, args.quick)
     summary = goal_summary(rows)
     summary['wall_s'] = time.perf_counter() - started
     workspace = None
