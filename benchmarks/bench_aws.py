@@ -192,18 +192,20 @@ def robot_row(case: Case, repeats: int) -> dict:
             'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
 
 
-def numpy_reference_row(case: Case, repeats: int) -> tuple:
-    """Plain vectorised numpy hyperplane shifting on the whole batch (``_common.numpy_hyperplane_margin``),
-    in blocks of 20,000 poses (its (P, pairs, m) temporaries would not fit otherwise)."""
+def numpy_reference_row(case: Case, repeats: int, poses: int) -> tuple:
+    """Plain vectorised numpy hyperplane shifting (``_common.numpy_hyperplane_margin``) on the first
+    ``poses`` configurations, in blocks of 20,000 (its (P, pairs, m) temporaries would not fit otherwise)."""
     block = 20000
+    count = min(poses, case.n)
 
     def fn():
-        return np.concatenate([C.numpy_hyperplane_margin(case.generators[a:a + block], *case.bounds(slice(a, a + block)))
-                               for a in range(0, case.n, block)])
+        return np.concatenate([C.numpy_hyperplane_margin(case.generators[a:min(a + block, count)],
+                                                         *case.bounds(slice(a, min(a + block, count))))
+                               for a in range(0, count, block)])
     margins = fn()
-    per_pose = [timed(fn) / case.n for _ in range(max(1, repeats // 2))]
+    per_pose = [timed(fn) / count for _ in range(max(1, repeats // 2))]
     row = {'case': case.name, 'method': 'numpy_reference', 'role': 'baseline', 'm': case.m,
-           'poses': case.n * len(per_pose), 'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
+           'poses': count * len(per_pose), 'poses_per_s': 1.0 / float(np.median(per_pose)), **percentiles_us(per_pose)}
     return row, margins
 
 
@@ -269,11 +271,11 @@ def case_rows(case: Case, repeats: int, single_calls: int, hull_poses: int, quic
         row['role'] = 'baseline' if row['method'] == 'hull' else 'project'
         row['max_abs_error_vs_hull'] = error
     ours = aws.capacity_margin(case.generators, case.lower, case.upper)
-    ref, ref_margins = numpy_reference_row(case, repeats)
-    ref['max_abs_error_vs_hull'] = _max_diff(ref_margins[:len(hull_margins)], hull_margins)
-    ref['max_abs_diff_vs_batched'] = _max_diff(ref_margins, ours)
+    ref, ref_margins = numpy_reference_row(case, repeats, 4000 if quick else 50000)
+    ref['max_abs_error_vs_hull'] = _max_diff(ref_margins[:len(hull_margins)], hull_margins[:len(ref_margins)])
+    ref['max_abs_diff_vs_batched'] = _max_diff(ref_margins, ours[:len(ref_margins)])
     rows.append(ref)
-    pyc, pyc_margins = pycapacity_row(case, min(hull_poses, case.n), 1.0 if quick else PYCAPACITY_BUDGET_S)
+    pyc, pyc_margins = pycapacity_row(case, min(hull_poses, case.n), 0.5 if quick else PYCAPACITY_BUDGET_S)
     if pyc is not None:
         pyc['max_abs_diff_vs_batched'] = _max_diff(pyc_margins, ours[:len(pyc_margins)])
         pyc['max_abs_error_vs_hull'] = _max_diff(pyc_margins[:len(hull_margins)], hull_margins[:len(pyc_margins)])
