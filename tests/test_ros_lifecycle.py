@@ -22,8 +22,8 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from test_ros_faults_allocator import (ROBOT, Feeder, find_status, joint_state_msg, sigkill, status_values,
-                                       stop_feeders, wrench_msg)
+from ros_helpers import (ROBOT, Feeder, find_status, joint_state_msg, sigkill, status_values,
+                        stop_feeders, wrench_msg)
 
 from rcdpr_ros.core.kinematics import cable_geometry
 from rcdpr_ros.ros import conversions, qos

@@ -41,6 +41,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from . import robot as _r
+from .argcheck import as_number
 from .errors import ConfigError
 
 ACTIVE, PASSIVE, LOCKED, STATUSES = _r.ACTIVE, _r.PASSIVE, _r.LOCKED, _r.STATUSES
@@ -185,8 +186,7 @@ def refuse_spatial(robot: Any, what: str) -> None:
 # YAML loading and validation
 # ======================================================================================================
 
-_F, _N, _V, _I, _NAME, _S, _K = (_r._field, _r._number, _r._vector, _r._interval, _r._name, _r._status,
-                                 _r._known_keys)
+_F, _V, _I, _NAME, _S, _K = (_r._field, _r._vector, _r._interval, _r._name, _r._status, _r._known_keys)
 
 
 def _unit(value: Any, where: str) -> np.ndarray:
@@ -201,7 +201,7 @@ def _parse_pulley(raw: Any, where: str) -> Pulley | None:
     if raw is None:
         return None
     _K(raw, ('radius', 'axis'), where)
-    radius = _N(_F(raw, 'radius', where), f'{where}.radius', nonneg=True)
+    radius = as_number(_F(raw, 'radius', where), f'{where}.radius', nonnegative=True)
     if radius == 0.0:
         return None
     return Pulley(radius=radius, axis=_unit(_F(raw, 'axis', where, [0.0, 0.0, 1.0]), f'{where}.axis'))
@@ -226,7 +226,7 @@ def _parse_chain3(raw: Mapping, where: str) -> tuple:
         origin = _V(_F(rail_raw, 'origin', f'{jw}.rail'), f'{jw}.rail.origin', 3)
         direction = _unit(_F(rail_raw, 'direction', f'{jw}.rail'), f'{jw}.rail.direction')
         travel = _I(_F(rail_raw, 'travel', f'{jw}.rail'), f'{jw}.rail.travel')
-        home = _N(_F(rail_raw, 'home', f'{jw}.rail'), f'{jw}.rail.home')
+        home = as_number(_F(rail_raw, 'home', f'{jw}.rail'), f'{jw}.rail.home')
         if not travel[0] <= home <= travel[1]:
             raise ConfigError(f'{jw}.rail.home: {home} outside travel {list(travel)}')
         slider = _r.Slider(
@@ -234,8 +234,8 @@ def _parse_chain3(raw: Mapping, where: str) -> tuple:
             rail=_r.Rail(origin=origin, direction=direction, travel=travel, home=home),
             status=_S(_F(j, 'status', jw), f'{jw}.status'),
             force_limits=_I(_F(j, 'force', jw), f'{jw}.force'),
-            mass=_N(_F(j, 'mass', jw, 0.1), f'{jw}.mass', positive=True),
-            damping=_N(_F(j, 'damping', jw, 0.0), f'{jw}.damping', nonneg=True))
+            mass=as_number(_F(j, 'mass', jw, 0.1), f'{jw}.mass', positive=True),
+            damping=as_number(_F(j, 'damping', jw, 0.0), f'{jw}.damping', nonnegative=True))
         pivot_j, cable_j, contact_j, base = joints[1], joints[2], joints[3], 1
     else:
         pivot_j, cable_j, contact_j, base = joints[0], joints[1], joints[2], 0
@@ -309,16 +309,16 @@ def spatial_robot_from_dict(raw: Mapping, source: str = 'robot') -> SpatialRobot
     p = _F(raw, 'platform', source)
     pw = f'{source}.platform'
     _K(p, ('mass', 'center_of_gravity', 'inertia', 'size', 'linear_damping', 'angular_damping'), pw)
-    mass = _N(_F(p, 'mass', pw, 1.0), f'{pw}.mass', positive=True)
+    mass = as_number(_F(p, 'mass', pw, 1.0), f'{pw}.mass', positive=True)
     psize = _V(_F(p, 'size', pw), f'{pw}.size', 3)
     if np.any(psize < 0):
         raise ConfigError(f'{pw}.size: every side must be >= 0, got {psize.tolist()}')
     cog = _V(_F(p, 'center_of_gravity', pw, [0.0, 0.0, 0.0]), f'{pw}.center_of_gravity', 3)
     inertia = _parse_inertia(_F(p, 'inertia', pw, None), f'{pw}.inertia', mass, np.maximum(psize, 1e-3))
     platform = Platform3(mass=mass, center_of_gravity=cog, inertia=inertia, size=psize,
-                         linear_damping=_N(_F(p, 'linear_damping', pw, 0.0), f'{pw}.linear_damping', nonneg=True),
-                         angular_damping=_N(_F(p, 'angular_damping', pw, 0.0), f'{pw}.angular_damping',
-                                            nonneg=True))
+                         linear_damping=as_number(_F(p, 'linear_damping', pw, 0.0), f'{pw}.linear_damping', nonnegative=True),
+                         angular_damping=as_number(_F(p, 'angular_damping', pw, 0.0), f'{pw}.angular_damping',
+                                            nonnegative=True))
     chains_raw = _F(raw, 'chains', source)
     if not isinstance(chains_raw, list) or len(chains_raw) < 1:
         raise ConfigError(f'{source}.chains: expected a non-empty list of chains, got {chains_raw!r}')
