@@ -139,15 +139,13 @@ def test_fused_statics_generators_equal_the_reference_functions(name):
         poses, sliders = configurations(robot, 300, seed=5)
         mats, lo, hi, lengths = statics_generators(robot, poses, sliders)
         g = cable_geometry(robot, poses, sliders)
-        np.testing.assert_allclose(mats, wrench_matrix(robot, poses, sliders, 'platform', geometry=g), rtol=0,
-                                   atol=1e-14)
+        # the reference's operations in its order: bitwise the same values (so sweeps and planner
+        # decisions at round-off ties are those of the reference)
+        np.testing.assert_array_equal(mats, wrench_matrix(robot, poses, sliders, 'platform', geometry=g))
         ref_lo, ref_hi = effective_tension_bounds(robot, g)
-        np.testing.assert_array_equal(np.isfinite(lo), np.isfinite(ref_lo))
-        np.testing.assert_array_equal(np.isfinite(hi), np.isfinite(ref_hi))
-        fin = np.isfinite(ref_lo) & np.isfinite(ref_hi)
-        np.testing.assert_allclose(lo[fin], ref_lo[fin], rtol=1e-12, atol=1e-13)
-        np.testing.assert_allclose(hi[fin], ref_hi[fin], rtol=1e-12, atol=1e-13)
-        np.testing.assert_allclose(lengths, g.lengths, rtol=1e-15)
+        np.testing.assert_array_equal(lo, ref_lo)
+        np.testing.assert_array_equal(hi, ref_hi)
+        np.testing.assert_array_equal(lengths, g.lengths)
 
 
 @pytest.mark.parametrize('formulation', ('statics', 'paper'))
@@ -171,6 +169,4 @@ def test_sweep_margin_with_one_geometry_equals_the_reference_composition(formula
         assert 0 < ok.sum() < ok.size
         ref = np.full(ok.size, -np.inf)
         ref[ref_ok] = robot_capacity_margin(robot, poses[ref_ok], sliders[ref_ok], formulation)
-        np.testing.assert_array_equal(np.isfinite(margin), np.isfinite(ref))
-        fin = np.isfinite(ref)
-        np.testing.assert_allclose(margin[fin], ref[fin], rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(margin, ref)

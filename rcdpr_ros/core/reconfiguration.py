@@ -252,42 +252,41 @@ def statics_generators(robot: Robot, poses: np.ndarray, sliders: np.ndarray) -> 
     c = np.cos(poses[:, 2])[:, None]
     sn = np.sin(poses[:, 2])[:, None]
     chains = list(robot.slider_chains)
-    if chains:      # exit points: rail origin + s_j d_i, as one (B, k) @ (k, n) product per axis
-        place = np.zeros((2, len(chains), n))
-        place[:, np.arange(len(chains)), chains] = robot.rail_directions[:, chains]
-        ex = sliders @ place[0]
-        ey = sliders @ place[1]
-        ex += robot.rail_origins[0] - poses[:, 0, None]
-        ey += robot.rail_origins[1] - poses[:, 1, None]
-    else:
-        ex = robot.rail_origins[0] - poses[:, 0, None]
-        ey = robot.rail_origins[1] - poses[:, 1, None]
-    mats = np.empty((bsz, 3, n))
-    ux, uy, mz = mats[:, 0], mats[:, 1], mats[:, 2]
     bx, by = robot.attachments
-    np.multiply(c, ex, out=ux)          # q = R^T (a - p) - b, then u = q / |q| (platform frame)
-    ux += sn * ey
-    ux -= bx
-    np.multiply(c, ey, out=uy)
-    uy -= sn * ex
-    uy -= by
-    lengths = np.hypot(ux, uy)
-    ux /= lengths
-    uy /= lengths
-    np.multiply(bx, uy, out=mz)         # b x u (the planar moment is frame-invariant)
-    mz -= by * ux
+    # The reference's operations in the reference's order, so every value is bitwise the same: exit
+    # point a = o + s d, arm R b, v = (a - p) - R b, u = v / |v| (world), then the force rotated into {O}.
+    ax = np.broadcast_to(robot.rail_origins[0], (bsz, n)).copy()
+    ay = np.broadcast_to(robot.rail_origins[1], (bsz, n)).copy()
+    if chains:
+        ax[:, chains] += sliders * robot.rail_directions[0, chains]
+        ay[:, chains] += sliders * robot.rail_directions[1, chains]
+    arm_x = c * bx - sn * by
+    arm_y = sn * bx + c * by
+    ax -= poses[:, 0, None]
+    ax -= arm_x
+    ay -= poses[:, 1, None]
+    ay -= arm_y
+    lengths = np.hypot(ax, ay)
+    ax /= lengths                       # world-frame unit vectors u
+    ay /= lengths
+    mats = np.empty((bsz, 3, n))
+    np.multiply(arm_x, ay, out=mats[:, 2])          # (R b) x u
+    arm_y *= ax
+    mats[:, 2] -= arm_y
+    np.multiply(c, ax, out=mats[:, 0])              # force rows in {O}: R^T u
+    mats[:, 0] += sn * ay
+    np.multiply(-sn, ax, out=mats[:, 1])
+    mats[:, 1] += c * ay
     lo = np.repeat(robot.tension_min[None], bsz, axis=0)
     hi = np.repeat(robot.tension_max[None], bsz, axis=0)
     status = robot.slider_status
     act = [j for j, st in enumerate(status) if st == ACTIVE]
     pas = [j for j, st in enumerate(status) if st == PASSIVE]
     if act or pas:
-        # rail projection u . d (world) = u_body . R^T d, for every slider chain at once
+        # rail projection u . d (world), for every slider chain at once
         js = act + pas
         ii = [robot.slider_chains[j] for j in js]
-        dx, dy = robot.rail_directions[0, ii], robot.rail_directions[1, ii]
-        uxi, uyi = ux[:, ii], uy[:, ii]
-        ci = uxi * (c * dx + sn * dy) + uyi * (c * dy - sn * dx)       # (B, len(js))
+        ci = ax[:, ii] * robot.rail_directions[0, ii] + ay[:, ii] * robot.rail_directions[1, ii]   # u . d
         na = len(act)
         if na:
             ca, ia = ci[:, :na], ii[:na]
