@@ -304,14 +304,18 @@ def run_tests(workdir: Path, env: dict, args: list, timeout: float, coverage_of:
         finally:
             os._exit(3)
     deadline = time.monotonic() + timeout
-    while True:
-        done, status = os.waitpid(pid, os.WNOHANG)
-        if done:
-            return 'passed' if os.waitstatus_to_exitcode(status) == 0 else 'failed'
-        if time.monotonic() > deadline:
-            _stop_group(pid)
-            return 'timeout'
-        time.sleep(0.01)
+    try:
+        while True:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                return 'passed' if os.waitstatus_to_exitcode(status) == 0 else 'failed'
+            if time.monotonic() > deadline:
+                _stop_group(pid)
+                return 'timeout'
+            time.sleep(0.01)
+    except BaseException:   # interrupted (Ctrl-C, SIGTERM): end the run we started, then go
+        _stop_group(pid)
+        raise
 
 
 def _stop_group(pid: int) -> None:
@@ -368,11 +372,11 @@ def make_copy(dest: Path) -> None:
 # --------------------------------------------------------------------------------------------------
 
 def select(mutants: list, mode: str, sample: int, seed: int, module: str) -> list:
-    if mode == 'full' or len(mutants) <= sample:
-        return list(mutants)
+    """The mutants to run, in a seeded random order: a run cut short by its time budget has still run
+    a uniform sample (mutants are listed operator by operator)."""
     rng = random.Random(f'{seed}:{module}')
-    chosen = sorted(rng.sample(range(len(mutants)), sample))
-    return [mutants[i] for i in chosen]
+    count = len(mutants) if mode == 'full' else min(sample, len(mutants))
+    return [mutants[i] for i in rng.sample(range(len(mutants)), count)]
 
 
 def _previous_kills(module: str, args, source_hash: str) -> dict:
@@ -524,6 +528,7 @@ def main(argv=None) -> int:
         args.budget = float(os.environ.get('MUTATION_BUDGET', default)) or None
     for var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
         os.environ.setdefault(var, '1')     # before numpy is imported: forked children share it
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))   # clean up the copy and the test run
     project_operators.register()
     self_check()
     if args.self_check:

@@ -1,0 +1,277 @@
+"""Allocator behaviour that mutation testing showed no test pinned down.
+
+* which solver path ran (the warm persistent DAQP model, not the cold fallback that gives the same x);
+* a solver that reports failure by its status flag while handing back a finite answer;
+* the residual safety net of :meth:`TensionAllocator.solve` (a wrong answer with a success flag);
+* a primary solver's answer outside the bounds in one entry only;
+* validity checks fed partly bad input next to all-bad input.
+
+The solver is faked by wrapping ``daqp`` (and ``quadprog``) at module level, wherever the allocator's
+backends live.
+"""
+import daqp
+import numpy as np
+import pytest
+import quadprog
+
+from rcdpr_ros.core.allocation import (AllocationProblem, AllocationSettings, TensionAllocator, allocate,
+                                       allocation_problem)
+from rcdpr_ros.core.errors import InputError
+from rcdpr_ros.core.robot import load_robot
+
+#: Six cables on two wrench rows with a reference that drives three of them to their upper bound:
+#: the optimum has three active bounds, which a cold DAQP start needs several iterations to find.
+J = np.array([[1.0, 1.0, 1.0, 1.0, 1.0, 1.0], [1.0, -1.0, 0.5, -0.5, 0.2, 0.1]])
+SETTINGS = AllocationSettings(tension_reference=(3.0, 3.0, 3.0, 0.0, 0.0, 0.0))
+
+
+def problem(wrench=(3.5, 0.3)):
+    return AllocationProblem(matrix=J, wrench=list(wrench), lower=np.zeros(6), upper=np.ones(6), n_cables=6)
+
+
+def reference_optimum(wrench=(3.5, 0.3)):
+    """The same QP solved independently: KKT of the problem with the active set found by enumeration."""
+    import itertools
+    ref, b = np.array(SETTINGS.tension_reference), np.array(wrench)
+    best = None
+    for fixed in itertools.product((None, 0.0, 1.0), repeat=6):
+        free = [i for i in range(6) if fixed[i] is None]
+        x = np.array([0.0 if f is None else f for f in fixed])
+        if len(free) < 2:
+            continue
+        a, rhs = J[:, free], b - J @ x
+        # min |x_f - ref_f|^2 s.t. a x_f = rhs
+        lam = np.linalg.lstsq(a @ a.T, a @ ref[free] - rhs, rcond=None)[0]
+        x[free] = ref[free] - a.T @ lam
+        if np.all(x >= -1e-12) and np.all(x <= 1 + 1e-12) and np.allclose(J @ x, b, atol=1e-12):
+            cost = float(np.sum((x - ref) ** 2))
+            if best is None or cost < best[0] - 1e-12:
+                best = (cost, x)
+    return best[1]
+
+
+class FakeModel:
+    """A real ``daqp.Model`` whose ``solve`` answers ``x_override(x)`` with status ``flag``."""
+
+    real = daqp.Model
+    flag = 1
+    x_override = None
+    solves = 0
+
+    def __init__(self):
+        self._model = FakeModel.real()
+
+    @property
+    def settings(self):
+        return self._model.settings
+
+    @settings.setter
+    def settings(self, value):
+        self._model.settings = value
+
+    def setup(self, *args, **kwargs):
+        return self._model.setup(*args, **kwargs)
+
+    def update(self, *args, **kwargs):
+        return self._model.update(*args, **kwargs)
+
+    def solve(self):
+        x, fval, flag, info = self._model.solve()
+        FakeModel.solves += 1
+        x = np.array(x, dtype=float)
+        return (FakeModel.x_override(x) if FakeModel.x_override else x), fval, FakeModel.flag, info
+
+
+@pytest.fixture
+def fake_model(monkeypatch):
+    monkeypatch.setattr(FakeModel, 'flag', 1)
+    monkeypatch.setattr(FakeModel, 'x_override', None)
+    monkeypatch.setattr(FakeModel, 'solves', 0)
+    monkeypatch.setattr(daqp, 'Model', FakeModel)
+    return FakeModel
+
+
+# ------------------------------------------------------------------------------------------------
+# which path ran
+# ------------------------------------------------------------------------------------------------
+
+def test_the_optimum_matches_an_independent_active_set_enumeration():
+    x = TensionAllocator(settings=SETTINGS).solve(problem()).x
+    np.testing.assert_allclose(x, reference_optimum(), atol=1e-9)
+    np.testing.assert_allclose(x[:3], 1.0)     # three active upper bounds
+
+
+def test_the_warm_daqp_model_answers_and_a_reset_starts_cold():
+    alloc = TensionAllocator(settings=SETTINGS)
+    cold = alloc.solve(problem())
+    assert (cold.status, cold.solver, cold.message) == ('optimal', 'daqp', '')
+    assert cold.active_bound_names == ('cable1:upper', 'cable2:upper', 'cable3:upper')
+    assert cold.iterations >= 4                       # a cold start adds the active bounds one by one
+    warm = alloc.solve(problem((3.45, 0.31)))
+    assert (warm.status, warm.solver, warm.message) == ('optimal', 'daqp', '')
+    assert warm.iterations <= 2                       # the previous active set is still right
+    alloc.reset()
+    again = alloc.solve(problem((3.45, 0.31)))
+    assert again.iterations == cold.iterations        # same active-set path from scratch
+    np.testing.assert_allclose(again.x, warm.x, atol=1e-12)
+    np.testing.assert_allclose(warm.x, reference_optimum((3.45, 0.31)), atol=1e-9)
+
+
+def test_solve_fast_reports_the_warm_daqp_path():
+    alloc = TensionAllocator(settings=SETTINGS)
+    args = (J, np.array([3.5, 0.3]), np.zeros(6), np.ones(6), 6)
+    x, status = alloc.solve_fast(*args)
+    assert (status, alloc.last_solver, alloc.last_message) == ('optimal', 'daqp', '')
+    cold_iterations = alloc.last_iterations
+    x2, status2 = alloc.solve_fast(J, np.array([3.45, 0.31]), np.zeros(6), np.ones(6), 6)
+    assert status2 == 'optimal' and alloc.last_iterations < cold_iterations
+    np.testing.assert_allclose(x2, reference_optimum((3.45, 0.31)), atol=1e-9)
+
+
+def test_the_default_robot_path_is_the_warm_daqp_model(fake_model):
+    robot = load_robot('lab_4prpr')
+    alloc = TensionAllocator()
+    for k in range(3):
+        res = alloc.solve(allocation_problem(robot, [0.1, 0.0, 0.05], None, [5.0 + k, -2.0, 0.3]))
+        assert (res.status, res.solver, res.message) == ('optimal', 'daqp', '')
+    assert fake_model.solves == 3                     # one persistent model, one solve per cycle
+
+
+# ------------------------------------------------------------------------------------------------
+# solver failures reported by status flag, with a finite answer
+# ------------------------------------------------------------------------------------------------
+
+def test_a_failure_flag_with_a_finite_answer_is_not_used(fake_model):
+    fake_model.flag = -6
+    fake_model.x_override = lambda x: np.full_like(x, 0.25)
+    res = TensionAllocator(settings=SETTINGS).solve(problem())
+    assert res.status == 'optimal'
+    assert res.solver == 'daqp' and 'daqp: failed (flag -6)' in res.message and 'fallback to daqp' in res.message
+    np.testing.assert_allclose(res.x, reference_optimum(), atol=1e-9)
+
+
+def test_an_infeasible_flag_on_a_feasible_problem_ends_in_the_exact_answer(fake_model):
+    fake_model.flag = -1
+    fake_model.x_override = lambda x: np.full_like(x, 0.25)
+    res = TensionAllocator(settings=SETTINGS).solve(problem())
+    assert res.status == 'optimal' and res.solver.startswith('two_stage:')
+    assert 'daqp: infeasible' in res.message
+    np.testing.assert_allclose(res.x, reference_optimum(), atol=1e-9)
+
+
+def test_every_daqp_failure_falls_back_to_quadprog(fake_model, monkeypatch):
+    fake_model.flag = -6
+    real_solve = daqp.solve
+
+    def bad_solve(*args, **kwargs):
+        x, fval, flag, info = real_solve(*args, **kwargs)
+        return np.full_like(np.asarray(x, dtype=float), 0.25), fval, -6, info
+
+    monkeypatch.setattr(daqp, 'solve', bad_solve)
+    res = TensionAllocator(settings=SETTINGS).solve(problem())
+    assert (res.status, res.solver) == ('optimal', 'quadprog')
+    assert 'fallback to quadprog' in res.message
+    np.testing.assert_allclose(res.x, reference_optimum(), atol=1e-8)
+
+
+# ------------------------------------------------------------------------------------------------
+# the residual safety net of solve()
+# ------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('error', [0.3, 0.9, 1e-6])
+def test_a_success_flag_with_a_wrong_answer_is_caught_by_the_residual_check(fake_model, error):
+    # the answer misses the requested wrench by `error` (N) along the first row: below 1 N, but far
+    # above the feasibility tolerance 1e-9 * max(1, |b|)
+    shift = np.array([0.0, 0.0, 0.0, error, 0.0, 0.0])
+    fake_model.x_override = lambda x: x - shift
+    res = TensionAllocator(settings=SETTINGS).solve(problem())
+    assert res.status == 'optimal'
+    assert res.residual.wrench < 1e-9
+    np.testing.assert_allclose(res.x, reference_optimum(), atol=1e-9)
+    assert res.solver == 'daqp' and 'fallback to daqp' in res.message
+
+
+# ------------------------------------------------------------------------------------------------
+# a primary solver's answer outside the bounds in one entry only
+# ------------------------------------------------------------------------------------------------
+
+def test_an_answer_out_of_bounds_in_one_entry_is_rejected(monkeypatch):
+    x_opt = reference_optimum()
+    null = np.linalg.svd(J)[2][-1]            # moving along it keeps J x = w
+    k = int(np.argmax(np.abs(null[3:]))) + 3  # a free entry (0 < x_k < 1)
+    bad = x_opt - (x_opt[k] + 0.2) / null[k] * null   # x_k = -0.2, the wrench still met exactly
+    assert bad[k] == pytest.approx(-0.2) and np.allclose(J @ bad, [3.5, 0.3])
+    real = quadprog.solve_qp
+
+    def lying_qp(*args, **kwargs):
+        res = list(real(*args, **kwargs))
+        res[0] = bad.copy()
+        return tuple(res)
+
+    monkeypatch.setattr(quadprog, 'solve_qp', lying_qp)
+    res = TensionAllocator('quadprog', settings=SETTINGS).solve(problem())
+    assert res.status == 'optimal' and res.solver == 'daqp'
+    assert 'quadprog: answer rejected' in res.message
+    np.testing.assert_allclose(res.x, x_opt, atol=1e-9)
+
+
+# ------------------------------------------------------------------------------------------------
+# partly bad input, next to all-bad input
+# ------------------------------------------------------------------------------------------------
+
+GOOD = dict(matrix=J, wrench=np.array([3.5, 0.3]), lower=np.zeros(6), upper=np.ones(6), n_cables=6,
+            x_prev=np.full(6, 0.5))
+
+
+def spoiled(field, index, value):
+    fields = {k: (np.array(v, dtype=float) if isinstance(v, np.ndarray) else v) for k, v in GOOD.items()}
+    arr = fields[field]
+    if index == 'all':
+        arr[...] = value
+    else:
+        arr[index] = value
+    return fields
+
+
+@pytest.mark.parametrize('field,index', [('matrix', (1, 4)), ('matrix', 'all'), ('wrench', 1), ('wrench', 'all'),
+                                         ('lower', 5), ('upper', 0), ('upper', 'all'), ('x_prev', 2)])
+@pytest.mark.parametrize('value', [np.nan, np.inf])
+def test_one_non_finite_entry_is_refused_naming_the_field(field, index, value):
+    with pytest.raises(InputError, match=f'AllocationProblem.{field}: contains non-finite'):
+        AllocationProblem(**spoiled(field, index, value))
+    res = TensionAllocator().solve_safe(**spoiled(field, index, value))
+    assert res.status == 'invalid_input' and field in res.message
+
+
+@pytest.mark.parametrize('index', [3, 'all'])
+def test_one_inverted_bound_is_refused(index):
+    fields = spoiled('lower', index, 2.0)
+    with pytest.raises(InputError, match=r'lower/upper: lower\[\d\] = 2.0 > upper'):
+        AllocationProblem(**fields)
+    alloc = TensionAllocator()
+    with pytest.raises(InputError, match='lower'):
+        alloc.solve_fast(J, np.array([3.5, 0.3]), fields['lower'], np.ones(6), 6)
+
+
+@pytest.mark.parametrize('index', [2, 'all'])
+def test_solve_fast_refuses_one_non_finite_bound_after_a_good_cycle(index):
+    alloc = TensionAllocator()
+    x, status = alloc.solve_fast(J, np.array([3.5, 0.3]), np.zeros(6), np.ones(6), 6)
+    assert status == 'optimal'
+    upper = np.ones(6)
+    if index == 'all':
+        upper[:] = np.nan
+    else:
+        upper[index] = np.nan
+    with pytest.raises(InputError, match='upper'):
+        alloc.solve_fast(J, np.array([3.5, 0.3]), np.zeros(6), upper, 6)
+    np.testing.assert_array_equal(alloc.x_prev, x)      # the refused cycle changed nothing
+
+
+def test_one_zero_width_bound_among_free_ones_is_solved_exactly():
+    # one fixed entry (lower == upper) next to free ones: still an exact optimum
+    lo, hi = np.zeros(6), np.ones(6)
+    lo[4] = hi[4] = 0.5
+    res = allocate(AllocationProblem(matrix=J, wrench=[3.5, 0.3], lower=lo, upper=hi, n_cables=6), settings=SETTINGS)
+    assert res.status == 'optimal' and res.x[4] == 0.5
+    np.testing.assert_allclose(J @ res.x, [3.5, 0.3], atol=1e-9)

@@ -1,0 +1,152 @@
+"""Kinematics behaviour that mutation testing showed no test pinned down: the FK iteration count,
+its damping, ``limit_problems`` with a slack ``tol > 0``, and validity checks fed partly bad input."""
+import numpy as np
+import pytest
+
+from rcdpr_ros.core.errors import GeometryError, InputError, KinematicsError
+from rcdpr_ros.core.kinematics import (as_array, cable_geometry, cable_lengths, forward_kinematics,
+                                       limit_problems)
+from rcdpr_ros.core.robot import load_robot
+
+ROBOT = 'lab_4prpr'
+
+
+@pytest.mark.parametrize('max_iterations', [1, 2, 3, 7])
+def test_fk_runs_exactly_max_iterations_when_the_step_test_never_fires(max_iterations):
+    # tolerance 0: "step < tolerance" never holds, so the loop runs to its end; the exact lengths of a
+    # nearby start are matched to round-off after one step, which counts as converged.
+    robot = load_robot(ROBOT)
+    pose = np.array([0.12, -0.08, 0.1])
+    res = forward_kinematics(robot, cable_lengths(robot, pose), initial_pose=pose + [1e-7, -1e-7, 1e-7],
+                             tolerance=0.0, max_iterations=max_iterations)
+    assert res.iterations == max_iterations
+    np.testing.assert_allclose(res.pose, pose, atol=1e-9)
+
+
+def test_fk_stops_at_the_first_small_step():
+    robot = load_robot(ROBOT)
+    pose = np.array([0.12, -0.08, 0.1])
+    res = forward_kinematics(robot, cable_lengths(robot, pose), initial_pose=pose, tolerance=1e-10)
+    assert res.iterations == 1 and res.converged and res.residual < 1e-12
+
+
+def test_fk_iterations_are_reported_when_it_gives_up():
+    # lengths that no pose has: the damping grows until the LM loop gives up or runs out
+    robot = load_robot(ROBOT)
+    lengths = cable_lengths(robot, [0.1, 0.0, 0.0]) * np.array([1.0, 1.0, 1.0, 1.6])
+    with pytest.raises(KinematicsError) as err:
+        forward_kinematics(robot, lengths, initial_pose=[0.1, 0.0, 0.0], max_iterations=40)
+    assert 1 <= err.value.iterations <= 40 and err.value.residual > 1e-3
+
+
+def test_fk_from_a_far_start_needs_damping_and_still_converges():
+    # Gauss-Newton from the wrong side of the platform overshoots; the damped steps must recover
+    robot = load_robot(ROBOT)
+    pose = np.array([0.3, 0.25, 0.35])
+    lengths = cable_lengths(robot, pose)
+    res = forward_kinematics(robot, lengths, initial_pose=[-0.4, -0.4, -1.2], max_iterations=200)
+    np.testing.assert_allclose(res.pose, pose, atol=1e-8)
+    plain = forward_kinematics(robot, lengths, initial_pose=pose + 1e-3)
+    assert res.iterations > plain.iterations
+
+
+# ------------------------------------------------------------------------------------------------
+# limit_problems with a slack
+# ------------------------------------------------------------------------------------------------
+
+def test_limit_problems_honours_a_positive_slack_on_every_check():
+    robot = load_robot(ROBOT)
+    tol = 1e-3
+    travel_max = robot.slider_travel_max[0]
+    s = robot.home_sliders().copy()
+    s[0] = travel_max + 0.5 * tol
+    pose = np.array([0.0, 0.0, 0.0])
+    assert limit_problems(robot, pose, s, tol=tol) == []
+    assert [p for p in limit_problems(robot, pose, s, tol=0.25 * tol) if p.startswith('sliders[0]')]
+    s[0] = robot.slider_travel_min[0] - 0.5 * tol
+    assert limit_problems(robot, pose, s, tol=tol) == []
+    assert limit_problems(robot, pose, s, tol=0.25 * tol)
+    # platform corner just outside the frame edge (x = 1 m): corner at x + 0.2
+    s = robot.home_sliders()
+    edge = robot.frame_half[0] - 0.5 * robot.platform.width
+    near = np.array([edge + 0.5 * tol, 0.0, 0.0])
+    assert not [p for p in limit_problems(robot, near, s, tol=tol) if 'corner' in p]
+    assert [p for p in limit_problems(robot, near, s, tol=0.25 * tol) if 'corner' in p]
+    # and along y (y = 1 m edge, corner at y + 0.15)
+    edge_y = robot.frame_half[1] - 0.5 * robot.platform.height
+    near_y = np.array([0.0, -(edge_y + 0.5 * tol), 0.0])
+    assert not [p for p in limit_problems(robot, near_y, s, tol=tol) if 'corner' in p]
+    assert [p for p in limit_problems(robot, near_y, s, tol=0.25 * tol) if 'corner' in p]
+
+
+def test_limit_problems_cable_lengths_with_a_slack():
+    robot = load_robot(ROBOT)
+    s = robot.home_sliders()
+    # the longest cable: platform in a corner far from cable 3's exit point; find a pose whose cable
+    # length exceeds l_max by half the slack
+    l_max = robot.length_max[0]
+    tol = 1e-3
+    found = None
+    for x in np.linspace(-0.75, 0.75, 3001):
+        lengths = cable_lengths(robot, [x, 0.8, 0.0], s)
+        over = lengths - robot.length_max
+        if np.any((over > 0.4 * tol) & (over < 0.6 * tol)):
+            found = np.array([x, 0.8, 0.0])
+            break
+    if found is None:   # the lab rig's cables (3 m) are longer than its frame allows: shorten l_max
+        lengths = cable_lengths(robot, [0.0, 0.0, 0.0], s)
+        problems_tight = limit_problems(robot, [0.0, 0.0, 0.0], s, tol=0.0)
+        assert not [p for p in problems_tight if 'cable length' in p]
+        assert l_max > lengths.max()
+        from rcdpr_ros.core.kinematics import cable_length_problems
+        near = lengths + np.array([0.5 * tol, 0.0, 0.0, 0.0])
+        limits = robot.length_max.copy()
+        assert cable_length_problems(robot, np.minimum(near, limits), tol) == []
+        over = limits + np.array([0.5 * tol, 0.0, 0.0, 0.0])
+        assert cable_length_problems(robot, over, tol) == []
+        assert len(cable_length_problems(robot, over, 0.25 * tol)) == 1
+        under = robot.length_min - np.array([0.0, 0.5 * tol, 0.0, 0.0])
+        assert cable_length_problems(robot, under, tol) == []
+        assert len(cable_length_problems(robot, under, 0.25 * tol)) == 1
+        return
+    assert not [p for p in limit_problems(robot, found, s, tol=tol) if 'cable length' in p]
+    assert [p for p in limit_problems(robot, found, s, tol=0.25 * tol) if 'cable length' in p]
+
+
+# ------------------------------------------------------------------------------------------------
+# partly bad input
+# ------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('value', [np.nan, np.inf, -np.inf])
+def test_one_non_finite_coordinate_is_refused(value):
+    robot = load_robot(ROBOT)
+    poses = np.zeros((4, 3))
+    poses[2, 1] = value
+    with pytest.raises(InputError, match='pose: contains non-finite'):
+        cable_geometry(robot, poses)
+    with pytest.raises(InputError, match='pose: contains non-finite'):
+        as_array([0.1, value, 0.0], 'pose', (3,))
+    sliders = robot.home_sliders().copy()
+    sliders[1] = value
+    with pytest.raises(InputError, match='sliders: contains non-finite'):
+        cable_geometry(robot, [0.0, 0.0, 0.0], sliders)
+
+
+def test_one_zero_length_cable_in_a_batch_is_refused_naming_it():
+    robot = load_robot(ROBOT)
+    s = robot.home_sliders()
+    # cable 2 exit point (-0.95, 1.0), attachment (-0.2, 0.15): platform centre at (-0.75, 0.85)
+    poses = np.array([[0.0, 0.0, 0.0], [-0.75, 0.85, 0.0], [0.1, 0.1, 0.0]])
+    with pytest.raises(GeometryError, match='cable cable2: zero length'):
+        cable_geometry(robot, poses, np.broadcast_to(s, (3, 4)))
+    assert cable_geometry(robot, poses[[0, 2]], np.broadcast_to(s, (2, 4))).lengths.shape == (2, 4)
+
+
+def test_fk_refuses_one_non_positive_length():
+    robot = load_robot(ROBOT)
+    lengths = cable_lengths(robot, [0.0, 0.0, 0.0])
+    for bad in (0.0, -0.1):
+        one = lengths.copy()
+        one[3] = bad
+        with pytest.raises(InputError, match='lengths: must be > 0'):
+            forward_kinematics(robot, one)
