@@ -1,0 +1,124 @@
+"""Wrench and AWS checks fed partly bad input next to all-bad input (an ``.all`` <-> ``.any`` swap in a
+validity check passes tests that only ever use fully bad or fully good arrays), and batches that mix
+good and bad configurations."""
+import numpy as np
+import pytest
+
+from rcdpr_ros.core.aws import (RequiredWrenchSet, capacity_margin, closure_bounds, polytope,
+                                robot_capacity_margin, wrench_closure)
+from rcdpr_ros.core.errors import InputError
+from rcdpr_ros.core.robot import load_robot
+from rcdpr_ros.core.wrench import check_drivable_slider_accel, slider_accelerations, wrench_jacobian
+
+CUBE_W = np.eye(3)
+
+
+def test_one_negative_half_width_is_refused():
+    for h in ([0.1, -0.1, 0.2], [-1.0, -1.0, -1.0]):
+        with pytest.raises(InputError, match='required.half_widths: must be >= 0'):
+            RequiredWrenchSet(np.zeros(3), np.array(h))
+    assert RequiredWrenchSet(np.zeros(3), np.array([0.0, 0.1, 0.2])).half_widths[2] == 0.2
+
+
+def test_one_inverted_box_side_is_refused():
+    for lo in ([0.0, 2.0, 0.0], [2.0, 2.0, 2.0]):
+        with pytest.raises(InputError, match='required: lower'):
+            RequiredWrenchSet.box(lo, [1.0, 1.0, 1.0])
+
+
+def test_a_batch_with_one_empty_interval_gives_minus_inf_only_there():
+    rng = np.random.default_rng(3)
+    w = rng.normal(size=(5, 3, 6))
+    lo = np.zeros((5, 6))
+    hi = np.ones((5, 6))
+    lo[2, 4], hi[2, 4] = 1.0, 0.5                          # configuration 2: one empty interval
+    margins = capacity_margin(w, lo, hi)
+    assert margins[2] == -np.inf
+    for k in (0, 1, 3, 4):
+        assert np.isfinite(margins[k])
+        assert margins[k] == pytest.approx(float(capacity_margin(w[k], lo[k], hi[k])), abs=1e-12)
+    closed = wrench_closure(w, lo, hi)
+    assert not closed[2]
+    assert closed.tolist() == [bool(wrench_closure(w[k], lo[k], hi[k])) for k in range(5)]
+
+
+def test_shared_bounds_with_one_inverted_entry_empty_every_configuration():
+    rng = np.random.default_rng(4)
+    w = rng.normal(size=(4, 3, 5))
+    lo, hi = np.zeros(5), np.ones(5)
+    assert np.all(np.isfinite(capacity_margin(w, lo, hi)))
+    lo[1] = 2.0
+    assert np.all(capacity_margin(w, lo, hi) == -np.inf)
+
+
+def test_one_non_finite_generator_entry_is_refused():
+    w = np.tile(np.eye(3)[None], (3, 1, 1))
+    w[1, 2, 0] = np.nan
+    with pytest.raises(InputError, match='wrench_matrices: contains non-finite'):
+        capacity_margin(w, -np.ones(3), np.ones(3))
+
+
+def test_one_non_finite_bound_of_a_non_empty_interval_is_refused():
+    w = np.tile(np.eye(3)[None], (2, 1, 1))
+    lo, hi = -np.ones((2, 3)), np.ones((2, 3))
+    hi[1, 0] = np.inf
+    with pytest.raises(InputError, match='lower/upper: non-finite'):
+        capacity_margin(w, lo, hi)
+    shared_hi = np.array([1.0, np.inf, 1.0])
+    with pytest.raises(InputError, match='lower/upper: non-finite'):
+        capacity_margin(w, -np.ones(3), shared_hi)
+
+
+def test_closure_bounds_keep_the_sign_pattern_entry_by_entry():
+    lo = np.array([0.0, -2.0, 0.5, 1.0, -1.0])
+    hi = np.array([3.0, 4.0, 0.5, 0.0, -0.5])      # entry 3 empty, entry 4 negative only
+    ulo, uhi = closure_bounds(lo, hi)
+    np.testing.assert_array_equal(ulo, [0.0, -1.0, 0.0, 0.0, -1.0])
+    np.testing.assert_array_equal(uhi, [1.0, 1.0, 1.0, 0.0, 0.0])
+
+
+def test_contains_judges_each_wrench_of_a_batch():
+    cube = polytope(CUBE_W, -np.ones(3), np.ones(3))
+    w = np.array([[0.5, 0.5, 0.5], [0.5, 1.2, 0.5], [0.0, 0.0, -1.0], [2.0, 2.0, 2.0]])
+    assert cube.contains(w).tolist() == [True, False, True, False]
+
+
+def test_one_non_finite_slider_acceleration_is_refused():
+    robot = load_robot('lab_4prpr')
+    with pytest.raises(InputError, match='slider_accel: contains non-finite'):
+        slider_accelerations(robot, [0.0, np.nan, 0.0, 0.0])
+    jac = wrench_jacobian(robot, [0.1, 0.0, 0.0])
+    with pytest.raises(InputError, match='slider_accel: expected one finite'):
+        jac.equality_rhs(np.array([0.0, 0.0, np.inf, 0.0]))
+    np.testing.assert_allclose(jac.equality_rhs(np.array([1.0, 0.0, 0.0, -2.0])),
+                               robot.slider_mass * [1.0, 0.0, 0.0, -2.0])
+    with pytest.raises(InputError, match='slider_accel: expected one finite acceleration per slider'):
+        jac.equality_rhs(np.array([1.0, 0.0, 0.0]))          # one short
+
+
+def test_one_undrivable_slider_acceleration_in_a_batch_is_refused():
+    status = ('active', 'passive', 'locked')
+    acc = np.zeros((4, 3))
+    acc[:, 0] = 1.0                                 # the active slider may accelerate
+    check_drivable_slider_accel(acc, 'statics', status)
+    acc[2, 1] = 0.5                                 # one passive entry in one configuration
+    with pytest.raises(InputError, match=r'slider_accel\[1\] = 0.5 m/s\^2: that slider is passive'):
+        check_drivable_slider_accel(acc, 'statics', status)
+    acc[2, 1] = 0.0
+    acc[3, 2] = -0.25
+    with pytest.raises(InputError, match=r'slider_accel\[2\] = -0.25 m/s\^2: that slider is locked'):
+        check_drivable_slider_accel(acc, 'statics', status)
+    with pytest.raises(InputError, match=r"slider_accel\[0\] = 1.0 m/s\^2: the 'paper' formulation"):
+        check_drivable_slider_accel(acc, 'paper', status)
+
+
+def test_robot_margins_of_a_batch_equal_the_single_pose_margins_with_a_box():
+    robot = load_robot('lab_4prpr')
+    rng = np.random.default_rng(11)
+    poses = np.column_stack([rng.uniform(-0.3, 0.3, 6), rng.uniform(-0.3, 0.3, 6), rng.uniform(-0.2, 0.2, 6)])
+    box = [[-2.0, -1.0, -0.1], [3.0, 1.0, 0.1]]
+    batch = robot_capacity_margin(robot, poses, required=box)
+    single = [float(robot_capacity_margin(robot, p, required=box)) for p in poses]
+    np.testing.assert_allclose(batch, single, atol=1e-12)
+    point = robot_capacity_margin(robot, poses, required=[0.5, 0.0, 0.0])
+    assert np.all(batch < point)                    # a box is harder to hold than its centre
