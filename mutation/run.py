@@ -71,7 +71,7 @@ TESTS = {
     'allocation': ['test_allocation.py', 'test_mutation_gaps_allocation.py'],
     'lie': ['test_lie.py', 'test_wrench.py'],
     'robot': ['test_robot.py', 'test_kinematics.py'],
-    'errors': ['test_bad_input_core.py'],
+    'errors': ['test_mutation_gaps_kinematics.py', 'test_bad_input_core.py'],
     'sim': ['test_sim_physics.py'],
     'workspace': ['test_workspace.py'],
     'reconfiguration': ['test_reconfiguration.py'],

@@ -3,7 +3,7 @@ its damping, ``limit_problems`` with a slack ``tol > 0``, and validity checks fe
 import numpy as np
 import pytest
 
-from rcdpr_ros.core.errors import GeometryError, InputError, KinematicsError
+from rcdpr_ros.core.errors import GeometryError, InputError, KinematicsError, RcdprError
 from rcdpr_ros.core.kinematics import (as_array, cable_geometry, cable_lengths, forward_kinematics,
                                        limit_problems)
 from rcdpr_ros.core.robot import load_robot
@@ -30,22 +30,26 @@ def test_fk_stops_at_the_first_small_step():
     assert res.iterations == 1 and res.converged and res.residual < 1e-12
 
 
-def test_fk_iterations_are_reported_when_it_gives_up():
-    # lengths that no pose has: the damping grows until the LM loop gives up or runs out
+def test_fk_on_inconsistent_lengths_stops_at_the_least_squares_point_and_says_so():
+    # lengths that no pose has: the first steps raise the cost, the damping grows until the steps
+    # shrink below the tolerance at a least-squares point; its residual is refused
     robot = load_robot(ROBOT)
     lengths = cable_lengths(robot, [0.1, 0.0, 0.0]) * np.array([1.0, 1.0, 1.0, 1.6])
     with pytest.raises(KinematicsError) as err:
         forward_kinematics(robot, lengths, initial_pose=[0.1, 0.0, 0.0], max_iterations=40)
-    assert 1 <= err.value.iterations <= 40 and err.value.residual > 1e-3
+    assert 8 <= err.value.iterations < 40          # damped steps first, then it stops by itself
+    assert err.value.residual > 0.1
 
 
-def test_fk_from_a_far_start_needs_damping_and_still_converges():
-    # Gauss-Newton from the wrong side of the platform overshoots; the damped steps must recover
+def test_fk_from_a_flipped_start_raises_the_damping_and_still_converges():
+    # from phi = 3 rad (the platform turned by ~150 degrees) the first Gauss-Newton steps raise the
+    # cost; only the raised damping (several rejected steps) leads to the true pose
     robot = load_robot(ROBOT)
     pose = np.array([0.3, 0.25, 0.35])
     lengths = cable_lengths(robot, pose)
-    res = forward_kinematics(robot, lengths, initial_pose=[-0.4, -0.4, -1.2], max_iterations=200)
+    res = forward_kinematics(robot, lengths, initial_pose=[0.3, 0.25, 3.0], max_iterations=200)
     np.testing.assert_allclose(res.pose, pose, atol=1e-8)
+    assert res.iterations >= 8                     # six rejected steps before the first accepted one
     plain = forward_kinematics(robot, lengths, initial_pose=pose + 1e-3)
     assert res.iterations > plain.iterations
 
@@ -150,3 +154,9 @@ def test_fk_refuses_one_non_positive_length():
         one[3] = bad
         with pytest.raises(InputError, match='lengths: must be > 0'):
             forward_kinematics(robot, one)
+
+
+def test_kinematics_error_defaults_say_nothing_was_measured():
+    err = KinematicsError('no estimate yet')
+    assert err.iterations == 0 and np.isnan(err.residual) and str(err) == 'no estimate yet'
+    assert isinstance(err, RcdprError)
