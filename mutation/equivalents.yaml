@@ -16,3 +16,68 @@
   operator: NumberReplacer
   line: at_hi = tuple(high.nonzero()[0].tolist())
   reason: same as at_lo - index -1 of a 1-tuple is index 0.
+- module: allocation
+  operator: ReplaceComparisonOperator_GtE_Gt
+  line: 'if len(self._workspaces) >= 8:'
+  reason: >-
+    cache size - keeping 9 workspaces instead of 8 changes memory only; a dropped workspace is rebuilt
+    cold and gives the same answers.
+- module: allocation
+  operator: ReplaceComparisonOperator_GtE_Gt
+  line: high = x >= ws.hi - ws.active_tol
+  reason: >-
+    edge of a tolerance band - differs only when x equals hi - active_tol to the last bit; x is clipped
+    to hi, so an upper-active entry sits at hi (inside the band either way).
+- module: allocation
+  operator: ReplaceComparisonOperator_LtE_Lt
+  line: low = x <= ws.lo + ws.active_tol
+  reason: >-
+    edge of a tolerance band - differs only when x equals lo + active_tol to the last bit; x is clipped
+    to lo, so a lower-active entry sits at lo (inside the band either way).
+- module: allocation
+  operator: NumberReplacer
+  line: keep = np.zeros(0, dtype=int)
+  reason: >-
+    dead initial value - every allocation problem has at least one wrench row (AllocationProblem
+    refuses d < 1), so keep is always reassigned from the QR pivots before use.
+- module: wrench
+  operator: ReplaceComparisonOperator_Lt_LtE
+  line: a = np.where(ci > 0, fmin / ci, np.where(ci < 0, fmax / ci, -np.inf))
+  reason: >-
+    ci == 0 is inside the |ci| <= tol band (tol >= 0), whose entries are overwritten two lines later,
+    so the value chosen for ci == 0 is never used.
+- module: wrench
+  operator: ReplaceComparisonOperator_Lt_LtE
+  line: b = np.where(ci > 0, fmax / ci, np.where(ci < 0, fmin / ci, np.inf))
+  reason: same as the lower bound - the entries with ci == 0 are overwritten by the |ci| <= tol branch.
+- module: wrench
+  operator: ReplaceComparisonOperator_Gt_GtE
+  line: a = np.where(ci > 0, fmin / ci, np.where(ci < 0, fmax / ci, -np.inf))
+  reason: ci == 0 lies in the |ci| <= tol band, overwritten two lines later.
+- module: wrench
+  operator: ReplaceComparisonOperator_Gt_GtE
+  line: b = np.where(ci > 0, fmax / ci, np.where(ci < 0, fmin / ci, np.inf))
+  reason: ci == 0 lies in the |ci| <= tol band, overwritten two lines later.
+- module: wrench
+  operator: ReplaceComparisonOperator_NotEq_Gt
+  line: 'if np.ndim(g.lengths) != 1:'
+  reason: >-
+    cable lengths have shape (..., n), so their ndim is at least 1 and "!= 1" and "> 1" agree.
+- module: wrench
+  operator: ReplaceComparisonOperator_Eq_GtE
+  line: "if formulation == 'statics':"
+  reason: >-
+    formulation was checked to be 'statics' or 'paper' above, and 'paper' >= 'statics' is False, so
+    ">=" selects exactly what "==" does.
+- module: wrench
+  operator: ReplaceUnaryOperator_Delete_USub
+  line: a = np.where(ci > 0, fmin / ci, np.where(ci < 0, fmax / ci, -np.inf))
+  reason: >-
+    the last branch is taken only for ci == 0 (ci is finite), which lies in the |ci| <= tol band that
+    is overwritten two lines later.
+- module: allocation
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if code == _OK and not self._acceptable(ws, x, b):'
+  reason: >-
+    the result codes are _OK = 0, _INFEASIBLE = 1 and _FAILED = 2, so "code <= _OK" holds exactly when
+    "code == _OK" does.

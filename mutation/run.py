@@ -508,6 +508,34 @@ def run_module(module: str, args, entries: list, workdir: Path, env: dict) -> di
             'summary': line, 'mutants': [asdict(m) | {'key': m.key} for m in chosen]}
 
 
+def report_table(modules: list) -> str:
+    """Markdown table of the last run of each module: sample, kills, survivors, equivalents, scores."""
+    rows = ['| module | mutants (all) | run | killed | survived | equivalent | raw score | non-equivalent score |',
+            '| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
+    for module in modules:
+        path = OUT / f'{module}.json'
+        if not path.is_file():
+            continue
+        r = json.loads(path.read_text())
+        if 'error' in r:
+            rows.append(f"| {module} | | | | | | {r['error']} | |")
+            continue
+        # survivors judged against today's equivalents.yaml (an entry added after the run counts)
+        entries = load_equivalents()
+        eq = 0
+        for m in r['mutants']:
+            if m['outcome'] in ('survived', 'equivalent'):
+                fields = {k: m[k] for k in ('module', 'operator', 'occurrence', 'line', 'column', 'definition',
+                                             'source_line')}
+                eq += bool(equivalent_reason(Mutant(**fields), entries))
+        run, killed = r['run'], r['killed']
+        r['survived'] = run - killed - eq
+        raw = f'{100.0 * killed / run:.0f} %' if run else '-'
+        neq = f'{100.0 * killed / (run - eq):.0f} %' if run - eq else '-'
+        rows.append(f"| {module} | {r['mutants_total']} | {run} | {killed} | {r['survived']} | {eq} | {raw} | {neq} |")
+    return '\n'.join(rows)
+
+
 def main(argv=None) -> int:
     env_mode = os.environ.get('MUTATION_MODE', 'sample')
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -521,6 +549,8 @@ def main(argv=None) -> int:
     parser.add_argument('--resume', action='store_true',
                         help='keep the kills of the last run of the same sample (build/mutation/MODULE.json); '
                              'run only its survivors and the mutants it did not reach')
+    parser.add_argument('--report', action='store_true',
+                        help='print a markdown table of the last run of each module (build/mutation) and stop')
     parser.add_argument('-v', '--verbose', action='store_true')
     args = parser.parse_args(argv)
     if args.budget is None:
@@ -540,6 +570,9 @@ def main(argv=None) -> int:
     if unknown:
         print(f'mutation: unknown core module(s) {unknown}; known: {available}', file=sys.stderr)
         return 2
+    if args.report:
+        print(report_table(wanted))
+        return 0
     if args.list:
         for m in wanted:
             print(f'mutation {m}: {len(enumerate_mutants(m, CORE / f"{m}.py"))} mutants, tests {tests_for(m)}')

@@ -186,3 +186,41 @@ def test_closure_intervals_away_from_the_origin_match_a_direct_scan(position):
             probe = np.array([[position[0], position[1], edge - sign * 1e-4],
                               [position[0], position[1], edge + sign * 1e-4]])
             assert robot_wrench_closure(robot, probe).tolist() == [True, False]
+
+
+# ------------------------------------------------------------------------------------------------
+# the paper's columns from its own joint angles, on rails that are not along x
+# ------------------------------------------------------------------------------------------------
+
+def paper_columns_from_joint_angles(robot, pose, sliders):
+    """The paper's printed columns (section 3.2) from the joint values ``gamma``, ``theta2``, ``l3``
+    of :func:`inverse_kinematics`, oriented so the cable force pulls along the cable."""
+    from rcdpr_ros.core.kinematics import inverse_kinematics
+    j = inverse_kinematics(robot, pose, sliders)
+    g, t2, l3 = j.gamma, j.theta2, j.l3
+    x, y = j.contact
+    case2 = np.array([-np.cos(g), np.sin(g), x * np.sin(g) + y * np.cos(g)])
+    cable3 = np.array([-np.sin(g + t2), -np.cos(g + t2), l3 * np.cos(t2) - x * np.cos(g + t2) + y * np.sin(g + t2)])
+    towards_exit = np.array([-np.cos(g), np.sin(g)])        # attachment -> exit point in {O}
+    cable3 = cable3 * np.where(np.sum(cable3[:2] * towards_exit, axis=0) < 0, -1.0, 1.0)
+    slider = np.array([-np.sin(g), -np.cos(g), l3 - x * np.cos(g) + y * np.sin(g)])
+    return case2, cable3, slider
+
+
+@pytest.mark.parametrize('statuses', [('active',) * 4, ('active', 'locked', 'passive', 'active')])
+def test_paper_columns_on_slanted_rails_match_the_printed_formulas(statuses):
+    raw = copy.deepcopy(yaml.safe_load(resolve_robot_path('paper_4prpr').read_text()))
+    for k, (direction, status) in enumerate(zip(([0.8, 0.6], [0.6, -0.8], [-0.28, 0.96], [1.0, 0.0]), statuses)):
+        raw['chains'][k]['joints'][0]['rail']['direction'] = direction
+        raw['chains'][k]['joints'][0]['rail']['home'] = 0.1 if k % 2 == 0 else -0.1
+        raw['chains'][k]['joints'][0]['status'] = status
+    robot = robot_from_dict(raw, source='slanted')
+    sliders = np.array([0.05, -0.04, 0.03, 0.1])
+    for pose in (np.array([0.05, -0.03, 0.2]), np.array([-0.08, 0.06, -0.4])):
+        mat = wrench_jacobian(robot, pose, sliders, formulation='paper').matrix
+        case2, cable3, slider = paper_columns_from_joint_angles(robot, pose, sliders)
+        for i, status in enumerate(statuses):
+            expected = case2[:, i] if status == 'locked' else cable3[:, i]
+            np.testing.assert_allclose(mat[:, i], expected, atol=1e-12)
+        active = [i for i, st in enumerate(statuses) if st == 'active']
+        np.testing.assert_allclose(mat[:, 4:], slider[:, active], atol=1e-12)

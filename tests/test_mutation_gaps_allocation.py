@@ -215,6 +215,28 @@ def test_an_answer_out_of_bounds_in_one_entry_is_rejected(monkeypatch):
     np.testing.assert_allclose(res.x, x_opt, atol=1e-9)
 
 
+def test_an_answer_within_the_bound_tolerance_band_is_kept_and_clipped(monkeypatch):
+    # the acceptance band of a bound is tol * (1 + |bound|) = 2 * 3.5e-9 N here (tol = 1e-9 * |b|_inf);
+    # an answer 5e-9 N past an upper bound (wrench still met) is the primary solver's, clipped
+    x_opt = reference_optimum()
+    null = np.linalg.svd(J)[2][-1]
+    null = null if null[:3].max() > 0 else -null
+    near = x_opt + 5e-9 / null[:3].max() * null
+    assert np.max(near - 1.0) == pytest.approx(5e-9, rel=1e-6) and np.allclose(J @ near, [3.5, 0.3], atol=1e-15)
+    real = quadprog.solve_qp
+
+    def close_qp(*args, **kwargs):
+        res = list(real(*args, **kwargs))
+        res[0] = near.copy()
+        return tuple(res)
+
+    monkeypatch.setattr(quadprog, 'solve_qp', close_qp)
+    res = TensionAllocator('quadprog', settings=SETTINGS).solve(problem())
+    assert (res.status, res.solver, res.message) == ('optimal', 'quadprog', '')
+    assert np.all(res.x <= 1.0) and np.all(res.x >= 0.0)
+    np.testing.assert_allclose(res.x, x_opt, atol=1e-8)
+
+
 # ------------------------------------------------------------------------------------------------
 # partly bad input, next to all-bad input
 # ------------------------------------------------------------------------------------------------
