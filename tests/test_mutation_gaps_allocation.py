@@ -195,20 +195,25 @@ def test_a_success_flag_with_a_wrong_answer_is_caught_by_the_residual_check(fake
 # a primary solver's answer outside the bounds in one entry only
 # ------------------------------------------------------------------------------------------------
 
+def quadprog_answers(monkeypatch, x):
+    """Make ``quadprog.solve_qp`` solve as usual but answer ``x``."""
+    real = quadprog.solve_qp
+
+    def answer(*args, **kwargs):
+        res = list(real(*args, **kwargs))
+        res[0] = x.copy()
+        return tuple(res)
+
+    monkeypatch.setattr(quadprog, 'solve_qp', answer)
+
+
 def test_an_answer_out_of_bounds_in_one_entry_is_rejected(monkeypatch):
     x_opt = reference_optimum()
     null = np.linalg.svd(J)[2][-1]            # moving along it keeps J x = w
     k = int(np.argmax(np.abs(null[3:]))) + 3  # a free entry (0 < x_k < 1)
     bad = x_opt - (x_opt[k] + 0.2) / null[k] * null   # x_k = -0.2, the wrench still met exactly
     assert bad[k] == pytest.approx(-0.2) and np.allclose(J @ bad, [3.5, 0.3])
-    real = quadprog.solve_qp
-
-    def lying_qp(*args, **kwargs):
-        res = list(real(*args, **kwargs))
-        res[0] = bad.copy()
-        return tuple(res)
-
-    monkeypatch.setattr(quadprog, 'solve_qp', lying_qp)
+    quadprog_answers(monkeypatch, bad)
     res = TensionAllocator('quadprog', settings=SETTINGS).solve(problem())
     assert res.status == 'optimal' and res.solver == 'daqp'
     assert 'quadprog: answer rejected' in res.message
@@ -223,14 +228,7 @@ def test_an_answer_within_the_bound_tolerance_band_is_kept_and_clipped(monkeypat
     null = null if null[:3].max() > 0 else -null
     near = x_opt + 5e-9 / null[:3].max() * null
     assert np.max(near - 1.0) == pytest.approx(5e-9, rel=1e-6) and np.allclose(J @ near, [3.5, 0.3], atol=1e-15)
-    real = quadprog.solve_qp
-
-    def close_qp(*args, **kwargs):
-        res = list(real(*args, **kwargs))
-        res[0] = near.copy()
-        return tuple(res)
-
-    monkeypatch.setattr(quadprog, 'solve_qp', close_qp)
+    quadprog_answers(monkeypatch, near)
     res = TensionAllocator('quadprog', settings=SETTINGS).solve(problem())
     assert (res.status, res.solver, res.message) == ('optimal', 'quadprog', '')
     assert np.all(res.x <= 1.0) and np.all(res.x >= 0.0)
