@@ -508,8 +508,14 @@ def run_module(module: str, args, entries: list, workdir: Path, env: dict) -> di
             'summary': line, 'mutants': [asdict(m) | {'key': m.key} for m in chosen]}
 
 
+def _mutated_line(m: dict) -> str:
+    """The mutated source line(s) of a stored mutant, for a report."""
+    return ' / '.join(d[1:].strip() for d in m['diff'] if d.startswith('+'))[:140]
+
+
 def report_table(modules: list) -> str:
     """Markdown table of the last run of each module: sample, kills, survivors, equivalents, scores."""
+    seen, left = [], []
     rows = ['| module | mutants (all) | run | killed | survived | equivalent | raw score | non-equivalent score |',
             '| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
     for module in modules:
@@ -528,12 +534,25 @@ def report_table(modules: list) -> str:
                 fields = {k: m[k] for k in ('module', 'operator', 'occurrence', 'line', 'column', 'definition',
                                              'source_line')}
                 eq += bool(equivalent_reason(Mutant(**fields), entries))
+                why = equivalent_reason(Mutant(**fields), entries)
+                if why:
+                    seen.append(f"* `{module}` line {m['line']}, {m['operator'].split('/')[-1]}: "
+                                f"`{_mutated_line(m)}`. {why}")
+                elif m['outcome'] in ('survived', 'equivalent'):
+                    left.append(f"* `{module}` line {m['line']}, {m['operator'].split('/')[-1]}: "
+                                f"`{_mutated_line(m)}`"
+                                + (f" ({m['reason']})" if m.get('reason') else ''))
         run, killed = r['run'], r['killed']
         r['survived'] = run - killed - eq
         raw = f'{100.0 * killed / run:.0f} %' if run else '-'
         neq = f'{100.0 * killed / (run - eq):.0f} %' if run - eq else '-'
         rows.append(f"| {module} | {r['mutants_total']} | {run} | {killed} | {r['survived']} | {eq} | {raw} | {neq} |")
-    return '\n'.join(rows)
+    out = '\n'.join(rows)
+    if seen:
+        out += '\n\nEquivalent survivors in these runs:\n\n' + '\n'.join(seen)
+    if left:
+        out += '\n\nSurvivors (missing tests):\n\n' + '\n'.join(left)
+    return out
 
 
 def main(argv=None) -> int:

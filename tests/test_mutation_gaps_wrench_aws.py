@@ -95,7 +95,7 @@ def test_one_non_finite_slider_acceleration_is_refused():
     with pytest.raises(InputError, match='slider_accel: expected one finite acceleration per slider'):
         jac.equality_rhs(np.array([1.0, 0.0, 0.0]))          # one short
     with pytest.raises(InputError, match='slider_accel: expected one finite acceleration per slider'):
-        jac.equality_rhs(np.zeros((1, 4)))                   # a batch: one configuration at a time
+        jac.equality_rhs(np.zeros((4, 4)))                   # a batch: one configuration at a time
 
 
 def test_one_undrivable_slider_acceleration_in_a_batch_is_refused():
