@@ -81,3 +81,18 @@
   reason: >-
     the result codes are _OK = 0, _INFEASIBLE = 1 and _FAILED = 2, so "code <= _OK" holds exactly when
     "code == _OK" does.
+- module: '*'
+  operator: ReplaceComparisonOperator_LtE_Lt
+  line: 'if not (r2 <= tol * tol or math.sqrt(r2) <= self._tolerance(ws.b)):   # safety net (NaN-safe)'
+  reason: >-
+    edge of a tolerance - differs only when the residual equals the tolerance to the last bit.
+- module: '*'
+  operator: ReplaceComparisonOperator_Gt_GtE
+  line: rank = int(np.sum(s > rank_tol * max(s[0], 1e-300))) if s.size else 0
+  reason: >-
+    edge of the rank tolerance - differs only when a singular value equals rank_tol * s_max exactly.
+- module: kinematics
+  operator: ReplaceComparisonOperator_LtE_Lt
+  line: if not lo - tol <= v <= hi + tol]
+  reason: >-
+    edge of the slack - differs only when a cable length equals l_max + tol to the last bit.

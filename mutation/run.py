@@ -67,7 +67,7 @@ COPY = ('rcdpr_ros', 'tests', 'config', 'pytest.ini', 'setup.cfg', 'setup.py', '
 TESTS = {
     'wrench': ['test_wrench.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py', 'test_kinematics.py'],
     'aws': ['test_aws.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py'],
-    'kinematics': ['test_kinematics.py', 'test_mutation_gaps_kinematics.py', 'test_wrench.py'],
+    'kinematics': ['test_kinematics.py', 'test_mutation_gaps_kinematics.py', 'test_core_oracles.py', 'test_wrench.py'],
     'allocation': ['test_allocation.py', 'test_mutation_gaps_allocation.py'],
     'lie': ['test_lie.py', 'test_wrench.py'],
     'robot': ['test_robot.py', 'test_kinematics.py'],

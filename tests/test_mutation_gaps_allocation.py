@@ -263,6 +263,21 @@ def test_one_non_finite_entry_is_refused_naming_the_field(field, index, value):
     assert res.status == 'invalid_input' and field in res.message
 
 
+def test_an_empty_equality_rhs_of_any_shape_means_no_rows():
+    prob = AllocationProblem(matrix=J, wrench=[3.5, 0.3], lower=np.zeros(6), upper=np.ones(6), n_cables=6,
+                             equality_rhs=np.zeros((1, 0)))
+    assert prob.equality_rhs.shape == (0,) and prob.equality_matrix.shape == (0, 6)
+
+
+def test_the_message_names_the_first_non_finite_value():
+    fields = dict(GOOD, wrench=np.array([np.nan, np.inf]))
+    with pytest.raises(InputError, match='AllocationProblem.wrench: contains non-finite value nan$'):
+        AllocationProblem(**fields)
+    fields = dict(GOOD, wrench=np.array([-np.inf, np.nan]))
+    with pytest.raises(InputError, match='AllocationProblem.wrench: contains non-finite value -inf$'):
+        AllocationProblem(**fields)
+
+
 @pytest.mark.parametrize('index', [3, 'all'])
 def test_one_inverted_bound_is_refused(index):
     fields = spoiled('lower', index, 2.0)

@@ -1,12 +1,15 @@
 """Kinematics behaviour that mutation testing showed no test pinned down: the FK iteration count,
 its damping, ``limit_problems`` with a slack ``tol > 0``, and validity checks fed partly bad input."""
+import copy
+
 import numpy as np
 import pytest
+import yaml
 
 from rcdpr_ros.core.errors import GeometryError, InputError, KinematicsError, RcdprError
-from rcdpr_ros.core.kinematics import (as_array, cable_geometry, cable_lengths, forward_kinematics,
-                                       limit_problems)
-from rcdpr_ros.core.robot import load_robot
+from rcdpr_ros.core.kinematics import (as_array, cable_geometry, cable_length_problems, cable_lengths,
+                                       cold_start_poses, forward_kinematics, inverse_kinematics, limit_problems)
+from rcdpr_ros.core.robot import load_robot, resolve_robot_path, robot_from_dict
 
 ROBOT = 'lab_4prpr'
 
@@ -102,7 +105,6 @@ def test_limit_problems_cable_lengths_with_a_slack():
         problems_tight = limit_problems(robot, [0.0, 0.0, 0.0], s, tol=0.0)
         assert not [p for p in problems_tight if 'cable length' in p]
         assert l_max > lengths.max()
-        from rcdpr_ros.core.kinematics import cable_length_problems
         near = lengths + np.array([0.5 * tol, 0.0, 0.0, 0.0])
         limits = robot.length_max.copy()
         assert cable_length_problems(robot, np.minimum(near, limits), tol) == []
@@ -160,3 +162,22 @@ def test_kinematics_error_defaults_say_nothing_was_measured():
     err = KinematicsError('no estimate yet')
     assert err.iterations == 0 and np.isnan(err.residual) and str(err) == 'no estimate yet'
     assert isinstance(err, RcdprError)
+
+
+def test_cold_start_poses_of_a_two_cable_robot_is_an_empty_pose_list():
+    raw = copy.deepcopy(yaml.safe_load(resolve_robot_path(ROBOT).read_text()))
+    raw['chains'] = raw['chains'][:2]
+    robot = robot_from_dict(raw, source='two_cables')
+    assert cold_start_poses(robot, np.array([1.0, 1.0])).shape == (0, 3)
+
+
+def test_pivot_angle_on_a_slanted_rail_is_measured_from_the_rail():
+    raw = copy.deepcopy(yaml.safe_load(resolve_robot_path(ROBOT).read_text()))
+    raw['chains'][0]['joints'][0]['rail'].update(direction=[0.6, -0.8], home=0.2)
+    robot = robot_from_dict(raw, source='slanted')
+    pose = np.array([0.1, -0.05, 0.2])
+    joints = inverse_kinematics(robot, pose)
+    g = cable_geometry(robot, pose)
+    d, inward = np.array([0.6, -0.8]), -g.directions[:, 0]          # rail, exit point -> attachment
+    assert np.cos(joints.theta2[0]) == pytest.approx(float(d @ inward), abs=1e-12)
+    assert np.sin(joints.theta2[0]) == pytest.approx(float(d[0] * inward[1] - d[1] * inward[0]), abs=1e-12)
