@@ -96,3 +96,37 @@
   line: if not lo - tol <= v <= hi + tol]
   reason: >-
     edge of the slack - differs only when a cable length equals l_max + tol to the last bit.
+- module: aws
+  operator: ReplaceBinaryOperator_Add_Div
+  line: per_config = 8 * m + 9 * comb(m, 2) + comb(m, 3) + 3  # doubles of one _MarginWorkspace column
+  reason: >-
+    chunk length only (memory per chunk); the margins do not depend on how a batch is chunked (tested:
+    batched equals looped across chunks and shapes).
+- module: aws
+  operator: ReplaceBinaryOperator_Mul_Add
+  line: per_config = 8 * m + 9 * comb(m, 2) + comb(m, 3) + 3  # doubles of one _MarginWorkspace column
+  reason: chunk length only; the margins do not depend on the chunking.
+- module: aws
+  operator: NumberReplacer
+  line: '@lru_cache(maxsize=64)'
+  reason: cache size - the cached index tables are the same whether 64 or 65 shapes are kept.
+- module: aws
+  operator: RemoveDecorator
+  line: '@lru_cache(maxsize=64)'
+  reason: >-
+    without the cache the index tables are rebuilt on each call, equal to the cached ones (read-only
+    either way): slower, same results.
+- module: aws
+  operator: NumberReplacer
+  line: 'chunk: int = 2048) -> np.ndarray:'
+  reason: default chunk length only; the margins do not depend on the chunking.
+- module: aws
+  operator: ReplaceComparisonOperator_Eq_GtE
+  line: 'sub[sub == np.inf] = -np.inf      # rank <= 1 (no facet at all): no usable AWS'
+  reason: no float is greater than inf, so ">= inf" and "== inf" select the same entries.
+- module: aws
+  operator: ReplaceComparisonOperator_LtE_NotEq
+  line: 'if lo.ndim <= 1 and hi.ndim <= 1:'
+  reason: >-
+    1-D upper bounds then take the per-configuration path, which broadcasts them to every
+    configuration: same margins (and errors), only slower.

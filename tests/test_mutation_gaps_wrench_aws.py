@@ -4,8 +4,8 @@ good and bad configurations."""
 import numpy as np
 import pytest
 
-from rcdpr_ros.core.aws import (RequiredWrenchSet, capacity_margin, closure_bounds, polytope,
-                                robot_capacity_margin, wrench_closure)
+from rcdpr_ros.core.aws import (RequiredWrenchSet, capacity_margin, closure_bounds, feasibility_threshold,
+                                is_zero_wrench, polytope, robot_capacity_margin, wrench_closure)
 from rcdpr_ros.core.errors import InputError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import check_drivable_slider_accel, slider_accelerations, wrench_jacobian
@@ -124,3 +124,18 @@ def test_robot_margins_of_a_batch_equal_the_single_pose_margins_with_a_box():
     np.testing.assert_allclose(batch, single, atol=1e-12)
     point = robot_capacity_margin(robot, poses, required=[0.5, 0.0, 0.0])
     assert np.all(batch < point)                    # a box is harder to hold than its centre
+
+
+def test_a_negative_required_wrench_is_not_the_zero_wrench():
+    assert is_zero_wrench(None) and is_zero_wrench([0.0, 0.0, 0.0])
+    for w in ([-1.0, 0.0, 0.0], [0.0, -1e-9, 0.0], [0.0, 0.0, 2.0]):
+        assert not is_zero_wrench(w)
+        assert feasibility_threshold(w, 100.0) < 0 < feasibility_threshold(None, 100.0)
+    assert not is_zero_wrench([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])     # a box around the origin
+
+
+def test_polytope_bounds_of_the_wrong_length_are_refused_by_name():
+    with pytest.raises(InputError, match='upper: expected shape'):
+        polytope(CUBE_W, [0.0, 0.0, 0.0], [1.0, 1.0])
+    with pytest.raises(InputError, match='lower: expected shape'):
+        polytope(CUBE_W, [0.0, 0.0], [1.0, 1.0, 1.0])
