@@ -86,37 +86,23 @@ def test_limit_problems_honours_a_positive_slack_on_every_check():
     assert [p for p in limit_problems(robot, near_y, s, tol=0.25 * tol) if 'corner' in p]
 
 
-def test_limit_problems_cable_lengths_with_a_slack():
+def test_cable_length_limits_with_a_slack():
     robot = load_robot(ROBOT)
-    s = robot.home_sliders()
-    # the longest cable: platform in a corner far from cable 3's exit point; find a pose whose cable
-    # length exceeds l_max by half the slack
-    l_max = robot.length_max[0]
     tol = 1e-3
-    found = None
-    for x in np.linspace(-0.75, 0.75, 3001):
-        lengths = cable_lengths(robot, [x, 0.8, 0.0], s)
-        over = lengths - robot.length_max
-        if np.any((over > 0.4 * tol) & (over < 0.6 * tol)):
-            found = np.array([x, 0.8, 0.0])
-            break
-    if found is None:   # the lab rig's cables (3 m) are longer than its frame allows: shorten l_max
-        lengths = cable_lengths(robot, [0.0, 0.0, 0.0], s)
-        problems_tight = limit_problems(robot, [0.0, 0.0, 0.0], s, tol=0.0)
-        assert not [p for p in problems_tight if 'cable length' in p]
-        assert l_max > lengths.max()
-        near = lengths + np.array([0.5 * tol, 0.0, 0.0, 0.0])
-        limits = robot.length_max.copy()
-        assert cable_length_problems(robot, np.minimum(near, limits), tol) == []
-        over = limits + np.array([0.5 * tol, 0.0, 0.0, 0.0])
-        assert cable_length_problems(robot, over, tol) == []
-        assert len(cable_length_problems(robot, over, 0.25 * tol)) == 1
-        under = robot.length_min - np.array([0.0, 0.5 * tol, 0.0, 0.0])
-        assert cable_length_problems(robot, under, tol) == []
-        assert len(cable_length_problems(robot, under, 0.25 * tol)) == 1
-        return
-    assert not [p for p in limit_problems(robot, found, s, tol=tol) if 'cable length' in p]
-    assert [p for p in limit_problems(robot, found, s, tol=0.25 * tol) if 'cable length' in p]
+    over = robot.length_max + np.array([0.5 * tol, 0.0, 0.0, 0.0])
+    assert cable_length_problems(robot, over, tol) == []
+    assert len(cable_length_problems(robot, over, 0.25 * tol)) == 1
+    under = robot.length_min - np.array([0.0, 0.5 * tol, 0.0, 0.0])
+    assert cable_length_problems(robot, under, tol) == []
+    assert cable_length_problems(robot, under, 0.25 * tol)[0].startswith('cable length cable2 =')
+    # through limit_problems: a rig whose cable 3 may be at most 1 mm shorter than at this pose
+    pose, s = np.array([0.1, 0.05, 0.0]), robot.home_sliders()
+    raw = copy.deepcopy(yaml.safe_load(resolve_robot_path(ROBOT).read_text()))
+    length = float(cable_lengths(robot, pose, s)[2])
+    raw['chains'][2]['joints'][2]['length'] = [0.05, length - 0.5 * tol]
+    short = robot_from_dict(raw, source='short_cable3')
+    assert not [p for p in limit_problems(short, pose, s, tol=tol) if 'cable length' in p]
+    assert [p for p in limit_problems(short, pose, s, tol=0.25 * tol) if p.startswith('cable length cable3')]
 
 
 # ------------------------------------------------------------------------------------------------
