@@ -310,3 +310,29 @@ def test_one_zero_width_bound_among_free_ones_is_solved_exactly():
     res = allocate(AllocationProblem(matrix=J, wrench=[3.5, 0.3], lower=lo, upper=hi, n_cables=6), settings=SETTINGS)
     assert res.status == 'optimal' and res.x[4] == 0.5
     np.testing.assert_allclose(J @ res.x, [3.5, 0.3], atol=1e-9)
+
+
+def test_fixed_entries_are_substituted_when_every_full_qp_solver_fails(fake_model, monkeypatch):
+    # DAQP (warm and fresh) and quadprog refuse the full QP; with a zero-width bound the allocator
+    # substitutes the fixed entry and solves the reduced QP (5 free entries, 2 rows) with DAQP
+    lo, hi = np.zeros(6), np.ones(6)
+    lo[4] = hi[4] = 0.5
+    prob = AllocationProblem(matrix=J, wrench=[3.5, 0.3], lower=lo, upper=hi, n_cables=6)
+    expected = allocate(prob, settings=SETTINGS).x
+    fake_model.flag = -6
+    real_solve = daqp.solve
+
+    def full_qp_fails(H, f, A, bu, bl, sense, **kwargs):
+        if len(sense) == 6 + 2:
+            return np.full(6, 0.25), 0.0, -6, {'iterations': 0}
+        return real_solve(H, f, A, bu, bl, sense, **kwargs)
+
+    def quadprog_fails(*args, **kwargs):
+        raise ValueError('matrix G is not positive definite')
+
+    monkeypatch.setattr(daqp, 'solve', full_qp_fails)
+    monkeypatch.setattr(quadprog, 'solve_qp', quadprog_fails)
+    res = TensionAllocator(settings=SETTINGS).solve(prob)
+    assert (res.status, res.solver) == ('optimal', 'daqp_reduced')
+    assert 'fixed entries substituted' in res.message
+    np.testing.assert_allclose(res.x, expected, atol=1e-9)
