@@ -4,7 +4,9 @@
 For each core module the driver lists every mutant that cosmic-ray's operators (a selection, see
 ``OPERATORS``) and the project's numpy operators (``mutation/operators.py``) can make, takes a seeded
 sample of them (or all), and for each one writes the mutated module into a private copy of the source
-tree and runs the fast offline tests that cover that module (``pytest -x -m "not ros"``). A mutant is
+tree and runs those of the module's fast offline tests that execute the mutated statement (per-test
+line coverage from a first run; ``pytest -x -m "not ros"`` in a child forked from a process that
+imported numpy, scipy, the solvers and pytest once). A mutant is
 *killed* when a test fails (or the run exceeds its timeout), *survives* when every test passes.
 Surviving mutants that are listed in ``mutation/equivalents.yaml`` (with the reason each one cannot
 change any result) are counted apart. The working tree is never modified.
