@@ -98,13 +98,13 @@
     edge of the slack - differs only when a cable length equals l_max + tol to the last bit.
 - module: aws
   operator: ReplaceBinaryOperator_Add_Div
-  line: per_config = 8 * m + 9 * comb(m, 2) + comb(m, 3) + 3  # doubles of one _MarginWorkspace column
+  line: 'per_config = 8 * m + 9 * comb(m, 2) + comb(m, 3) + 3  # doubles of one _MarginWorkspace column'
   reason: >-
     chunk length only (memory per chunk); the margins do not depend on how a batch is chunked (tested:
     batched equals looped across chunks and shapes).
 - module: aws
   operator: ReplaceBinaryOperator_Mul_Add
-  line: per_config = 8 * m + 9 * comb(m, 2) + comb(m, 3) + 3  # doubles of one _MarginWorkspace column
+  line: 'per_config = 8 * m + 9 * comb(m, 2) + comb(m, 3) + 3  # doubles of one _MarginWorkspace column'
   reason: chunk length only; the margins do not depend on the chunking.
 - module: aws
   operator: NumberReplacer

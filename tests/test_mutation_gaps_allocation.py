@@ -312,18 +312,19 @@ def test_one_zero_width_bound_among_free_ones_is_solved_exactly():
     np.testing.assert_allclose(J @ res.x, [3.5, 0.3], atol=1e-9)
 
 
-def test_fixed_entries_are_substituted_when_every_full_qp_solver_fails(fake_model, monkeypatch):
+@pytest.mark.parametrize('rows', [2, 1])
+def test_fixed_entries_are_substituted_when_every_full_qp_solver_fails(fake_model, monkeypatch, rows):
     # DAQP (warm and fresh) and quadprog refuse the full QP; with a zero-width bound the allocator
-    # substitutes the fixed entry and solves the reduced QP (5 free entries, 2 rows) with DAQP
+    # substitutes the fixed entry and solves the reduced QP (5 free entries, 1 or 2 rows) with DAQP
     lo, hi = np.zeros(6), np.ones(6)
     lo[4] = hi[4] = 0.5
-    prob = AllocationProblem(matrix=J, wrench=[3.5, 0.3], lower=lo, upper=hi, n_cables=6)
+    prob = AllocationProblem(matrix=J[:rows], wrench=[3.5, 0.3][:rows], lower=lo, upper=hi, n_cables=6)
     expected = allocate(prob, settings=SETTINGS).x
     fake_model.flag = -6
     real_solve = daqp.solve
 
     def full_qp_fails(H, f, A, bu, bl, sense, **kwargs):
-        if len(sense) == 6 + 2:
+        if len(sense) == 6 + rows:
             return np.full(6, 0.25), 0.0, -6, {'iterations': 0}
         return real_solve(H, f, A, bu, bl, sense, **kwargs)
 
