@@ -139,3 +139,10 @@ def test_polytope_bounds_of_the_wrong_length_are_refused_by_name():
         polytope(CUBE_W, [0.0, 0.0, 0.0], [1.0, 1.0])
     with pytest.raises(InputError, match='lower: expected shape'):
         polytope(CUBE_W, [0.0, 0.0], [1.0, 1.0, 1.0])
+
+
+def test_finite_generators_whose_sum_overflows_are_not_called_non_finite():
+    w = np.eye(3) * 1e308                   # every entry finite, their sum is not
+    with np.errstate(all='ignore'):
+        margin = capacity_margin(w, -np.ones(3), np.ones(3))
+    assert margin.shape == ()
