@@ -4,7 +4,9 @@
 For each core module the driver lists every mutant that cosmic-ray's operators (a selection, see
 ``OPERATORS``) and the project's numpy operators (``mutation/operators.py``) can make, takes a seeded
 sample of them (or all), and for each one writes the mutated module into a private copy of the source
-tree and runs the fast offline tests that cover that module (``pytest -x -m "not ros"``). A mutant is
+tree and runs those of the module's fast offline tests that execute the mutated statement (per-test
+line coverage from a first run; ``pytest -x -m "not ros"`` in a child forked from a process that
+imported numpy, scipy, the solvers and pytest once). A mutant is
 *killed* when a test fails (or the run exceeds its timeout), *survives* when every test passes.
 Surviving mutants that are listed in ``mutation/equivalents.yaml`` (with the reason each one cannot
 change any result) are counted apart. The working tree is never modified.
@@ -67,11 +69,11 @@ COPY = ('rcdpr_ros', 'tests', 'config', 'pytest.ini', 'setup.cfg', 'setup.py', '
 TESTS = {
     'wrench': ['test_wrench.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py', 'test_kinematics.py'],
     'aws': ['test_aws.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py'],
-    'kinematics': ['test_kinematics.py', 'test_mutation_gaps_kinematics.py', 'test_wrench.py'],
+    'kinematics': ['test_kinematics.py', 'test_mutation_gaps_kinematics.py', 'test_core_oracles.py', 'test_wrench.py'],
     'allocation': ['test_allocation.py', 'test_mutation_gaps_allocation.py'],
     'lie': ['test_lie.py', 'test_wrench.py'],
     'robot': ['test_robot.py', 'test_kinematics.py'],
-    'errors': ['test_bad_input_core.py'],
+    'errors': ['test_mutation_gaps_kinematics.py', 'test_bad_input_core.py'],
     'sim': ['test_sim_physics.py'],
     'workspace': ['test_workspace.py'],
     'reconfiguration': ['test_reconfiguration.py'],
@@ -304,14 +306,18 @@ def run_tests(workdir: Path, env: dict, args: list, timeout: float, coverage_of:
         finally:
             os._exit(3)
     deadline = time.monotonic() + timeout
-    while True:
-        done, status = os.waitpid(pid, os.WNOHANG)
-        if done:
-            return 'passed' if os.waitstatus_to_exitcode(status) == 0 else 'failed'
-        if time.monotonic() > deadline:
-            _stop_group(pid)
-            return 'timeout'
-        time.sleep(0.01)
+    try:
+        while True:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                return 'passed' if os.waitstatus_to_exitcode(status) == 0 else 'failed'
+            if time.monotonic() > deadline:
+                _stop_group(pid)
+                return 'timeout'
+            time.sleep(0.01)
+    except BaseException:   # interrupted (Ctrl-C, SIGTERM): end the run we started, then go
+        _stop_group(pid)
+        raise
 
 
 def _stop_group(pid: int) -> None:
@@ -368,11 +374,11 @@ def make_copy(dest: Path) -> None:
 # --------------------------------------------------------------------------------------------------
 
 def select(mutants: list, mode: str, sample: int, seed: int, module: str) -> list:
-    if mode == 'full' or len(mutants) <= sample:
-        return list(mutants)
+    """The mutants to run, in a seeded random order: a run cut short by its time budget has still run
+    a uniform sample (mutants are listed operator by operator)."""
     rng = random.Random(f'{seed}:{module}')
-    chosen = sorted(rng.sample(range(len(mutants)), sample))
-    return [mutants[i] for i in chosen]
+    count = len(mutants) if mode == 'full' else min(sample, len(mutants))
+    return [mutants[i] for i in rng.sample(range(len(mutants)), count)]
 
 
 def _previous_kills(module: str, args, source_hash: str) -> dict:
@@ -504,6 +510,53 @@ def run_module(module: str, args, entries: list, workdir: Path, env: dict) -> di
             'summary': line, 'mutants': [asdict(m) | {'key': m.key} for m in chosen]}
 
 
+def _mutated_line(m: dict) -> str:
+    """The mutated source line(s) of a stored mutant, for a report."""
+    return ' / '.join(d[1:].strip() for d in m['diff'] if d.startswith('+'))[:140]
+
+
+def report_table(modules: list) -> str:
+    """Markdown table of the last run of each module: sample, kills, survivors, equivalents, scores."""
+    seen, left = [], []
+    rows = ['| module | mutants (all) | run | killed | survived | equivalent | raw score | non-equivalent score |',
+            '| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
+    for module in modules:
+        path = OUT / f'{module}.json'
+        if not path.is_file():
+            continue
+        r = json.loads(path.read_text())
+        if 'error' in r:
+            rows.append(f"| {module} | | | | | | {r['error']} | |")
+            continue
+        # survivors judged against today's equivalents.yaml (an entry added after the run counts)
+        entries = load_equivalents()
+        eq = 0
+        for m in r['mutants']:
+            if m['outcome'] in ('survived', 'equivalent'):
+                fields = {k: m[k] for k in ('module', 'operator', 'occurrence', 'line', 'column', 'definition',
+                                             'source_line')}
+                eq += bool(equivalent_reason(Mutant(**fields), entries))
+                why = equivalent_reason(Mutant(**fields), entries)
+                if why:
+                    seen.append(f"* `{module}` line {m['line']}, {m['operator'].split('/')[-1]}: "
+                                f"`{_mutated_line(m)}`. {why}")
+                elif m['outcome'] in ('survived', 'equivalent'):
+                    left.append(f"* `{module}` line {m['line']}, {m['operator'].split('/')[-1]}: "
+                                f"`{_mutated_line(m)}`"
+                                + (f" ({m['reason']})" if m.get('reason') else ''))
+        run, killed = r['run'], r['killed']
+        r['survived'] = run - killed - eq
+        raw = f'{100.0 * killed / run:.0f} %' if run else '-'
+        neq = f'{100.0 * killed / (run - eq):.0f} %' if run - eq else '-'
+        rows.append(f"| {module} | {r['mutants_total']} | {run} | {killed} | {r['survived']} | {eq} | {raw} | {neq} |")
+    out = '\n'.join(rows)
+    if seen:
+        out += '\n\nEquivalent survivors in these runs:\n\n' + '\n'.join(seen)
+    if left:
+        out += '\n\nSurvivors (missing tests):\n\n' + '\n'.join(left)
+    return out
+
+
 def main(argv=None) -> int:
     env_mode = os.environ.get('MUTATION_MODE', 'sample')
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -517,6 +570,8 @@ def main(argv=None) -> int:
     parser.add_argument('--resume', action='store_true',
                         help='keep the kills of the last run of the same sample (build/mutation/MODULE.json); '
                              'run only its survivors and the mutants it did not reach')
+    parser.add_argument('--report', action='store_true',
+                        help='print a markdown table of the last run of each module (build/mutation) and stop')
     parser.add_argument('-v', '--verbose', action='store_true')
     args = parser.parse_args(argv)
     if args.budget is None:
@@ -524,6 +579,7 @@ def main(argv=None) -> int:
         args.budget = float(os.environ.get('MUTATION_BUDGET', default)) or None
     for var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
         os.environ.setdefault(var, '1')     # before numpy is imported: forked children share it
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))   # clean up the copy and the test run
     project_operators.register()
     self_check()
     if args.self_check:
@@ -535,6 +591,9 @@ def main(argv=None) -> int:
     if unknown:
         print(f'mutation: unknown core module(s) {unknown}; known: {available}', file=sys.stderr)
         return 2
+    if args.report:
+        print(report_table(wanted))
+        return 0
     if args.list:
         for m in wanted:
             print(f'mutation {m}: {len(enumerate_mutants(m, CORE / f"{m}.py"))} mutants, tests {tests_for(m)}')

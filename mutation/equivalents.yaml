@@ -1,0 +1,132 @@
+# Surviving mutants that cannot change any result of the code, each with the reason.
+# The driver (mutation/run.py) counts a surviving mutant as "listed as equivalent" when module,
+# operator and the stripped source line of the mutation match an entry (optionally also the
+# definition, i.e. the enclosing function, and the column). module '*' matches any module (code that
+# moves between modules keeps its entry). Operators without a provider prefix are cosmic-ray's core/.
+# Add an entry only with a reason a reviewer can check; a mutant that changes a result, however
+# slightly, is a missing test, not an equivalent.
+
+- module: allocation
+  operator: NumberReplacer
+  line: at_lo = tuple(low.nonzero()[0].tolist())
+  reason: >-
+    nonzero() of a 1-D mask returns a 1-tuple, so index -1 (0 - 1) is the same element as 0; index 1
+    raises and is killed.
+- module: allocation
+  operator: NumberReplacer
+  line: at_hi = tuple(high.nonzero()[0].tolist())
+  reason: same as at_lo - index -1 of a 1-tuple is index 0.
+- module: allocation
+  operator: ReplaceComparisonOperator_GtE_Gt
+  line: 'if len(self._workspaces) >= 8:'
+  reason: >-
+    cache size - keeping 9 workspaces instead of 8 changes memory only; a dropped workspace is rebuilt
+    cold and gives the same answers.
+- module: allocation
+  operator: ReplaceComparisonOperator_GtE_Gt
+  line: high = x >= ws.hi - ws.active_tol
+  reason: >-
+    edge of a tolerance band - differs only when x equals hi - active_tol to the last bit; x is clipped
+    to hi, so an upper-active entry sits at hi (inside the band either way).
+- module: allocation
+  operator: ReplaceComparisonOperator_LtE_Lt
+  line: low = x <= ws.lo + ws.active_tol
+  reason: >-
+    edge of a tolerance band - differs only when x equals lo + active_tol to the last bit; x is clipped
+    to lo, so a lower-active entry sits at lo (inside the band either way).
+- module: allocation
+  operator: NumberReplacer
+  line: keep = np.zeros(0, dtype=int)
+  reason: >-
+    dead initial value - every allocation problem has at least one wrench row (AllocationProblem
+    refuses d < 1), so keep is always reassigned from the QR pivots before use.
+- module: wrench
+  operator: ReplaceComparisonOperator_Lt_LtE
+  line: a = np.where(ci > 0, fmin / ci, np.where(ci < 0, fmax / ci, -np.inf))
+  reason: >-
+    ci == 0 is inside the |ci| <= tol band (tol >= 0), whose entries are overwritten two lines later,
+    so the value chosen for ci == 0 is never used.
+- module: wrench
+  operator: ReplaceComparisonOperator_Lt_LtE
+  line: b = np.where(ci > 0, fmax / ci, np.where(ci < 0, fmin / ci, np.inf))
+  reason: same as the lower bound - the entries with ci == 0 are overwritten by the |ci| <= tol branch.
+- module: wrench
+  operator: ReplaceComparisonOperator_Gt_GtE
+  line: a = np.where(ci > 0, fmin / ci, np.where(ci < 0, fmax / ci, -np.inf))
+  reason: ci == 0 lies in the |ci| <= tol band, overwritten two lines later.
+- module: wrench
+  operator: ReplaceComparisonOperator_Gt_GtE
+  line: b = np.where(ci > 0, fmax / ci, np.where(ci < 0, fmin / ci, np.inf))
+  reason: ci == 0 lies in the |ci| <= tol band, overwritten two lines later.
+- module: wrench
+  operator: ReplaceComparisonOperator_NotEq_Gt
+  line: 'if np.ndim(g.lengths) != 1:'
+  reason: >-
+    cable lengths have shape (..., n), so their ndim is at least 1 and "!= 1" and "> 1" agree.
+- module: wrench
+  operator: ReplaceComparisonOperator_Eq_GtE
+  line: "if formulation == 'statics':"
+  reason: >-
+    formulation was checked to be 'statics' or 'paper' above, and 'paper' >= 'statics' is False, so
+    ">=" selects exactly what "==" does.
+- module: wrench
+  operator: ReplaceUnaryOperator_Delete_USub
+  line: a = np.where(ci > 0, fmin / ci, np.where(ci < 0, fmax / ci, -np.inf))
+  reason: >-
+    the last branch is taken only for ci == 0 (ci is finite), which lies in the |ci| <= tol band that
+    is overwritten two lines later.
+- module: allocation
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if code == _OK and not self._acceptable(ws, x, b):'
+  reason: >-
+    the result codes are _OK = 0, _INFEASIBLE = 1 and _FAILED = 2, so "code <= _OK" holds exactly when
+    "code == _OK" does.
+- module: '*'
+  operator: ReplaceComparisonOperator_LtE_Lt
+  line: 'if not (r2 <= tol * tol or math.sqrt(r2) <= self._tolerance(ws.b)):   # safety net (NaN-safe)'
+  reason: >-
+    edge of a tolerance - differs only when the residual equals the tolerance to the last bit.
+- module: '*'
+  operator: ReplaceComparisonOperator_Gt_GtE
+  line: rank = int(np.sum(s > rank_tol * max(s[0], 1e-300))) if s.size else 0
+  reason: >-
+    edge of the rank tolerance - differs only when a singular value equals rank_tol * s_max exactly.
+- module: kinematics
+  operator: ReplaceComparisonOperator_LtE_Lt
+  line: if not lo - tol <= v <= hi + tol]
+  reason: >-
+    edge of the slack - differs only when a cable length equals l_max + tol to the last bit.
+- module: aws
+  operator: ReplaceBinaryOperator_Add_Div
+  line: 'per_config = 8 * m + 9 * comb(m, 2) + comb(m, 3) + 3  # doubles of one _MarginWorkspace column'
+  reason: >-
+    chunk length only (memory per chunk); the margins do not depend on how a batch is chunked (tested:
+    batched equals looped across chunks and shapes).
+- module: aws
+  operator: ReplaceBinaryOperator_Mul_Add
+  line: 'per_config = 8 * m + 9 * comb(m, 2) + comb(m, 3) + 3  # doubles of one _MarginWorkspace column'
+  reason: chunk length only; the margins do not depend on the chunking.
+- module: aws
+  operator: NumberReplacer
+  line: '@lru_cache(maxsize=64)'
+  reason: cache size - the cached index tables are the same whether 64 or 65 shapes are kept.
+- module: aws
+  operator: RemoveDecorator
+  line: '@lru_cache(maxsize=64)'
+  reason: >-
+    without the cache the index tables are rebuilt on each call, equal to the cached ones (read-only
+    either way): slower, same results.
+- module: aws
+  operator: NumberReplacer
+  line: 'chunk: int = 2048) -> np.ndarray:'
+  reason: default chunk length only; the margins do not depend on the chunking.
+- module: aws
+  operator: ReplaceComparisonOperator_Eq_GtE
+  line: 'sub[sub == np.inf] = -np.inf      # rank <= 1 (no facet at all): no usable AWS'
+  reason: no float is greater than inf, so ">= inf" and "== inf" select the same entries.
+- module: aws
+  operator: ReplaceComparisonOperator_LtE_NotEq
+  line: 'if lo.ndim <= 1 and hi.ndim <= 1:'
+  reason: >-
+    1-D upper bounds then take the per-configuration path, which broadcasts them to every
+    configuration: same margins (and errors), only slower.

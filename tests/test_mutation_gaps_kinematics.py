@@ -1,0 +1,169 @@
+"""Kinematics behaviour that mutation testing showed no test pinned down: the FK iteration count,
+its damping, ``limit_problems`` with a slack ``tol > 0``, and validity checks fed partly bad input."""
+import copy
+
+import numpy as np
+import pytest
+import yaml
+
+from rcdpr_ros.core.errors import GeometryError, InputError, KinematicsError, RcdprError
+from rcdpr_ros.core.kinematics import (as_array, cable_geometry, cable_length_problems, cable_lengths,
+                                       cold_start_poses, forward_kinematics, inverse_kinematics, limit_problems)
+from rcdpr_ros.core.robot import load_robot, resolve_robot_path, robot_from_dict
+
+ROBOT = 'lab_4prpr'
+
+
+@pytest.mark.parametrize('max_iterations', [1, 2, 3, 7])
+def test_fk_runs_exactly_max_iterations_when_the_step_test_never_fires(max_iterations):
+    # tolerance 0: "step < tolerance" never holds, so the loop runs to its end; the exact lengths of a
+    # nearby start are matched to round-off after one step, which counts as converged.
+    robot = load_robot(ROBOT)
+    pose = np.array([0.12, -0.08, 0.1])
+    res = forward_kinematics(robot, cable_lengths(robot, pose), initial_pose=pose + [1e-7, -1e-7, 1e-7],
+                             tolerance=0.0, max_iterations=max_iterations)
+    assert res.iterations == max_iterations
+    np.testing.assert_allclose(res.pose, pose, atol=1e-9)
+
+
+def test_fk_stops_at_the_first_small_step():
+    robot = load_robot(ROBOT)
+    pose = np.array([0.12, -0.08, 0.1])
+    res = forward_kinematics(robot, cable_lengths(robot, pose), initial_pose=pose, tolerance=1e-10)
+    assert res.iterations == 1 and res.converged and res.residual < 1e-12
+
+
+def test_fk_on_inconsistent_lengths_stops_at_the_least_squares_point_and_says_so():
+    # lengths that no pose has: the first steps raise the cost, the damping grows until the steps
+    # shrink below the tolerance at a least-squares point; its residual is refused
+    robot = load_robot(ROBOT)
+    lengths = cable_lengths(robot, [0.1, 0.0, 0.0]) * np.array([1.0, 1.0, 1.0, 1.6])
+    with pytest.raises(KinematicsError) as err:
+        forward_kinematics(robot, lengths, initial_pose=[0.1, 0.0, 0.0], max_iterations=40)
+    assert 8 <= err.value.iterations < 40          # damped steps first, then it stops by itself
+    assert err.value.residual > 0.1
+
+
+def test_fk_from_a_flipped_start_raises_the_damping_and_still_converges():
+    # from phi = 3 rad (the platform turned by ~150 degrees) the first Gauss-Newton steps raise the
+    # cost; only the raised damping (several rejected steps) leads to the true pose
+    robot = load_robot(ROBOT)
+    pose = np.array([0.3, 0.25, 0.35])
+    lengths = cable_lengths(robot, pose)
+    res = forward_kinematics(robot, lengths, initial_pose=[0.3, 0.25, 3.0], max_iterations=200)
+    np.testing.assert_allclose(res.pose, pose, atol=1e-8)
+    assert res.iterations >= 8                     # six rejected steps before the first accepted one
+    plain = forward_kinematics(robot, lengths, initial_pose=pose + 1e-3)
+    assert res.iterations > plain.iterations
+
+
+# ------------------------------------------------------------------------------------------------
+# limit_problems with a slack
+# ------------------------------------------------------------------------------------------------
+
+def test_limit_problems_honours_a_positive_slack_on_every_check():
+    robot = load_robot(ROBOT)
+    tol = 1e-3
+    travel_max = robot.slider_travel_max[0]
+    s = robot.home_sliders().copy()
+    s[0] = travel_max + 0.5 * tol
+    pose = np.array([0.0, 0.0, 0.0])
+    assert limit_problems(robot, pose, s, tol=tol) == []
+    assert [p for p in limit_problems(robot, pose, s, tol=0.25 * tol) if p.startswith('sliders[0]')]
+    s[0] = robot.slider_travel_min[0] - 0.5 * tol
+    assert limit_problems(robot, pose, s, tol=tol) == []
+    assert limit_problems(robot, pose, s, tol=0.25 * tol)
+    # platform corner just outside the frame edge (x = 1 m): corner at x + 0.2
+    s = robot.home_sliders()
+    edge = robot.frame_half[0] - 0.5 * robot.platform.width
+    near = np.array([edge + 0.5 * tol, 0.0, 0.0])
+    assert not [p for p in limit_problems(robot, near, s, tol=tol) if 'corner' in p]
+    assert [p for p in limit_problems(robot, near, s, tol=0.25 * tol) if 'corner' in p]
+    # and along y (y = 1 m edge, corner at y + 0.15)
+    edge_y = robot.frame_half[1] - 0.5 * robot.platform.height
+    near_y = np.array([0.0, -(edge_y + 0.5 * tol), 0.0])
+    assert not [p for p in limit_problems(robot, near_y, s, tol=tol) if 'corner' in p]
+    assert [p for p in limit_problems(robot, near_y, s, tol=0.25 * tol) if 'corner' in p]
+
+
+def test_cable_length_limits_with_a_slack():
+    robot = load_robot(ROBOT)
+    tol = 1e-3
+    over = robot.length_max + np.array([0.5 * tol, 0.0, 0.0, 0.0])
+    assert cable_length_problems(robot, over, tol) == []
+    assert len(cable_length_problems(robot, over, 0.25 * tol)) == 1
+    under = robot.length_min - np.array([0.0, 0.5 * tol, 0.0, 0.0])
+    assert cable_length_problems(robot, under, tol) == []
+    assert cable_length_problems(robot, under, 0.25 * tol)[0].startswith('cable length cable2 =')
+    # through limit_problems: a rig whose cable 3 may be at most 1 mm shorter than at this pose
+    pose, s = np.array([0.1, 0.05, 0.0]), robot.home_sliders()
+    raw = copy.deepcopy(yaml.safe_load(resolve_robot_path(ROBOT).read_text()))
+    length = float(cable_lengths(robot, pose, s)[2])
+    raw['chains'][2]['joints'][2]['length'] = [0.05, length - 0.5 * tol]
+    short = robot_from_dict(raw, source='short_cable3')
+    assert not [p for p in limit_problems(short, pose, s, tol=tol) if 'cable length' in p]
+    assert [p for p in limit_problems(short, pose, s, tol=0.25 * tol) if p.startswith('cable length cable3')]
+
+
+# ------------------------------------------------------------------------------------------------
+# partly bad input
+# ------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('value', [np.nan, np.inf, -np.inf])
+def test_one_non_finite_coordinate_is_refused(value):
+    robot = load_robot(ROBOT)
+    poses = np.zeros((4, 3))
+    poses[2, 1] = value
+    with pytest.raises(InputError, match='pose: contains non-finite'):
+        cable_geometry(robot, poses)
+    with pytest.raises(InputError, match='pose: contains non-finite'):
+        as_array([0.1, value, 0.0], 'pose', (3,))
+    sliders = robot.home_sliders().copy()
+    sliders[1] = value
+    with pytest.raises(InputError, match='sliders: contains non-finite'):
+        cable_geometry(robot, [0.0, 0.0, 0.0], sliders)
+
+
+def test_one_zero_length_cable_in_a_batch_is_refused_naming_it():
+    robot = load_robot(ROBOT)
+    s = robot.home_sliders()
+    # cable 2 exit point (-0.95, 1.0), attachment (-0.2, 0.15): platform centre at (-0.75, 0.85)
+    poses = np.array([[0.0, 0.0, 0.0], [-0.75, 0.85, 0.0], [0.1, 0.1, 0.0]])
+    with pytest.raises(GeometryError, match='cable cable2: zero length'):
+        cable_geometry(robot, poses, np.broadcast_to(s, (3, 4)))
+    assert cable_geometry(robot, poses[[0, 2]], np.broadcast_to(s, (2, 4))).lengths.shape == (2, 4)
+
+
+def test_fk_refuses_one_non_positive_length():
+    robot = load_robot(ROBOT)
+    lengths = cable_lengths(robot, [0.0, 0.0, 0.0])
+    for bad in (0.0, -0.1):
+        one = lengths.copy()
+        one[3] = bad
+        with pytest.raises(InputError, match='lengths: must be > 0'):
+            forward_kinematics(robot, one)
+
+
+def test_kinematics_error_defaults_say_nothing_was_measured():
+    err = KinematicsError('no estimate yet')
+    assert err.iterations == 0 and np.isnan(err.residual) and str(err) == 'no estimate yet'
+    assert isinstance(err, RcdprError)
+
+
+def test_cold_start_poses_of_a_two_cable_robot_is_an_empty_pose_list():
+    raw = copy.deepcopy(yaml.safe_load(resolve_robot_path(ROBOT).read_text()))
+    raw['chains'] = raw['chains'][:2]
+    robot = robot_from_dict(raw, source='two_cables')
+    assert cold_start_poses(robot, np.array([1.0, 1.0])).shape == (0, 3)
+
+
+def test_pivot_angle_on_a_slanted_rail_is_measured_from_the_rail():
+    raw = copy.deepcopy(yaml.safe_load(resolve_robot_path(ROBOT).read_text()))
+    raw['chains'][0]['joints'][0]['rail'].update(direction=[0.6, -0.8], home=0.2)
+    robot = robot_from_dict(raw, source='slanted')
+    pose = np.array([0.1, -0.05, 0.2])
+    joints = inverse_kinematics(robot, pose)
+    g = cable_geometry(robot, pose)
+    d, inward = np.array([0.6, -0.8]), -g.directions[:, 0]          # rail, exit point -> attachment
+    assert np.cos(joints.theta2[0]) == pytest.approx(float(d @ inward), abs=1e-12)
+    assert np.sin(joints.theta2[0]) == pytest.approx(float(d[0] * inward[1] - d[1] * inward[0]), abs=1e-12)
