@@ -25,6 +25,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from platform_motion import drift_and_peak_speed
 from rcdpr_ros.core.kinematics import cable_geometry
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.ros import conversions, qos
@@ -638,14 +639,18 @@ def test_bad_goals_are_rejected_with_a_reason_and_the_platform_stays(ros_env):
 def test_allocator_killed_rig_holds_then_the_restarted_allocator_resumes_the_loop(ros_env):
     loop = FullLoop(ros_env)
     assert loop.converged(), loop.outputs()
+    at_kill = loop.true_pose()
     loop.kill('tension_allocator')
     t_kill = time.monotonic()
-    hold = ROBOT.tension_min + 0.1 * (ROBOT.tension_max - ROBOT.tension_min)
     # the rig's watchdog (0.5 s) goes to the safe hold and says so
-    assert loop.probe.wait_for(lambda: np.allclose(loop.tensions(), hold, rtol=0.02), 4.0), loop.tensions()
     st = wait_status(loop.probe, loop.diag, 'sim_hardware: watchdog',
                      lambda s: s.level == DiagnosticStatus.WARN and 'safe hold' in s.message, 3.0, since=t_kill)
     assert st is not None
+    # the position hold keeps the platform where the allocator left it (3 s after the kill)
+    time.sleep(max(0.0, t_kill + 3.0 - time.monotonic()))
+    drift, speed = drift_and_peak_speed(loop.pose.messages(since=t_kill), start=at_kill)
+    assert drift < 5e-3 and speed < 0.03, (drift, speed)
+    assert np.all(loop.tensions() > 0.0)  # still pretensioned: no cable went slack
     assert loop.audit.count_since(t_kill + 0.2) == 0
     loop.start('tension_allocator')
     assert loop.probe.wait_for(lambda: loop.audit.count_since(t_kill + 0.2) > 10, START_TIMEOUT), loop.outputs()

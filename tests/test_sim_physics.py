@@ -301,7 +301,9 @@ def test_simulator_starts_in_hold_and_follows_commands_until_the_timeout():
     np.testing.assert_allclose(sim.state.tensions, 40.0, rtol=1e-3)
     sim.step(300)  # 0.45 s after the command: timed out for 0.25 s
     assert sim.in_hold
-    np.testing.assert_allclose(sim.state.tensions, hold, rtol=1e-3)
+    # position hold: the winches keep the lengths (and so the tensions) they had, the platform stays put
+    np.testing.assert_allclose(sim.state.tensions, 40.0, rtol=1e-3)
+    np.testing.assert_allclose(sim.state.pose, 0.0, atol=1e-9)
     held = sim.state.sliders.copy()
     sim.step(100)
     np.testing.assert_array_equal(sim.state.sliders, held)  # sliders brake in the hold

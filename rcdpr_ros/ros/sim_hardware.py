@@ -13,8 +13,10 @@ wall clock on each ``publish_rate_hz`` cycle) and
 * subscribes ``actuator_commands`` (``std_msgs/Float64MultiArray``, reliable keep-last-1): cable
   tensions then active slider forces in ``robot.actuator_names`` order (N). Malformed commands are
   rejected (throttled warning, diagnostic) and the last good one stays in force;
-* goes to the safe hold (hold tension, sliders braked) after ``command_timeout_s`` without a good
-  command, and leaves it on the next good command.
+* starts in the safe hold at power-up and goes back to it after ``command_timeout_s`` without a good
+  command: a *position* hold (every winch brakes and holds its cable length, with the stiffness
+  ``hold_stiffness`` and the tension ceiling ``hold_tension_ceiling``; every slider brakes), and leaves
+  it on the next good command.
 
 Changing ``slider_status`` at run time switches the model on the next cycle; ``actuator_names``
 (read-only, owned by the node) then lists the new command order. See ``msg_docs/`` for the contract.
@@ -78,8 +80,13 @@ def parameter_specs(robot: Robot) -> list:
                       'catches up to the wall clock on each cycle.', range=(1.0, 1000.0), read_only=True),
         ParameterSpec('command_timeout_s', 0.5, 'Watchdog: without a good command for this long (s) the rig '
                       'goes to the safe hold.', range=(0.001, 60.0)),
-        ParameterSpec('hold_tension', -1.0, 'Cable tension (N) of the safe hold, clamped to each cable\'s '
-                      'limits; negative: T_min + 10 % of (T_max - T_min).', range=(-1.0, 1e6)),
+        ParameterSpec('hold_tension', -1.0, 'Pretension (N) of the power-up hold, clamped to each cable\'s '
+                      'limits (the tensions closest to it that balance the platform); negative: T_min + 10 % '
+                      'of (T_max - T_min).', range=(-1.0, 1e6)),
+        ParameterSpec('hold_stiffness', 0.0, 'Stiffness (N/m) of a held cable (brake, drum and cable in '
+                      'series); 0: T_max / 2 mm of each cable.', range=(0.0, 1e9)),
+        ParameterSpec('hold_tension_ceiling', 0.0, 'Tension (N) above which a held winch\'s brake slips and '
+                      'pays out cable; 0: each cable\'s T_max.', range=(0.0, 1e6)),
         ParameterSpec('winch_time_constant_s', 0.02, 'First-order time constant (s) of the winch tension '
                       'loop; 0: no lag.', range=(0.0, 10.0)),
         ParameterSpec('winch_rate_limit', 0.0, 'Largest winch tension rate (N/s); 0: 10 T_max per second.',
@@ -157,7 +164,8 @@ class SimHardware(Node):
         self.timer = self.create_timer(1.0 / p.publish_rate_hz, self.guard.wrap(self._on_cycle, 'cycle'))
         self.get_logger().info(
             f'simulating {robot.name} at {p.rate_hz:g} Hz, publishing at {p.publish_rate_hz:g} Hz; '
-            f'command order {list(robot.actuator_names)}; safe hold until the first command')
+            f'command order {list(robot.actuator_names)}; safe hold (winches and sliders braked) until the '
+            f'first command')
 
     # ----- parameters ------------------------------------------------------------------------------
     @property
@@ -170,14 +178,17 @@ class SimHardware(Node):
         return SimParameters(dt=1.0 / p.rate_hz, winch_time_constant=p.winch_time_constant_s,
                              winch_rate_limit=p.winch_rate_limit if p.winch_rate_limit > 0 else None,
                              hold_tension=p.hold_tension if p.hold_tension >= 0 else None,
-                             command_timeout=p.command_timeout_s)
+                             command_timeout=p.command_timeout_s,
+                             hold_stiffness=p.hold_stiffness if p.hold_stiffness > 0 else None,
+                             hold_tension_ceiling=p.hold_tension_ceiling if p.hold_tension_ceiling > 0 else None)
 
     def _on_parameters(self, snapshot, changes) -> None:
         # Runs in the parameter service callback: record, apply on the next cycle.
         if 'slider_status' in changes:
             self.pending_status = tuple(changes['slider_status'])
             self._pending_robot = self.base_robot.with_slider_status(list(self.pending_status))
-        if changes.keys() & {'command_timeout_s', 'hold_tension', 'winch_time_constant_s', 'winch_rate_limit'}:
+        if changes.keys() & {'command_timeout_s', 'hold_tension', 'winch_time_constant_s', 'winch_rate_limit',
+                             'hold_stiffness', 'hold_tension_ceiling'}:
             self._params_dirty = True
 
     def _apply_pending(self) -> None:
@@ -230,7 +241,7 @@ class SimHardware(Node):
             self._was_in_hold = in_hold
             if in_hold:
                 self.get_logger().warning(f'no good command for {self.sim.params.command_timeout:g} s: safe hold '
-                                          f'(hold tensions, sliders braked)')
+                                          f'(winches hold their cable lengths, sliders braked)')
             else:
                 self.get_logger().info('commands received: leaving the safe hold')
             self._last_diag = -math.inf
@@ -258,14 +269,16 @@ class SimHardware(Node):
         elif sim.command is None:
             watchdog = conversions.diagnostic_status(
                 f'{NODE_NAME}: watchdog', 'WARN', 'safe hold: waiting for the first command',
-                {'in_hold': True, 'command_timeout_s': sim.params.command_timeout,
-                 'hold_tensions': sim.params.hold_tensions(robot), 'commands_received': 0}, hardware_id=hw)
+                {'in_hold': True, 'hold': 'position', 'command_timeout_s': sim.params.command_timeout,
+                 'hold_tensions': sim.params.hold_tensions(robot),
+                 'hold_tension_ceiling': sim.params.hold_ceilings(robot), 'commands_received': 0}, hardware_id=hw)
         else:
             watchdog = conversions.diagnostic_status(
                 f'{NODE_NAME}: watchdog', 'WARN' if sim.in_hold else 'OK',
                 f'safe hold: no command for {age:.2f} s' if sim.in_hold else 'commands fresh',
-                {'in_hold': sim.in_hold, 'command_timeout_s': sim.params.command_timeout,
+                {'in_hold': sim.in_hold, 'hold': 'position', 'command_timeout_s': sim.params.command_timeout,
                  'last_command_age_s': age, 'hold_tensions': sim.params.hold_tensions(robot),
+                 'hold_tension_ceiling': sim.params.hold_ceilings(robot),
                  'commands_received': sim.commands_received}, hardware_id=hw)
         commands = conversions.diagnostic_status(
             f'{NODE_NAME}: commands', 'WARN' if self.rejected else 'OK',
@@ -277,10 +290,13 @@ class SimHardware(Node):
         for label, mask, names in (('tension clamped', sat.tension_clamped, robot.cable_names),
                                    ('slider force clamped', sat.slider_force_clamped, robot.slider_names),
                                    ('at end stop', sat.at_end_stop, robot.slider_names),
-                                   ('cable length out of range', sat.length_out_of_range, robot.cable_names)):
+                                   ('cable length out of range', sat.length_out_of_range, robot.cable_names),
+                                   ('brake slipping at the tension ceiling', sat.brake_slipping, robot.cable_names)):
             hit = [n for n, flag in zip(names, mask) if flag]
             if hit:
                 problems.append(f'{label}: {", ".join(hit)}')
+        if sat.in_contact:
+            problems.append('platform in contact with the frame or an exit point')
         saturation = conversions.diagnostic_status(
             f'{NODE_NAME}: saturation', 'WARN' if problems else 'OK', '; '.join(problems) or 'within limits',
             {'tensions': sim.state.tensions, 'tension_min': robot.tension_min, 'tension_max': robot.tension_max,
