@@ -25,7 +25,6 @@ from test_ros_faults_allocator import (ROBOT, ROBOT_NAME, START_TIMEOUT, FullLoo
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
-HOLD = ROBOT.tension_min + 0.1 * (ROBOT.tension_max - ROBOT.tension_min)
 NAMES = ROBOT.actuator_names
 
 
@@ -158,12 +157,13 @@ def test_watchdog_holds_on_silence_says_so_and_recovers_by_itself(ros_env):
     rig.send_for(rig.good(40.0), 0.5)
     assert np.allclose(rig.states.tensions(), 40.0, rtol=0.02)
     t_quiet = time.monotonic()
-    assert rig.probe.wait_for(lambda: np.allclose(rig.states.tensions(), HOLD, rtol=0.01), 2.0), rig.states.tensions()
-    took = time.monotonic() - t_quiet
-    assert took > 0.25, took   # not before the timeout
     st = wait_status(rig.probe, rig.diag, 'sim_hardware: watchdog',
                      lambda s: s.level == DiagnosticStatus.WARN and 'safe hold' in s.message, 2.0, since=t_quiet)
+    took = time.monotonic() - t_quiet
+    assert took > 0.25, took   # not before the timeout
     assert st is not None and status_values(st)['in_hold'] == 'true'
+    # a position hold: the cables keep the tension the last command left
+    assert np.allclose(rig.states.tensions(), 40.0, rtol=0.02), rig.states.tensions()
     assert rig.node.wait_for_output('safe hold', 1.0)
     # the sliders are braked: they stay where they are while holding
     s0 = conversions.joint_state_to_arrays(rig.states.latest, ROBOT.joint_names).select(ROBOT.slider_names).positions
@@ -181,7 +181,9 @@ def test_watchdog_holds_on_silence_says_so_and_recovers_by_itself(ros_env):
     assert rig.probe.set_parameters('/sim_hardware', {'command_timeout_s': 0.1})[0].successful
     rig.send_for(rig.good(40.0), 0.3)
     t_quiet = time.monotonic()
-    assert rig.probe.wait_for(lambda: np.allclose(rig.states.tensions(), HOLD, rtol=0.01), 2.0)
+    st = wait_status(rig.probe, rig.diag, 'sim_hardware: watchdog',
+                     lambda s: s.level == DiagnosticStatus.WARN and 'safe hold' in s.message, 2.0, since=t_quiet)
+    assert st is not None
     assert time.monotonic() - t_quiet < 0.6
     assert rig.states.violations == []
     no_traceback(rig.node)

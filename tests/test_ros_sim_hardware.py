@@ -94,13 +94,13 @@ def test_commands_drive_tensions_and_the_watchdog_holds_then_recovers(ros_env):
     send_for(probe, cmd, command, names, 0.6)
     np.testing.assert_allclose(cable_tensions(topics['joints']), 40.0, rtol=0.02)
     assert probe.wait_for(lambda: diag_status(topics['diag'], 'watchdog').level == DiagnosticStatus.OK, 2.0)
-    # Silence: after 0.3 s the rig holds (hold tension, sliders braked) and says so.
-    assert probe.wait_for(lambda: np.allclose(cable_tensions(topics['joints']), HOLD, rtol=0.01), 3.0)
-    wd = diag_status(topics['diag'], 'watchdog')
-    assert probe.wait_for(lambda: 'safe hold: no command' in diag_status(topics['diag'], 'watchdog').message, 2.0)
+    # Silence: after 0.3 s the rig holds (winches hold their lengths, sliders braked) and says so.
+    assert probe.wait_for(lambda: 'safe hold: no command' in diag_status(topics['diag'], 'watchdog').message, 3.0)
     wd = diag_status(topics['diag'], 'watchdog')
     assert wd.level == DiagnosticStatus.WARN
     assert {v.key: v.value for v in wd.values}['in_hold'] == 'true'
+    # a position hold: the cables keep the tension the last command left, nothing moves
+    np.testing.assert_allclose(cable_tensions(topics['joints']), 40.0, rtol=0.02)
     # The next good command ends the hold.
     send_for(probe, cmd, command, names, 0.5)
     np.testing.assert_allclose(cable_tensions(topics['joints']), 40.0, rtol=0.02)

@@ -12,6 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from rcdpr_ros.core.errors import ConfigError
 from rcdpr_ros.core.kinematics import cable_geometry
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.sim import (RigSimulator, SimCommand, SimParameters, SimState, measure, power_up_tensions,
@@ -235,3 +236,30 @@ def test_no_bundled_robot_sits_at_an_end_stop_at_home(name):
     sim.set_command(np.r_[t, balance])
     sim.step(10)
     assert not sim.saturation().at_end_stop.any()
+
+
+@pytest.mark.parametrize('kwargs, field', [
+    ({'hold_stiffness': 0.0}, 'hold_stiffness'), ({'hold_stiffness': float('inf')}, 'hold_stiffness'),
+    ({'hold_damping_ratio': -0.1}, 'hold_damping_ratio'), ({'hold_tension_ceiling': float('nan')}, 'hold_tension_ceiling'),
+    ({'hold_tension_ceiling': 0.0}, 'hold_tension_ceiling'), ({'end_stop_margin': -1e-3}, 'end_stop_margin'),
+])
+def test_hold_and_end_stop_parameters_are_validated(kwargs, field):
+    with pytest.raises(ConfigError, match=field):
+        SimParameters(**kwargs)
+
+
+def test_hold_parameter_defaults_follow_the_cable_limits():
+    p = SimParameters()
+    np.testing.assert_allclose(p.hold_stiffnesses(LAB), 100.0 / 2e-3)
+    np.testing.assert_allclose(p.hold_ceilings(LAB), 100.0)
+    np.testing.assert_allclose(p.hold_stiffnesses(PAPER), 1.0 / 2e-3)
+    q = SimParameters(hold_stiffness=1e4, hold_tension_ceiling=55.0)
+    np.testing.assert_allclose(q.hold_stiffnesses(LAB), 1e4)
+    np.testing.assert_allclose(q.hold_ceilings(LAB), 55.0)
+
+
+def test_advance_with_a_wall_clock_budget_drops_what_it_cannot_compute():
+    sim = RigSimulator(LAB)
+    assert sim.advance(1.0, budget_s=0.0) == 1  # out of time after the first step: the rest dropped
+    assert sim.advance(0.0015, budget_s=10.0) == 1  # nothing owed from the dropped second
+    assert sim.state.time == pytest.approx(0.002)

@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -421,6 +422,10 @@ class _Model:
         self.zero_cables = np.zeros(robot.n_cables)
         self.zero_cables.setflags(write=False)
         self.length_floor = np.maximum(robot.length_min, 100.0 * MIN_LENGTH)
+        self.max_length_floor = float(np.max(self.length_floor))
+        self.arm_norms = np.hypot(robot.attachments[0], robot.attachments[1])
+        self.no_hold = np.zeros(robot.n_cables, bool)
+        self.no_hold.setflags(write=False)
         self.frame_half = robot.frame_half
 
     def substeps(self, dt: float) -> int:
@@ -446,9 +451,9 @@ def _braked(model: _Model, command: SimCommand) -> np.ndarray:
     return model.locked | np.asarray(command.slider_hold, bool)
 
 
-def _winch_hold(robot: Robot, command: SimCommand) -> np.ndarray:
+def _winch_hold(model: _Model, command: SimCommand) -> np.ndarray:
     h = command.winch_hold
-    return np.zeros(robot.n_cables, bool) if h is None else np.asarray(h, bool).reshape(robot.n_cables)
+    return model.no_hold if h is None else np.asarray(h, bool).reshape(model.robot.n_cables)
 
 
 def _slider_loads(model: _Model, tensions: np.ndarray, geometry) -> np.ndarray:
@@ -587,12 +592,19 @@ def _apply_impulse(model: _Model, twist: np.ndarray, arm: np.ndarray, normal: np
                      twist[2] + j * rn / pf.inertia])
 
 
-def _contacts(model: _Model, pose: np.ndarray, twist: np.ndarray, exits: np.ndarray) -> tuple:
-    """Keep the platform inside the frame and off the exit points; returns ``(pose, twist, touching)``."""
+def _contacts(model: _Model, pose: np.ndarray, twist: np.ndarray, exits: np.ndarray,
+              clearance: float | None = None) -> tuple:
+    """Keep the platform inside the frame and off the exit points; returns ``(pose, twist, touching)``.
+
+    ``clearance``: a lower bound (m) of the distance from the platform centre to every exit point, when
+    the caller knows one (it saves the exit-point test).
+    """
     # Quick rejection: the platform's circumscribed circle clears the walls and every exit point.
     r = model.radius + 1e-9
     x, y = float(pose[0]), float(pose[1])
     if abs(x) + r < model.frame_half[0] and abs(y) + r < model.frame_half[1]:
+        if clearance is not None and clearance > r + model.max_length_floor:
+            return pose, twist, False
         dx, dy = exits[0] - x, exits[1] - y
         reach = r + model.length_floor
         if np.all(dx * dx + dy * dy > reach * reach):
@@ -682,16 +694,20 @@ def step(robot: Robot, state: SimState, command: SimCommand, dt: float,
         raise InputError(f'dt: time step must be finite and > 0 s, got {dt!r}')
     params = params or _DEFAULT_PARAMS
     model = _Model.of(robot, params)
-    # Winches in tension mode: exact first-order response, then the rate limit.
-    target = _tension_targets(robot, np.asarray(command.tensions, dtype=float))
-    tau = params.winch_time_constant
-    alpha = 1.0 if tau <= 0 else -math.expm1(-dt / tau)
-    limit = model.rate_limits * dt
-    delta = np.minimum(np.maximum(alpha * (target - state.tensions), -limit), limit)
-    tensions = np.maximum(state.tensions + delta, 0.0)
-    held = _winch_hold(robot, command)
+    held = _winch_hold(model, command)
+    if held.all():
+        tensions = state.tensions  # every winch holds: the tensions come from the held cables below
+    else:
+        # Winches in tension mode: exact first-order response, then the rate limit.
+        target = _tension_targets(robot, np.asarray(command.tensions, dtype=float))
+        tau = params.winch_time_constant
+        alpha = 1.0 if tau <= 0 else -math.expm1(-dt / tau)
+        limit = model.rate_limits * dt
+        delta = np.minimum(np.maximum(alpha * (target - state.tensions), -limit), limit)
+        tensions = np.maximum(state.tensions + delta, 0.0)
 
     g = _geometry(robot, state.pose, state.sliders)
+    g0_lengths = g.lengths
     if not held.any():
         pose, twist = _rigid_step(model, state.pose, state.twist, g.directions @ tensions + model.weight,
                                   float(g.moments @ tensions), dt)
@@ -720,7 +736,10 @@ def step(robot: Robot, state: SimState, command: SimCommand, dt: float,
             if robot.n_sliders:
                 sliders, sv = _slider_step(model, command, sliders, sv, tensions, g, h)
     exits = g.exit_points if sliders is state.sliders else _exit_points(robot, sliders)
-    pose, twist, _ = _contacts(model, pose, twist, exits)
+    # |centre - exit_i| >= l_i - |b_i| at the start of the step, less what the platform moved since
+    moved = math.hypot(pose[0] - state.pose[0], pose[1] - state.pose[1]) + model.radius * abs(pose[2] - state.pose[2])
+    clearance = float(np.min(g0_lengths - model.arm_norms)) - moved if sliders is state.sliders else None
+    pose, twist, _ = _contacts(model, pose, twist, exits, clearance)
     pose = np.array([pose[0], pose[1], _wrap(float(pose[2]))])
     return SimState(pose=pose, twist=twist, sliders=sliders, slider_velocities=sv, tensions=tensions,
                     time=state.time + dt, hold_lengths=rest)
@@ -748,7 +767,7 @@ def saturation(robot: Robot, state: SimState, command: SimCommand,
                params: SimParameters | None = None) -> Saturation:
     """Limits hit by ``command`` and by the rig in ``state`` (see :class:`Saturation`)."""
     model = _Model.of(robot, params or _DEFAULT_PARAMS)
-    held = _winch_hold(robot, command)
+    held = _winch_hold(model, command)
     t = np.asarray(command.tensions, dtype=float)
     t_clamped = ~held & (t > 0) & ((t < robot.tension_min) | (t > robot.tension_max))
     active = model.active
@@ -919,12 +938,14 @@ class RigSimulator:
             self.state = step(self.robot, self.state, self.applied_command, self.params.dt, self.params)
         return self.state
 
-    def advance(self, duration: float, max_steps: int | None = None) -> int:
+    def advance(self, duration: float, max_steps: int | None = None, budget_s: float | None = None) -> int:
         """Integrate as many whole steps as fit in ``duration`` (s) plus the remainder carried over from
         earlier calls; returns the number of steps taken.
 
         ``max_steps`` caps the work of one call (a real-time loop that fell behind drops the excess
-        instead of spiralling); dropped time is not simulated.
+        instead of spiralling); dropped time is not simulated. ``budget_s`` caps the wall-clock time of
+        the call (s) the same way: on an overloaded host the simulation then runs slower than real time
+        while its caller keeps its own rate (publishing, taking commands).
         """
         if not math.isfinite(duration) or duration < 0:
             raise InputError(f'duration: must be finite and >= 0, got {duration}')
@@ -935,7 +956,15 @@ class RigSimulator:
             self._accumulator = 0.0
         else:
             self._accumulator -= n * self.params.dt
-        self.step(n)
+        if budget_s is None:
+            self.step(n)
+            return n
+        end = time.perf_counter() + budget_s
+        for k in range(n):
+            self.step()
+            if time.perf_counter() > end and k + 1 < n:
+                self._accumulator = 0.0  # out of time: the rest is dropped, not owed
+                return k + 1
         return n
 
     # ----- outputs ---------------------------------------------------------------------------------

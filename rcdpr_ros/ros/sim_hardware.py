@@ -1,7 +1,8 @@
 r"""``sim_hardware``: the simulated r-CDPR rig behind the same topics as a real driver.
 
 It integrates :class:`rcdpr_ros.core.sim.RigSimulator` at ``rate_hz`` (fixed steps, caught up to the
-wall clock on each ``publish_rate_hz`` cycle) and
+wall clock on each ``publish_rate_hz`` cycle, with at most half a cycle of CPU time: an overloaded host
+slows the simulated time, not the node's publishing or its taking of commands) and
 
 * publishes ``joint_states`` (``sensor_msgs/JointState``, sensor-data QoS): every slider, then every
   cable (``robot.joint_names``); positions in m, velocities in m/s, efforts in N (measured slider
@@ -224,7 +225,9 @@ class SimHardware(Node):
             max_steps = max(1, int(MAX_CATCH_UP_S / self.sim.params.dt))
             t0 = time.perf_counter()
             try:
-                n = self.sim.advance(elapsed, max_steps=max_steps)
+                # at most half a cycle of physics: an overloaded host slows the simulation, not the node
+                n = self.sim.advance(elapsed, max_steps=max_steps,
+                                     budget_s=0.5 / self.params.snapshot.publish_rate_hz)
             except GeometryError as exc:
                 self.failure = f'simulation stopped: {exc}; joint_states no longer published'
                 self.get_logger().error(self.failure)
