@@ -50,9 +50,10 @@ sym = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False)
 
 
 @st.composite
-def robot_dicts(draw, n_min: int = 3, n_max: int = 8):
-    """A valid robot description: exit points on the frame edges (fixed or on a rail along the edge),
-    attachments inside the platform, limits with min <= max (sometimes equal), random slider statuses."""
+def robot_dicts(draw, n_min: int = 4, n_max: int = 8):
+    """A valid robot description (at least DOF + 1 = 4 chains): exit points on the frame edges (fixed or
+    on a rail along the edge), attachments inside the platform, limits with min <= max (sometimes equal),
+    random slider statuses."""
     width = draw(st.floats(0.5, 4.0))
     height = draw(st.floats(0.5, 4.0))
     pw = draw(st.floats(0.1, 0.4)) * width
