@@ -1,7 +1,8 @@
 r"""``sim_hardware``: the simulated r-CDPR rig behind the same topics as a real driver.
 
 It integrates :class:`rcdpr_ros.core.sim.RigSimulator` at ``rate_hz`` (fixed steps, caught up to the
-wall clock on each ``publish_rate_hz`` cycle) and
+wall clock on each ``publish_rate_hz`` cycle, with at most half a cycle of CPU time: an overloaded host
+slows the simulated time, not the node's publishing or its taking of commands) and
 
 * publishes ``joint_states`` (``sensor_msgs/JointState``, sensor-data QoS): every slider, then every
   cable (``robot.joint_names``); positions in m, velocities in m/s, efforts in N (measured slider
@@ -13,8 +14,10 @@ wall clock on each ``publish_rate_hz`` cycle) and
 * subscribes ``actuator_commands`` (``std_msgs/Float64MultiArray``, reliable keep-last-1): cable
   tensions then active slider forces in ``robot.actuator_names`` order (N). Malformed commands are
   rejected (throttled warning, diagnostic) and the last good one stays in force;
-* goes to the safe hold (hold tension, sliders braked) after ``command_timeout_s`` without a good
-  command, and leaves it on the next good command.
+* starts in the safe hold at power-up and goes back to it after ``command_timeout_s`` without a good
+  command: a *position* hold (every winch brakes and holds its cable length, with the stiffness
+  ``hold_stiffness`` and the tension ceiling ``hold_tension_ceiling``; every slider brakes), and leaves
+  it on the next good command.
 
 Changing ``slider_status`` at run time switches the model on the next cycle; ``actuator_names``
 (read-only, owned by the node) then lists the new command order. The status is shared with the
@@ -42,7 +45,7 @@ from std_msgs.msg import Float64MultiArray
 
 from rcdpr_ros.core.errors import GeometryError, InputError
 from rcdpr_ros.core.robot import Robot
-from rcdpr_ros.core.sim import RigSimulator, SimParameters, end_stop_loads
+from rcdpr_ros.core.sim import RigSimulator, SimParameters
 from rcdpr_ros.ros import conversions, qos
 from rcdpr_ros.ros.lifecycle import ManagedNode
 from rcdpr_ros.ros.node_main import run_node
@@ -53,8 +56,6 @@ from rcdpr_ros.ros.robot_parameters import autostart_spec, slider_status_spec
 NODE_NAME = 'sim_hardware'
 #: Largest wall-clock gap (s) one cycle catches up; a longer stall is dropped, not simulated.
 MAX_CATCH_UP_S = 0.1
-#: Load (N) on an end stop above which a slider counts as driven into it (``saturation`` WARN).
-END_STOP_LOAD_N = 0.5
 #: Safety ceiling of ``command_timeout_s`` (s): a rig follows a silent controller's last command no longer.
 COMMAND_TIMEOUT_CEILING_S = 5.0
 
@@ -79,8 +80,13 @@ def parameter_specs(robot: Robot) -> list:
         ParameterSpec('command_timeout_s', 0.5, 'Watchdog: without a good command for this long (s) the rig '
                       f'goes to the safe hold; safety ceiling {COMMAND_TIMEOUT_CEILING_S:g} s.',
                       range=(0.001, COMMAND_TIMEOUT_CEILING_S), weakens=larger_weakens),
-        ParameterSpec('hold_tension', -1.0, 'Cable tension (N) of the safe hold, clamped to each cable\'s '
-                      'limits; negative: T_min + 10 % of (T_max - T_min).', range=(-1.0, 1e6)),
+        ParameterSpec('hold_tension', -1.0, 'Pretension (N) of the power-up hold, clamped to each cable\'s '
+                      'limits (the tensions closest to it that balance the platform); negative: T_min + 10 % '
+                      'of (T_max - T_min).', range=(-1.0, 1e6)),
+        ParameterSpec('hold_stiffness', 0.0, 'Stiffness (N/m) of a held cable (brake, drum and cable in '
+                      'series); 0: T_max / 2 mm of each cable.', range=(0.0, 1e9)),
+        ParameterSpec('hold_tension_ceiling', 0.0, 'Tension (N) above which a held winch\'s brake slips and '
+                      'pays out cable; 0: each cable\'s T_max.', range=(0.0, 1e6)),
         ParameterSpec('winch_time_constant_s', 0.02, 'First-order time constant (s) of the winch tension '
                       'loop; 0: no lag.', range=(0.0, 10.0)),
         ParameterSpec('winch_rate_limit', 0.0, 'Largest winch tension rate (N/s); 0: 10 T_max per second.',
@@ -190,14 +196,17 @@ class SimHardware(ManagedNode):
         return SimParameters(dt=1.0 / p.rate_hz, winch_time_constant=p.winch_time_constant_s,
                              winch_rate_limit=p.winch_rate_limit if p.winch_rate_limit > 0 else None,
                              hold_tension=p.hold_tension if p.hold_tension >= 0 else None,
-                             command_timeout=p.command_timeout_s)
+                             command_timeout=p.command_timeout_s,
+                             hold_stiffness=p.hold_stiffness if p.hold_stiffness > 0 else None,
+                             hold_tension_ceiling=p.hold_tension_ceiling if p.hold_tension_ceiling > 0 else None)
 
     def _on_parameters(self, snapshot, changes) -> None:
         # Runs in the parameter service callback: record, apply on the next cycle (the set-up's
         # listener already recorded a slider_status change in self.model).
         if 'slider_status' in changes and self.link is not None:
             self.link.changed(changes['slider_status'])
-        if changes.keys() & {'command_timeout_s', 'hold_tension', 'winch_time_constant_s', 'winch_rate_limit'}:
+        if changes.keys() & {'command_timeout_s', 'hold_tension', 'winch_time_constant_s', 'winch_rate_limit',
+                             'hold_stiffness', 'hold_tension_ceiling'}:
             self._params_dirty = True
 
     def _apply_pending(self) -> None:
@@ -236,7 +245,9 @@ class SimHardware(ManagedNode):
             max_steps = max(1, int(MAX_CATCH_UP_S / self.sim.params.dt))
             t0 = time.perf_counter()
             try:
-                n = self.sim.advance(elapsed, max_steps=max_steps)
+                # at most half a cycle of physics: an overloaded host slows the simulation, not the node
+                n = self.sim.advance(elapsed, max_steps=max_steps,
+                                     budget_s=0.5 / self.params.snapshot.publish_rate_hz)
             except GeometryError as exc:
                 self.failure = f'simulation stopped: {exc}; joint_states no longer published'
                 self.get_logger().error(self.failure)
@@ -253,7 +264,7 @@ class SimHardware(ManagedNode):
             self._was_in_hold = in_hold
             if in_hold:
                 self.get_logger().warning(f'no good command for {self.sim.params.command_timeout:g} s: safe hold '
-                                          f'(hold tensions, sliders braked)')
+                                          f'(winches hold their cable lengths, sliders braked)')
             else:
                 self.get_logger().info('commands received: leaving the safe hold')
             self._last_diag = -math.inf
@@ -288,14 +299,16 @@ class SimHardware(ManagedNode):
         elif sim.command is None:
             watchdog = conversions.diagnostic_status(
                 f'{NODE_NAME}: watchdog', 'WARN', 'safe hold: waiting for the first command',
-                {'in_hold': True, 'command_timeout_s': sim.params.command_timeout,
-                 'hold_tensions': sim.params.hold_tensions(robot), 'commands_received': 0}, hardware_id=hw)
+                {'in_hold': True, 'hold': 'position', 'command_timeout_s': sim.params.command_timeout,
+                 'hold_tensions': sim.params.hold_tensions(robot),
+                 'hold_tension_ceiling': sim.params.hold_ceilings(robot), 'commands_received': 0}, hardware_id=hw)
         else:
             watchdog = conversions.diagnostic_status(
                 f'{NODE_NAME}: watchdog', 'WARN' if sim.in_hold else 'OK',
                 f'safe hold: no command for {age:.2f} s' if sim.in_hold else 'commands fresh',
-                {'in_hold': sim.in_hold, 'command_timeout_s': sim.params.command_timeout,
+                {'in_hold': sim.in_hold, 'hold': 'position', 'command_timeout_s': sim.params.command_timeout,
                  'last_command_age_s': age, 'hold_tensions': sim.params.hold_tensions(robot),
+                 'hold_tension_ceiling': sim.params.hold_ceilings(robot),
                  'commands_received': sim.commands_received}, hardware_id=hw)
         commands = conversions.diagnostic_status(
             f'{NODE_NAME}: commands', 'WARN' if self.rejected else 'OK',
@@ -313,27 +326,27 @@ class SimHardware(ManagedNode):
 
     @staticmethod
     def _saturation_status(robot: Robot, sim: RigSimulator, hw: str):
-        """``saturation``: WARN for a clamped command, a cable length out of range, or an end stop that
-        carries load (a slider driven into it); a slider merely resting at its stop (e.g. homed there,
-        braked or held in place) is listed in ``at_end_stop`` but is not a saturation."""
+        """``saturation``: WARN for a clamped command, a slider at a mechanical end stop or pushed against a
+        travel end, a cable length out of range, a brake slipping at its tension ceiling, or the platform
+        in contact with the frame or an exit point. A slider parked at a travel end (e.g. homed there) is
+        not at an end stop (``msg_docs/driver_contract.md``)."""
         sat = sim.saturation()
-        loads = end_stop_loads(robot, sim.state, sim.applied_command)
-        pushed = loads > END_STOP_LOAD_N
         problems = []
         for label, mask, names in (('tension clamped', sat.tension_clamped, robot.cable_names),
                                    ('slider force clamped', sat.slider_force_clamped, robot.slider_names),
-                                   ('driven into its end stop', pushed, robot.slider_names),
-                                   ('cable length out of range', sat.length_out_of_range, robot.cable_names)):
+                                   ('at end stop', sat.at_end_stop, robot.slider_names),
+                                   ('cable length out of range', sat.length_out_of_range, robot.cable_names),
+                                   ('brake slipping at the tension ceiling', sat.brake_slipping, robot.cable_names)):
             hit = [n for n, flag in zip(names, mask) if flag]
             if hit:
                 problems.append(f'{label}: {", ".join(hit)}')
-        resting = [n for n, at in zip(robot.slider_names, sat.at_end_stop) if at]
-        message = '; '.join(problems) or 'within limits' + (f' (resting at an end stop: {", ".join(resting)})'
-                                                            if resting else '')
+        if sat.in_contact:
+            problems.append('platform in contact with the frame or an exit point')
+        stops = [n for n, at in zip(robot.slider_names, sat.at_end_stop) if at]
         return conversions.diagnostic_status(
-            f'{NODE_NAME}: saturation', 'WARN' if problems else 'OK', message,
+            f'{NODE_NAME}: saturation', 'WARN' if problems else 'OK', '; '.join(problems) or 'within limits',
             {'tensions': sim.state.tensions, 'tension_min': robot.tension_min, 'tension_max': robot.tension_max,
-             'sliders': sim.state.sliders, 'at_end_stop': resting, 'end_stop_load_n': loads}, hardware_id=hw)
+             'sliders': sim.state.sliders, 'at_end_stop': stops}, hardware_id=hw)
 
     def _publish_diagnostics(self) -> None:
         self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses() + [self.guard.status()],
