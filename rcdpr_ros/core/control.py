@@ -1184,6 +1184,12 @@ class PoseControlLoop:
             if best is None or worst > best[1] + 1e-9:
                 best = (name, worst, legs)
         name, worst, legs = best
+        if not worst >= threshold:    # feasible at both ends, not on the way: the move would saturate
+            return GoalDecision(False, f'goal ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}): every planned path leaves the '
+                                f'wrench-feasible set (smallest capacity margin along the best path, {name}: '
+                                f'{worst:.3g} < {threshold:.3g}); send an intermediate goal first', g,
+                                margin_current=margin_now, reconfigure=reconfigure, slider_goal=s_goal,
+                                margin_planned=margin_goal, path_margin=worst, strategy=name)
         vmax = np.concatenate([st.max_speed, np.full(r.n_sliders, st.slider_speed)])
         self._segments = [MinimumJerkMove.plan(a, b, vmax, st.min_duration) for a, b in legs]
         self._start_time = float(now)
