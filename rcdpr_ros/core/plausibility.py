@@ -69,7 +69,7 @@ class PlausibilityLimits:
 
     max_cable_speed: float = 3.0
     max_slider_speed: float = 2.0
-    velocity_tolerance: float = 0.05
+    velocity_tolerance: float = 0.3
     velocity_relative_tolerance: float = 0.5
     position_tolerance: float = 1e-3
     length_tolerance: float = 0.05

@@ -45,9 +45,10 @@ from rcdpr_ros.core.aws import aws_summary, available_wrench_set
 from rcdpr_ros.core.control import ConfigurationEstimate, ConfigurationEstimator
 from rcdpr_ros.core.errors import RcdprError
 from rcdpr_ros.core.kinematics import cable_length_problems
+from rcdpr_ros.core.plausibility import ImplausibleSample, JointPlausibility
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import wrench_jacobian
-from rcdpr_ros.ros import conversions, hot_path, qos
+from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.callback_guard import CallbackGuard
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, frame_id_ok, one_of
@@ -87,6 +88,7 @@ def parameter_specs(robot) -> list:
         ParameterSpec('stamp_tolerance_s', 1.0, 'joint_states stamps further than this from the clock (s) are '
                       'reported (replayed or skewed sensor data).', range=(0.001, 1e6)),
         ParameterSpec('diagnostics_period_s', 1.0, 'Period (s) of /diagnostics.', range=(0.05, 60.0)),
+        *input_guards.plausibility_specs(),
     ]
 
 
@@ -105,6 +107,9 @@ class ModelNode(Node):
         self.params.add_listener(self._on_parameters)
         self.estimator = ConfigurationEstimator(self.model.robot, p.fk_tolerance)
         self._fk_tolerance_dirty = False
+        self.plausibility = JointPlausibility(self.model.robot, input_guards.plausibility_limits(p))
+        self.plausibility_report = input_guards.PlausibilityReport(self.plausibility, f'{NODE_NAME}: joint_states',
+                                                                   base.name)
 
         self.received = self.published = self.rejected = self.fk_failures = self.skipped = 0
         self._next_sample_time = -math.inf
@@ -139,6 +144,7 @@ class ModelNode(Node):
                                                   event_callbacks=quiet_sub)
         self.aws_timer = self.create_timer(1.0 / p.aws_rate_hz, self.guard.wrap(self._on_aws_timer, 'aws_timer'))
         self.diag_timer = self.create_timer(0.1, self.guard.wrap(self._on_diag_timer, 'diagnostics_timer'))
+        input_guards.refuse_sim_time_without_clock(self)
         self.get_logger().info(f'modelling {base.name} ({p.formulation}), sliders {list(p.slider_status)}; '
                                f'AWS at {p.aws_rate_hz:g} Hz')
 
@@ -148,6 +154,8 @@ class ModelNode(Node):
             self.model.request(changes['slider_status'])
         if 'fk_tolerance' in changes:
             self._fk_tolerance_dirty = True
+        if changes.keys() & {s.name for s in input_guards.plausibility_specs()}:
+            self.plausibility.limits = input_guards.plausibility_limits(snapshot)
         self._aws_dirty = True
         self._last_diag = -math.inf
 
@@ -180,11 +188,19 @@ class ModelNode(Node):
             if extra:
                 self.get_logger().warning(f'joint_states: ignoring joint(s) {extra} that {robot.name} does not have')
             sl, cb = js.select(robot.slider_names), js.select(robot.cable_names)
-            est = self.estimator.update(sl.positions, cb.positions, sl.velocities,
-                                        cb.velocities, stamp=js.stamp)
+            # finite but implausible values: a jump is rejected, a wrong velocity replaced (named on /diagnostics)
+            checked = self.plausibility.check(sl.positions, cb.positions, sl.velocities, cb.velocities,
+                                              input_guards.sample_time(js.stamp))
+            if self.plausibility_report.sample(checked):
+                self._log.warning(f'joint_states: {self.plausibility_report.last_problem}', 1.0)
+            est = self.estimator.update(sl.positions, cb.positions, checked.slider_velocities,
+                                        checked.cable_velocities, stamp=js.stamp)
+            self.plausibility.accept(checked)
         except RcdprError as exc:
             self.rejected += 1
-            if isinstance(exc, conversions.ConversionError):
+            if isinstance(exc, ImplausibleSample):
+                self.plausibility_report.rejected(str(exc))
+            if isinstance(exc, (conversions.ConversionError, ImplausibleSample)):
                 self.last_error = f'joint_states rejected: {exc}'
             else:
                 self.fk_failures += 1
@@ -291,7 +307,8 @@ class ModelNode(Node):
         if est is not None:
             values.update({'pose': est.pose, 'twist': est.twist, 'sliders': est.sliders,
                            'fk_residual_m': est.residual, 'fk_iterations': est.iterations, 'state_age_s': age})
-        statuses = [conversions.diagnostic_status(f'{NODE_NAME}: estimate', level, message, values, hardware_id=hw)]
+        statuses = [conversions.diagnostic_status(f'{NODE_NAME}: estimate', level, message, values, hardware_id=hw),
+                    self.plausibility_report.status()]
         if self._aws_error:
             statuses.append(conversions.diagnostic_status(f'{NODE_NAME}: aws', 'ERROR', self._aws_error,
                                                           hardware_id=hw))

@@ -44,8 +44,9 @@ from std_msgs.msg import Float64MultiArray
 
 from rcdpr_ros.core.control import PoseControlLoop, PoseControlSettings, PoseGains
 from rcdpr_ros.core.errors import ConfigError, RcdprError
+from rcdpr_ros.core.limits import RateGate
 from rcdpr_ros.core.robot import load_robot
-from rcdpr_ros.ros import conversions, hot_path, qos
+from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.callback_guard import CallbackGuard
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
@@ -93,6 +94,7 @@ def parameter_specs(robot) -> list:
         ParameterSpec('estimate_timeout_s', 0.2, 'Stop publishing when the pose estimate is older than this (s).',
                       range=(0.005, 60.0)),
         ParameterSpec('diagnostics_period_s', 0.5, 'Period (s) of /diagnostics.', range=(0.05, 60.0)),
+        *input_guards.pose_loop_specs(),
     ]
 
 
@@ -100,6 +102,12 @@ def _cross_check(snap) -> str | None:
     if snap.margin_target < snap.margin_threshold:
         return f'margin_target {snap.margin_target:g} < margin_threshold {snap.margin_threshold:g}'
     return None
+
+
+def cross_check_for(robot):
+    """The cross check of the node's table: :func:`_cross_check`, then the limits derived from ``robot``
+    (PD stability of the sampled loop, no ``paper`` formulation in the loop)."""
+    return lambda snap: _cross_check(snap) or input_guards.pose_loop_problem(robot, snap)
 
 
 class PoseController(Node):
@@ -111,7 +119,7 @@ class PoseController(Node):
         self.robot_params = declare_parameters(self, [robot_spec()])
         base = load_robot(self.robot_params.snapshot.robot)
         self.guard = CallbackGuard(self.get_logger(), f'{NODE_NAME}: callbacks', base.name)
-        self.params = declare_parameters(self, ParameterTable(parameter_specs(base), cross_check=_cross_check))
+        self.params = declare_parameters(self, ParameterTable(parameter_specs(base), cross_check=cross_check_for(base)))
         p = self.params.snapshot
         self.model = PendingRobot(base, p.slider_status)
         self.loop = PoseControlLoop(self.model.robot, self._settings(p))
@@ -133,6 +141,8 @@ class PoseController(Node):
         self.last_goal_message = ''
         self.last_goal_level = 'OK'
         self.pending_goal: np.ndarray | None = None
+        self.goal_gate = RateGate(1.0 / p.goal_rate_hz)      # a flood of goals cannot starve the commands
+        self.goals_coalesced = 0
         self.cycles = self.skipped = 0
         self.min_scale_window = 1.0
         self._published_targets: np.ndarray | None = None
@@ -167,6 +177,7 @@ class PoseController(Node):
                                                 qos_overriding_options=overrides)
         self.timer = self.create_timer(1.0 / p.rate_hz if p.trigger == 'timer' else 0.1,
                                        self.guard.wrap(self._on_timer, 'timer'))
+        input_guards.refuse_sim_time_without_clock(self)
         self.get_logger().info(f'controlling {base.name} at {p.rate_hz:g} Hz (kp {list(p.kp)}, kd {list(p.kd)})')
 
     # ----- parameters ------------------------------------------------------------------------------
@@ -266,6 +277,13 @@ class PoseController(Node):
             self.last_goal_message = 'goal queued: waiting for the pose estimate and joint_states'
             self.last_goal_level = 'OK'
             return
+        if not self.goal_gate.take(time.monotonic()):
+            # faster than goal_rate_hz: the newest goal waits for the next free slot (the others are dropped)
+            self.goals_coalesced += self.pending_goal is not None
+            self.pending_goal = goal
+            return
+        self.goals_coalesced += self.pending_goal is not None     # (an older waiting goal is superseded)
+        self.pending_goal = None
         self._start_goal(goal)
 
     def _start_goal(self, goal: np.ndarray) -> None:
@@ -304,7 +322,7 @@ class PoseController(Node):
             self.skipped += 1
             self._maybe_diagnostics(now)
             return
-        if self.pending_goal is not None:
+        if self.pending_goal is not None and self.goal_gate.take(now):
             goal, self.pending_goal = self.pending_goal, None
             self._start_goal(goal)
         if not self.loop.active:
@@ -368,7 +386,7 @@ class PoseController(Node):
             level, message = 'OK', 'tracking'
         d = self.loop.decision
         goal_values = {'received': self.goals_received, 'rejected': self.goals_rejected,
-                       'message': self.last_goal_message}
+                       'coalesced': self.goals_coalesced, 'message': self.last_goal_message}
         if d is not None:
             goal_values.update({'goal': d.goal, 'reconfigure': d.reconfigure, 'strategy': d.strategy,
                                 'margin_current': d.margin_current, 'margin_planned': d.margin_planned,

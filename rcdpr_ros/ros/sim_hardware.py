@@ -36,7 +36,7 @@ from std_msgs.msg import Float64MultiArray
 from rcdpr_ros.core.errors import ConfigError, GeometryError, InputError
 from rcdpr_ros.core.robot import STATUSES, Robot, load_robot
 from rcdpr_ros.core.sim import RigSimulator, SimParameters
-from rcdpr_ros.ros import conversions, qos
+from rcdpr_ros.ros import conversions, input_guards, qos
 from rcdpr_ros.ros.callback_guard import CallbackGuard
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, frame_id_ok
@@ -96,6 +96,7 @@ def parameter_specs(robot: Robot) -> list:
         ParameterSpec('frame_id', 'world', 'Frame of platform_pose.', read_only=True, validator=frame_id_ok),
         ParameterSpec('diagnostics_period_s', 1.0, 'Period (s) of /diagnostics (also sent on watchdog changes).',
                       range=(0.05, 60.0)),
+        *input_guards.command_source_specs(),
     ]
 
 
@@ -152,6 +153,8 @@ class SimHardware(Node):
         self.command_sub = self.create_subscription(Float64MultiArray, 'actuator_commands',
                                                     self.guard.wrap(self._on_command, 'actuator_commands'),
                                                     qos.commands(), qos_overriding_options=overrides)
+        self.writers = input_guards.WriterWatch(self, 'actuator_commands')    # one command source
+        self.writers.allowed = tuple(p.command_sources)
         self._last_wall = time.monotonic()
         self._last_diag = -math.inf
         self.timer = self.create_timer(1.0 / p.publish_rate_hz, self.guard.wrap(self._on_cycle, 'cycle'))
@@ -179,6 +182,9 @@ class SimHardware(Node):
             self._pending_robot = self.base_robot.with_slider_status(list(self.pending_status))
         if changes.keys() & {'command_timeout_s', 'hold_tension', 'winch_time_constant_s', 'winch_rate_limit'}:
             self._params_dirty = True
+        if 'command_sources' in changes:
+            self.writers.allowed = tuple(changes['command_sources'])
+            self.writers.invalidate()
 
     def _apply_pending(self) -> None:
         if self._pending_robot is not None:
@@ -195,6 +201,9 @@ class SimHardware(Node):
 
     # ----- callbacks -------------------------------------------------------------------------------
     def _on_command(self, msg: Float64MultiArray) -> None:
+        if self.writers.blocked:     # a second writer: no message can be trusted (it does not say who sent it)
+            self.writers.refused += 1
+            return
         try:
             values = conversions.actuator_command_from_msg(msg, self.sim.robot.actuator_names)
             self.sim.set_command(values)
@@ -209,6 +218,10 @@ class SimHardware(Node):
         now = time.monotonic()
         elapsed, self._last_wall = now - self._last_wall, now
         self._apply_pending()
+        if self.writers.poll(now):
+            self._last_diag = -math.inf
+        if self.writers.blocked and not self.sim.in_hold:
+            self.sim.last_command_time = -math.inf       # hold now, not after command_timeout_s
         if not self.failure:
             max_steps = max(1, int(MAX_CATCH_UP_S / self.sim.params.dt))
             t0 = time.perf_counter()
@@ -290,7 +303,7 @@ class SimHardware(Node):
             f'{NODE_NAME}: model', 'OK', f'{robot.name}, sliders {list(robot.slider_status)}',
             {'robot': robot.name, 'slider_status': list(robot.slider_status), 'rate_hz': 1.0 / sim.params.dt,
              'sim_time_s': sim.state.time, 'mean_step_us': step_us}, hardware_id=hw)
-        return [watchdog, commands, saturation, model]
+        return [watchdog, commands, saturation, model, self.writers.status(f'{NODE_NAME}: command source', hw)]
 
     def _publish_diagnostics(self) -> None:
         self.diag_pub.publish(conversions.diagnostic_array(self.diagnostic_statuses() + [self.guard.status()],

@@ -58,8 +58,10 @@ from rcdpr_ros.core.control import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAF
                                     SliderHoldGains, command_in_layout)
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.kinematics import cable_length_problems
+from rcdpr_ros.core.limits import check_slider_targets
+from rcdpr_ros.core.plausibility import ImplausibleSample, JointPlausibility
 from rcdpr_ros.core.robot import load_robot
-from rcdpr_ros.ros import conversions, hot_path, qos
+from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.callback_guard import CallbackGuard
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, ParameterTable, declare_parameters, one_of
@@ -115,6 +117,9 @@ def parameter_specs(robot) -> list:
         ParameterSpec('fk_tolerance', 1e-9, 'Forward kinematics stops when the pose step is below this (m, rad).',
                       range=(1e-14, 1e-3)),
         ParameterSpec('diagnostics_period_s', 0.5, 'Period (s) of the aggregated /diagnostics.', range=(0.05, 60.0)),
+        *input_guards.plausibility_specs(),
+        *input_guards.slider_target_specs(),
+        *input_guards.command_source_specs(),
     ]
 
 
@@ -160,6 +165,9 @@ class TensionAllocatorNode(Node):
                                    p.hold_tension if p.hold_tension >= 0 else None, p.fk_tolerance)
         self.params.add_listener(self._on_parameters)
         self._rebuild = False
+        self.plausibility = JointPlausibility(self.model.robot, input_guards.plausibility_limits(p))
+        self.plausibility_report = input_guards.PlausibilityReport(self.plausibility, f'{NODE_NAME}: joint_states',
+                                                                   base.name)
         self.stats = _Stats()
         self.last_state_time = -math.inf
         self.last_state_error = ''
@@ -197,6 +205,9 @@ class TensionAllocatorNode(Node):
                                                    guarded(self._on_targets, 'slider_targets'),
                                                    qos.commands(), qos_overriding_options=overrides)
         self.diag_timer = self.create_timer(0.05, guarded(self._on_diag_timer, 'diagnostics_timer'))
+        self.writers = input_guards.WriterWatch(self, 'wrench_command')    # one command source
+        self.writers.allowed = tuple(p.command_sources)
+        input_guards.refuse_sim_time_without_clock(self)
         self.get_logger().info(f'allocating for {base.name} ({p.formulation}, {p.solver}); command order '
                                f'{list(self._layout_names(self.model.robot))}')
 
@@ -216,6 +227,11 @@ class TensionAllocatorNode(Node):
         # Runs in the parameter service callback: record, apply on the next cycle.
         if 'slider_status' in changes:
             self.model.request(changes['slider_status'])
+        if changes.keys() & {s.name for s in input_guards.plausibility_specs()}:
+            self.plausibility.limits = input_guards.plausibility_limits(snapshot)
+        if 'command_sources' in changes:
+            self.writers.allowed = tuple(changes['command_sources'])
+            self.writers.invalidate()
         if changes.keys() - {'slider_status', 'state_timeout_s', 'diagnostics_period_s'}:
             self._rebuild = True
 
@@ -288,8 +304,16 @@ class TensionAllocatorNode(Node):
         if not self._check_stamp(js.stamp):
             return
         try:
-            self.loop.update_state(sl.positions, cb.positions, sl.velocities, stamp=sl.stamp)
+            # finite but implausible values: a jump is rejected, a wrong velocity replaced (named on /diagnostics)
+            checked = self.plausibility.check(sl.positions, cb.positions, sl.velocities, cb.velocities,
+                                              input_guards.sample_time(sl.stamp))
+            if self.plausibility_report.sample(checked):
+                self._log.warning(f'joint_states: {self.plausibility_report.last_problem}', 1.0)
+            self.loop.update_state(sl.positions, cb.positions, checked.slider_velocities, stamp=sl.stamp)
+            self.plausibility.accept(checked)
         except RcdprError as exc:
+            if isinstance(exc, ImplausibleSample):
+                self.plausibility_report.rejected(str(exc))
             self._state_failed(exc)
             return
         self.last_state_time = arrival
@@ -307,14 +331,24 @@ class TensionAllocatorNode(Node):
         if len(msg.position) != len(msg.name):
             problems = [f'{len(msg.name)} names but {len(msg.position)} positions']
         else:
-            problems = self.loop.set_slider_targets(list(msg.name), list(msg.position), list(msg.velocity),
-                                                    now=time.monotonic())
+            # speed limit and carriage separation first: refused entries are dropped, the others applied
+            p, est = self.params.snapshot, self.loop.estimate
+            problems, refused = check_slider_targets(self.loop.robot, msg.name, msg.position, msg.velocity,
+                                                     self.loop.targets, None if est is None else est.sliders,
+                                                     p.slider_max_speed, p.slider_min_separation)
+            keep = [i for i, n in enumerate(msg.name) if n not in refused]
+            velocity = [msg.velocity[i] for i in keep] if len(msg.velocity) == len(msg.name) else list(msg.velocity)
+            problems += self.loop.set_slider_targets([msg.name[i] for i in keep], [msg.position[i] for i in keep],
+                                                     velocity, now=time.monotonic())
         if problems:
             self.last_target_problem = '; '.join(problems)
             self._log.warning(f'slider_targets: {self.last_target_problem}', 1.0)
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         t_start = time.perf_counter()
+        if self.writers.blocked:     # a second writer: no request can be trusted, the driver holds
+            self.writers.refused += 1
+            return
         self._apply_pending()
         self._refresh_state()
         now = time.monotonic()
@@ -441,9 +475,11 @@ class TensionAllocatorNode(Node):
             else:
                 message = f'{window["optimal"]} optimal cycle(s)'
         status = conversions.diagnostic_status(f'{NODE_NAME}: allocation', level, message, values, hardware_id=hw)
-        return [status]
+        return [status, self.plausibility_report.status(), self.writers.status(f'{NODE_NAME}: command source', hw)]
 
     def _on_diag_timer(self) -> None:
+        if self.writers.poll():
+            self._last_diag = -math.inf
         self._refresh_state()   # keeps the state fresh (and its problems known) without commands
         now = time.monotonic()
         period = now - self._last_diag
