@@ -6,7 +6,9 @@ Per ``joint_states`` sample (``sensor_msgs/JointState``, sensor-data QoS, matche
 * forward kinematics from the cable lengths and slider coordinates, warm-started from the last
   estimate -> ``platform_pose_estimate`` (``geometry_msgs/PoseStamped``, frame ``frame_id``, sensor
   data QoS, stamp of the joint state);
-* least-squares twist from the joint velocities (``l_dot = J_l twist + J_s s_dot``) ->
+* least-squares twist from the joint velocities (``l_dot = J_l twist + J_s s_dot``; implausible or
+  missing velocities replaced by the differentiated positions, a sample that jumps further than the
+  joints can move rejected: :mod:`rcdpr_ros.core.plausibility`, ``model_node: joint_states``) ->
   ``platform_twist_estimate`` (``geometry_msgs/TwistStamped``, world frame, sensor data QoS);
 * ``wrench_jacobian`` (``std_msgs/Float64MultiArray``, reliable keep-last-1, with every sample but at
   most ``jacobian_max_rate_hz``, default 200 Hz): rows ``fx, fy, mz`` (the

@@ -14,7 +14,10 @@ wall clock on each ``publish_rate_hz`` cycle) and
   tensions then active slider forces in ``robot.actuator_names`` order (N). Malformed commands are
   rejected (throttled warning, diagnostic) and the last good one stays in force;
 * goes to the safe hold (hold tension, sliders braked) after ``command_timeout_s`` without a good
-  command, and leaves it on the next good command.
+  command, and leaves it on the next good command;
+* accepts one command source: with a second writer on ``actuator_commands`` in the ROS graph (or one
+  not in ``command_sources``) it holds at once and refuses every command, ERROR on ``/diagnostics``
+  (``sim_hardware: command source``) naming the writers.
 
 Changing ``slider_status`` at run time switches the model on the next cycle; ``actuator_names``
 (read-only, owned by the node) then lists the new command order. See ``msg_docs/`` for the contract.
