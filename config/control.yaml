@@ -26,6 +26,9 @@
     marker_scale: [0.005, 0.005, 0.1]  # m per N (fx, fy), m per N m (mz)
     state_timeout_s: 0.5
     diagnostics_period_s: 1.0
+    plausible_cable_speed: 3.0      # fastest winch (m/s): faster length jumps reject the sample
+    plausible_slider_speed: 2.0     # fastest carriage (m/s)
+    velocity_tolerance: 0.3         # reported vs differentiated velocity (m/s, + 50 %): else differentiated
 
 /**/tension_allocator:
   ros__parameters:
@@ -46,6 +49,11 @@
     command_layout: actuator_names  # actuator_names (cables + active sliders) | all_sliders
     fk_tolerance: 1.0e-9
     diagnostics_period_s: 0.5       # 2 Hz aggregated status, solve-time percentiles
+    plausible_cable_speed: 3.0      # joint_states plausibility, as on model_node
+    plausible_slider_speed: 2.0
+    velocity_tolerance: 0.3
+    slider_min_separation: 0.05     # least distance between carriages of one rail in slider_targets (m)
+    # command_sources (default []: any one node): nodes allowed to write wrench_command, e.g. [pose_controller]
 
 /**/pose_controller:
   ros__parameters:
@@ -65,3 +73,8 @@
     min_gap: 0.1                    # least gap between sliders on one rail (m)
     estimate_timeout_s: 0.2
     diagnostics_period_s: 0.5
+    sample_period_s: 0.01           # joint_states period of the driver (s): the control period with trigger estimate
+    loop_delay_s: 0.01              # sample to command acting on the rig (s)  } the kp, kd stability bound
+    actuator_lag_s: 0.02            # winch tension loop time constant (s)     } (refused beyond it)
+    gain_margin: 2.0                # kp, kd must stay stable when doubled
+    goal_rate_hz: 10.0              # goals planned at most this often; the newest waits

@@ -141,9 +141,23 @@ class JointPlausibility:
         self.substitutions = 0
         self.rejections = 0
 
+    @property
+    def limits(self) -> PlausibilityLimits:
+        return self._limits
+
+    @limits.setter
+    def limits(self, limits: PlausibilityLimits) -> None:
+        r = self.robot
+        self._limits = limits
+        self._names = r.slider_names + r.cable_names
+        self._vmax = np.concatenate([np.full(r.n_sliders, limits.max_slider_speed),
+                                     np.full(r.n_cables, limits.max_cable_speed)])
+        self._length_limit = r.length_max + limits.length_tolerance
+
     def set_robot(self, robot: Robot) -> None:
         """Same rig, other slider statuses: the joints and their limits are unchanged."""
         self.robot = robot
+        self.limits = self._limits
 
     def reset(self) -> None:
         """Forget the previous sample (the next one is checked against the limits only)."""
@@ -165,16 +179,15 @@ class JointPlausibility:
         s = _array(slider_positions, 'slider_positions', r.n_sliders)
         c = _array(cable_positions, 'cable_positions', r.n_cables)
         measured = slider_velocities is not None and cable_velocities is not None
-        over = np.flatnonzero(c > r.length_max + lim.length_tolerance)
+        over = np.flatnonzero(c > self._length_limit)
         if over.size:
             i = int(over[0])
             self.rejections += 1
             raise ImplausibleSample(f'{r.cable_names[i]}: length {c[i]:.6g} m is beyond its maximum '
                                     f'{r.length_max[i]:g} m (+ {lim.length_tolerance:g} m): not a configuration '
                                     f'of the rig')
-        names = r.slider_names + r.cable_names
+        names, vmax = self._names, self._vmax
         q = np.concatenate([s, c])
-        vmax = np.concatenate([np.full(r.n_sliders, lim.max_slider_speed), np.full(r.n_cables, lim.max_cable_speed)])
         last = self._last
         dt = None if last is None else float(time) - last.time
         if last is not None:
