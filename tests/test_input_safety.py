@@ -60,6 +60,29 @@ def test_plausible_velocities_of_a_moving_platform_pass_unchanged():
     assert prev.differentiated and chk.substitutions == 0
 
 
+def test_a_sample_right_after_the_reference_is_not_differentiated():
+    """Two samples 0.5 ms apart with the same positions (a publisher that fired twice in one physics
+    step): the true 1 m/s is kept, not replaced by 0; a glitch beyond the speed limit in such a sample
+    takes the reference's velocity; the close sample does not become the reference."""
+    chk = JointPlausibility(ROBOT)
+    l0 = lengths_at([0.0, 0.0, 0.0])
+    v = np.array([1.0, -1.0, 0.5, -0.5])
+    chk.accept(chk.check(HOME, l0 - v * DT, np.zeros(4), v, time=0.0))
+    ref = chk.check(HOME, l0, np.zeros(4), v, time=DT)
+    chk.accept(ref)
+    same = chk.check(HOME, l0, np.zeros(4), v, time=DT + 5e-4)
+    assert same.substituted == () and not same.reference
+    np.testing.assert_array_equal(same.cable_velocities, v)
+    glitch = v.copy()
+    glitch[0] = 40.0
+    out = chk.check(HOME, l0, np.zeros(4), glitch, time=DT + 6e-4)
+    assert out.substituted == ('cable1',) and out.cable_velocities[0] == 1.0 and 'exceeds 3 m/s' in out.problems[0]
+    chk.accept(out)
+    nxt = chk.check(HOME, l0 + v * DT, np.zeros(4), v, time=2 * DT)          # differentiated over 10 ms again
+    assert nxt.differentiated and nxt.substituted == ()
+    np.testing.assert_allclose(nxt.cable_velocities, v)
+
+
 def test_a_length_jump_faster_than_the_winch_is_rejected_until_it_is_reachable():
     chk = JointPlausibility(ROBOT, PlausibilityLimits(max_cable_speed=3.0))
     l0 = lengths_at([0.0, 0.0, 0.0])

@@ -22,7 +22,10 @@ twist estimate such a sample gives a wrong velocity feedback, and the controller
 
 Between samples further apart than ``max_gap`` the differentiated position says nothing about the
 instantaneous velocity: the velocity check is skipped (measured values are used as reported, within
-``v_max``), the jump check still applies.
+``v_max``), the jump check still applies. A sample less than ``min_interval`` after the reference (two
+messages of one measurement cycle, or a driver whose publisher fired twice) is not differentiated
+either: a reported velocity beyond ``v_max`` takes the reference's, and the sample does not become
+the reference.
 
 Every length is in m, velocity in m/s, time in s (the caller's clock: the samples' stamps).
 """
@@ -65,6 +68,10 @@ class PlausibilityLimits:
         How far a cable length may exceed ``l_max`` before the sample is rejected (m), >= 0.
     max_gap : float
         Samples further apart than this (s, > 0) are not differentiated.
+    min_interval : float
+        Samples closer than this (s, >= 0) to the reference are not differentiated either (a position
+        quotient over a fraction of a millisecond is noise; a driver may send two samples of one
+        measurement cycle); they do not replace the reference.
     """
 
     max_cable_speed: float = 3.0
@@ -74,6 +81,7 @@ class PlausibilityLimits:
     position_tolerance: float = 1e-3
     length_tolerance: float = 0.05
     max_gap: float = 0.25
+    min_interval: float = 0.002
 
     def __post_init__(self) -> None:
         for name in ('max_cable_speed', 'max_slider_speed', 'max_gap'):
@@ -81,7 +89,7 @@ class PlausibilityLimits:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f'PlausibilityLimits.{name}: must be finite and > 0, got {v!r}')
         for name in ('velocity_tolerance', 'velocity_relative_tolerance', 'position_tolerance',
-                     'length_tolerance'):
+                     'length_tolerance', 'min_interval'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f'PlausibilityLimits.{name}: must be finite and >= 0, got {v!r}')
@@ -108,6 +116,9 @@ class PlausibleSample:
         Joints whose reported velocity was replaced by the differentiated one.
     problems : tuple of str
         One line per substituted joint, naming it and both values.
+    reference : bool
+        :meth:`JointPlausibility.accept` makes it the reference of the next checks (not when it came
+        less than ``min_interval`` after the current reference).
     """
 
     slider_positions: np.ndarray
@@ -119,6 +130,7 @@ class PlausibleSample:
     differentiated: bool
     substituted: tuple = ()
     problems: tuple = field(default_factory=tuple)
+    reference: bool = True
 
 
 class JointPlausibility:
@@ -200,8 +212,14 @@ class JointPlausibility:
                 self.rejections += 1
                 raise ImplausibleSample(f'{names[i]}: moved {step[i]:.4g} m in {max(dt, 0.0):.4g} s, faster than '
                                         f'it can move ({vmax[i]:g} m/s): sample rejected')
-        can_diff = dt is not None and 1e-6 < dt <= lim.max_gap
-        v_diff = (q - q_prev) / dt if can_diff else np.zeros(q.size)
+        can_diff = dt is not None and lim.min_interval <= dt <= lim.max_gap and dt > 0.0
+        close = dt is not None and dt < lim.min_interval
+        if can_diff:
+            v_diff = (q - q_prev) / dt
+        elif close:     # too close to differentiate: the reference's velocities stand in
+            v_diff = np.concatenate([last.slider_velocities, last.cable_velocities])
+        else:
+            v_diff = np.zeros(q.size)
         if measured:
             v = np.concatenate([_array(slider_velocities, 'slider_velocities', r.n_sliders),
                                 _array(cable_velocities, 'cable_velocities', r.n_cables)])
@@ -209,10 +227,10 @@ class JointPlausibility:
             if can_diff:
                 bad |= np.abs(v - v_diff) > lim.velocity_tolerance + lim.velocity_relative_tolerance * np.abs(v_diff)
             idx = np.flatnonzero(bad)
-            problems = tuple(f'{names[i]}: reported velocity {v[i]:.4g} m/s disagrees with its differentiated '
-                             f'position ({v_diff[i]:.4g} m/s)' + ('' if can_diff else
-                                                                    f' and exceeds {vmax[i]:g} m/s')
-                             + ': differentiated value used' for i in idx)
+            problems = tuple(f'{names[i]}: reported velocity {v[i]:.4g} m/s ' +
+                             (f'disagrees with its differentiated position ({v_diff[i]:.4g} m/s): differentiated '
+                              f'value used' if can_diff else
+                              f'exceeds {vmax[i]:g} m/s: {v_diff[i]:.4g} m/s used') for i in idx)
             v = v.copy()
             v[idx] = v_diff[idx]
             substituted = tuple(names[i] for i in idx)
@@ -222,11 +240,12 @@ class JointPlausibility:
         k = r.n_sliders
         return PlausibleSample(slider_positions=s, cable_positions=c, slider_velocities=v[:k], cable_velocities=v[k:],
                                time=float(time), measured=measured, differentiated=can_diff,
-                               substituted=substituted, problems=problems)
+                               substituted=substituted, problems=problems, reference=not close)
 
     def accept(self, sample: PlausibleSample) -> None:
-        """Make ``sample`` the reference of the next checks."""
-        self._last = sample
+        """Make ``sample`` the reference of the next checks (unless it was too close to the current one)."""
+        if sample.reference or self._last is None:
+            self._last = sample
 
 
 def _array(value: Any, name: str, size: int) -> np.ndarray:
