@@ -110,3 +110,39 @@ def test_use_sim_time_without_a_clock_is_refused(ros_context):
         assert node.get_parameter('use_sim_time').value is False
     finally:
         node.destroy_node()
+
+
+def test_sim_hardware_holds_with_a_second_writer_unless_command_sources_names_both(ros_context):
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+    from rcdpr_ros.ros import qos
+    from rcdpr_ros.ros.sim_hardware import SimHardware
+    sim = SimHardware(context=ros_context, parameter_overrides=OVERRIDES)
+    writers = [Node(name, context=ros_context) for name in ('tension_allocator', 'latency_1')]
+    try:
+        pubs = [w.create_publisher(Float64MultiArray, 'actuator_commands', qos.commands()) for w in writers]
+        watch = sim.writers
+
+        def polled():
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                watch.invalidate()
+                watch.poll()
+                if len(watch.writers) == 2:
+                    return True
+                time.sleep(0.05)
+            return False
+        assert polled(), watch.writers
+        assert watch.blocked and '/latency_1' in watch.problem and '/tension_allocator' in watch.problem
+        sim._on_cycle()
+        assert sim.sim.in_hold and watch.status('sim_hardware: command source', 'lab_4prpr').level == b'\x02'
+        sim._on_command(Float64MultiArray(data=[5.0] * 8))
+        assert watch.refused == 1 and sim.sim.command is None          # not applied
+        assert sim.set_parameters([Parameter('command_sources', value=['tension_allocator', '/latency_1'])])[0].successful
+        assert polled() and not watch.blocked
+        assert watch.status('sim_hardware: command source', 'lab_4prpr').level == b'\x00'
+        assert len(pubs) == 2
+    finally:
+        for w in writers:
+            w.destroy_node()
+        sim.destroy_node()

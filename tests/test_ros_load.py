@@ -123,9 +123,10 @@ def memory(loop) -> dict:
 def burst_scenario(ros_env, flood, rate: float, latency_rate: float = 50.0) -> dict:
     """Start the loop, settle at the goal, flood one input for BURST_S s while timing probe requests."""
     # the timing probe writes wrench_command next to pose_controller, a flood may write actuator_commands next
-    # to tension_allocator: the operator names every writer, else the rig holds (one command source)
+    # to tension_allocator: the operator names every writer, else the rig holds (one command source). Probes
+    # are named <name>_<index>: the loop's own is 0, the timing probe 1, a flood probe 2.
     loop = FullLoop(ros_env, goal=(0.15, -0.08, 0.05),
-                    command_sources=['pose_controller', 'latency', 'tension_allocator', 'flood'])
+                    command_sources=['pose_controller', 'tension_allocator', 'latency_1', 'flood_2'])
     assert loop.converged(), loop.outputs()
     lat = LatencyProbe(ros_env)
     assert loop.probe.wait_for(lambda: lat.pub.get_subscription_count() > 0, 5.0)
