@@ -167,11 +167,16 @@ def command_source_specs() -> list:
     ]
 
 
+#: Node name the ROS graph gives an endpoint whose participant is not discovered yet.
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+
+
 class WriterWatch:
     """The writers of a command topic, from the ROS graph, checked every ``period`` s.
 
     Writers whose QoS cannot reach the node's reliable subscription (a best-effort publisher) are
-    reported, not counted as sources: their messages never arrive.
+    reported, not counted as sources: their messages never arrive. An endpoint whose node is not
+    discovered yet (the graph names it ``_NODE_NAME_UNKNOWN_`` for a moment) is left to the next poll.
 
     Parameters
     ----------
@@ -203,6 +208,8 @@ class WriterWatch:
         self._next = now + self.period
         writers, incompatible = [], []
         for info in self.node.get_publishers_info_by_topic(self.topic):
+            if info.node_name == UNKNOWN_NODE:
+                continue    # an endpoint discovered before its node's name: named on a later poll
             ns = info.node_namespace.rstrip('/')
             name = f'{ns}/{info.node_name}'
             (incompatible if info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT else writers).append(name)
