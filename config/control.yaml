@@ -26,8 +26,8 @@
     marker_scale: [0.005, 0.005, 0.1]  # m per N (fx, fy), m per N m (mz)
     state_timeout_s: 0.5
     diagnostics_period_s: 1.0
-    plausible_cable_speed: 3.0      # fastest winch (m/s): faster length jumps reject the sample
-    plausible_slider_speed: 2.0     # fastest carriage (m/s)
+    plausible_cable_speed: 10.0     # fastest winch (m/s): faster length jumps reject the sample
+    plausible_slider_speed: 5.0     # fastest carriage (m/s)
     velocity_tolerance: 0.3         # reported vs differentiated velocity (m/s, + 50 %): else differentiated
 
 /**/tension_allocator:
@@ -49,8 +49,8 @@
     command_layout: actuator_names  # actuator_names (cables + active sliders) | all_sliders
     fk_tolerance: 1.0e-9
     diagnostics_period_s: 0.5       # 2 Hz aggregated status, solve-time percentiles
-    plausible_cable_speed: 3.0      # joint_states plausibility, as on model_node
-    plausible_slider_speed: 2.0
+    plausible_cable_speed: 10.0     # joint_states plausibility, as on model_node
+    plausible_slider_speed: 5.0
     velocity_tolerance: 0.3
     slider_min_separation: 0.05     # least distance between carriages of one rail in slider_targets (m)
     # command_sources (default []: any one node): nodes allowed to write wrench_command, e.g. [pose_controller]

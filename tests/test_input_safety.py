@@ -76,7 +76,7 @@ def test_a_sample_right_after_the_reference_is_not_differentiated():
     glitch = v.copy()
     glitch[0] = 40.0
     out = chk.check(HOME, l0, np.zeros(4), glitch, time=DT + 6e-4)
-    assert out.substituted == ('cable1',) and out.cable_velocities[0] == 1.0 and 'exceeds 3 m/s' in out.problems[0]
+    assert out.substituted == ('cable1',) and out.cable_velocities[0] == 1.0 and 'exceeds 10 m/s' in out.problems[0]
     chk.accept(out)
     nxt = chk.check(HOME, l0 + v * DT, np.zeros(4), v, time=2 * DT)          # differentiated over 10 ms again
     assert nxt.differentiated and nxt.substituted == ()

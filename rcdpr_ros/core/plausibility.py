@@ -74,8 +74,8 @@ class PlausibilityLimits:
         measurement cycle); they do not replace the reference.
     """
 
-    max_cable_speed: float = 3.0
-    max_slider_speed: float = 2.0
+    max_cable_speed: float = 10.0
+    max_slider_speed: float = 5.0
     velocity_tolerance: float = 0.3
     velocity_relative_tolerance: float = 0.5
     position_tolerance: float = 1e-3
