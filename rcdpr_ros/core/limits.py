@@ -25,7 +25,6 @@ import math
 from typing import Any, Sequence
 
 import numpy as np
-import scipy.linalg
 
 from .errors import ConfigError
 from .robot import ACTIVE, Robot
@@ -87,6 +86,7 @@ def pd_spectral_radius(mass: float, damping: float, kp: float, kd: float, timing
     if not (mass > 0 and damping >= 0 and kp >= 0 and kd >= 0):
         raise ConfigError(f'pd_spectral_radius: need mass > 0, damping, kp, kd >= 0; got {mass}, {damping}, '
                           f'{kp}, {kd}')
+    import scipy.linalg     # (here: sim_hardware and model_node import this module and start faster without)
     tau = timing.actuator_lag
     if tau > 0:
         a = np.array([[0.0, 1.0, 0.0], [0.0, -damping / mass, 1.0 / mass], [0.0, 0.0, -1.0 / tau]])
