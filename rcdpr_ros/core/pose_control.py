@@ -398,6 +398,12 @@ class PoseControlLoop:
                                 f'capacity margin {margin_goal:.3g} < {threshold:.3g} (current sliders '
                                 f'{margin_now:.3g})', g, margin_current=margin_now, margin_planned=margin_goal)
         name, worst, legs = self._best_path(g, p0, s0, s_goal, reconfigure)
+        if not worst >= threshold:    # feasible at both ends, not on the way: the move would saturate
+            return GoalDecision(False, f'goal ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}): every planned path leaves the '
+                                f'wrench-feasible set (smallest capacity margin along the best path, {name}: '
+                                f'{worst:.3g} < {threshold:.3g}); send an intermediate goal first', g,
+                                margin_current=margin_now, reconfigure=reconfigure, slider_goal=s_goal,
+                                margin_planned=margin_goal, path_margin=worst, strategy=name)
         vmax = np.concatenate([st.max_speed, np.full(r.n_sliders, st.slider_speed)])
         self._segments = [MinimumJerkMove.plan(a, b, vmax, st.min_duration) for a, b in legs]
         self._start_time = float(now)

@@ -6,7 +6,9 @@ Per ``joint_states`` sample (``sensor_msgs/JointState``, sensor-data QoS, matche
 * forward kinematics from the cable lengths and slider coordinates, warm-started from the last
   estimate -> ``platform_pose_estimate`` (``geometry_msgs/PoseStamped``, frame ``frame_id``, sensor
   data QoS, stamp of the joint state);
-* least-squares twist from the joint velocities (``l_dot = J_l twist + J_s s_dot``) ->
+* least-squares twist from the joint velocities (``l_dot = J_l twist + J_s s_dot``; implausible or
+  missing velocities replaced by the differentiated positions, a sample that jumps further than the
+  joints can move rejected: :mod:`rcdpr_ros.core.plausibility`, ``model_node: joint_states``) ->
   ``platform_twist_estimate`` (``geometry_msgs/TwistStamped``, world frame, sensor data QoS);
 * ``wrench_jacobian`` (``std_msgs/Float64MultiArray``, reliable keep-last-1, with every sample but at
   most ``jacobian_max_rate_hz``, default 200 Hz): rows ``fx, fy, mz`` (the
@@ -47,8 +49,9 @@ from rcdpr_ros.core.aws import aws_summary, available_wrench_set
 from rcdpr_ros.core.errors import RcdprError
 from rcdpr_ros.core.estimation import ConfigurationEstimate, ConfigurationEstimator
 from rcdpr_ros.core.kinematics import cable_length_problems
+from rcdpr_ros.core.plausibility import ImplausibleSample, JointPlausibility
 from rcdpr_ros.core.wrench import wrench_jacobian
-from rcdpr_ros.ros import conversions, hot_path, qos
+from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, frame_id_ok, one_of
 from rcdpr_ros.ros.robot_node import SliderStatusLink, set_up_robot_node
@@ -88,6 +91,7 @@ def parameter_specs(robot) -> list:
         ParameterSpec('stamp_tolerance_s', 1.0, 'joint_states stamps further than this from the clock (s) are '
                       'reported (replayed or skewed sensor data).', range=(0.001, 1e6)),
         ParameterSpec('diagnostics_period_s', 1.0, 'Period (s) of /diagnostics.', range=(0.05, 60.0)),
+        *input_guards.plausibility_specs(),
     ]
 
 
@@ -103,6 +107,9 @@ class ModelNode(Node):
         p = self.params.snapshot
         self.estimator = ConfigurationEstimator(self.model.robot, p.fk_tolerance)
         self._fk_tolerance_dirty = False
+        self.plausibility = JointPlausibility(self.model.robot, input_guards.plausibility_limits(p))
+        self.plausibility_report = input_guards.PlausibilityReport(self.plausibility, f'{NODE_NAME}: joint_states',
+                                                                   base.name)
 
         self.received = self.published = self.rejected = self.fk_failures = self.skipped = 0
         self._next_sample_time = -math.inf
@@ -138,6 +145,7 @@ class ModelNode(Node):
         self.aws_timer = self.create_timer(1.0 / p.aws_rate_hz, self.guard.wrap(self._on_aws_timer, 'aws_timer'))
         self.diag_timer = self.create_timer(0.1, self.guard.wrap(self._on_diag_timer, 'diagnostics_timer'))
         self.link = SliderStatusLink(self, self.setup)
+        input_guards.refuse_sim_time_without_clock(self)
         self.get_logger().info(f'modelling {base.name} ({p.formulation}), sliders {list(p.slider_status)}; '
                                f'AWS at {p.aws_rate_hz:g} Hz')
 
@@ -148,6 +156,8 @@ class ModelNode(Node):
             self.link.changed(changes['slider_status'])
         if 'fk_tolerance' in changes:
             self._fk_tolerance_dirty = True
+        if changes.keys() & {s.name for s in input_guards.plausibility_specs()}:
+            self.plausibility.limits = input_guards.plausibility_limits(snapshot)
         self._aws_dirty = True
         self._last_diag = -math.inf
 
@@ -180,11 +190,19 @@ class ModelNode(Node):
             if extra:
                 self.get_logger().warning(f'joint_states: ignoring joint(s) {extra} that {robot.name} does not have')
             sl, cb = js.select(robot.slider_names), js.select(robot.cable_names)
-            est = self.estimator.update(sl.positions, cb.positions, sl.velocities,
-                                        cb.velocities, stamp=js.stamp)
+            # finite but implausible values: a jump is rejected, a wrong velocity replaced (named on /diagnostics)
+            checked = self.plausibility.check(sl.positions, cb.positions, sl.velocities, cb.velocities,
+                                              input_guards.sample_time(js.stamp))
+            if self.plausibility_report.sample(checked):
+                self._log.warning(f'joint_states: {self.plausibility_report.last_problem}', 1.0)
+            est = self.estimator.update(sl.positions, cb.positions, checked.slider_velocities,
+                                        checked.cable_velocities, stamp=js.stamp)
+            self.plausibility.accept(checked)
         except RcdprError as exc:
             self.rejected += 1
-            if isinstance(exc, conversions.ConversionError):
+            if isinstance(exc, ImplausibleSample):
+                self.plausibility_report.rejected(str(exc))
+            if isinstance(exc, (conversions.ConversionError, ImplausibleSample)):
                 self.last_error = f'joint_states rejected: {exc}'
             else:
                 self.fk_failures += 1
@@ -291,7 +309,8 @@ class ModelNode(Node):
         if est is not None:
             values.update({'pose': est.pose, 'twist': est.twist, 'sliders': est.sliders,
                            'fk_residual_m': est.residual, 'fk_iterations': est.iterations, 'state_age_s': age})
-        statuses = [conversions.diagnostic_status(f'{NODE_NAME}: estimate', level, message, values, hardware_id=hw)]
+        statuses = [conversions.diagnostic_status(f'{NODE_NAME}: estimate', level, message, values, hardware_id=hw),
+                    self.plausibility_report.status()]
         if self._aws_error:
             statuses.append(conversions.diagnostic_status(f'{NODE_NAME}: aws', 'ERROR', self._aws_error,
                                                           hardware_id=hw))

@@ -43,8 +43,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from rcdpr_ros.core.errors import ConfigError, RcdprError
+from rcdpr_ros.core.limits import RateGate
 from rcdpr_ros.core.pose_control import PoseControlLoop, PoseControlSettings, PoseGains
-from rcdpr_ros.ros import conversions, hot_path, qos
+from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, one_of
 from rcdpr_ros.ros.robot_node import SliderStatusLink, set_up_robot_node
@@ -92,6 +93,7 @@ def parameter_specs(robot) -> list:
         ParameterSpec('estimate_timeout_s', 0.2, 'Stop publishing when the pose estimate is older than this (s).',
                       range=(0.005, 60.0)),
         ParameterSpec('diagnostics_period_s', 0.5, 'Period (s) of /diagnostics.', range=(0.05, 60.0)),
+        *input_guards.pose_loop_specs(),
     ]
 
 
@@ -101,13 +103,19 @@ def _cross_check(snap) -> str | None:
     return None
 
 
+def cross_check_for(robot):
+    """The cross check of the node's table: :func:`_cross_check`, then the limits derived from ``robot``
+    (PD stability of the sampled loop, no ``paper`` formulation in the loop)."""
+    return lambda snap: _cross_check(snap) or input_guards.pose_loop_problem(robot, snap)
+
+
 class PoseController(Node):
     """The pose controller node (see the module docstring)."""
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
         self._log = hot_path.ThrottledLogger(self.get_logger())
-        self.setup = set_up_robot_node(self, NODE_NAME, parameter_specs, cross_check=_cross_check,
+        self.setup = set_up_robot_node(self, NODE_NAME, parameter_specs, cross_check_for=cross_check_for,
                                        listener=self._on_parameters)
         self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
         self.model, base = self.setup.model, self.setup.base
@@ -131,6 +139,8 @@ class PoseController(Node):
         self.last_goal_state = 'none'       # none | queued | accepted | rejected (the goal status' 'state')
         self.last_goal: np.ndarray | None = None
         self.pending_goal: np.ndarray | None = None
+        self.goal_gate = RateGate(1.0 / p.goal_rate_hz)      # a flood of goals cannot starve the commands
+        self.goals_coalesced = 0
         self.cycles = self.skipped = 0
         self.min_scale_window = 1.0
         self._published_targets: np.ndarray | None = None
@@ -165,6 +175,7 @@ class PoseController(Node):
         self.timer = self.create_timer(1.0 / p.rate_hz if p.trigger == 'timer' else 0.1,
                                        self.guard.wrap(self._on_timer, 'timer'))
         self.link = SliderStatusLink(self, self.setup)
+        input_guards.refuse_sim_time_without_clock(self)
         self.get_logger().info(f'controlling {base.name} at {p.rate_hz:g} Hz (kp {list(p.kp)}, kd {list(p.kd)})')
 
     # ----- parameters ------------------------------------------------------------------------------
@@ -265,6 +276,13 @@ class PoseController(Node):
             self.last_goal_message = 'goal queued: waiting for the pose estimate and joint_states'
             self.last_goal_level, self.last_goal_state, self.last_goal = 'OK', 'queued', goal
             return
+        if not self.goal_gate.take(time.monotonic()):
+            # faster than goal_rate_hz: the newest goal waits for the next free slot (the others are dropped)
+            self.goals_coalesced += self.pending_goal is not None
+            self.pending_goal = goal
+            return
+        self.goals_coalesced += self.pending_goal is not None     # (an older waiting goal is superseded)
+        self.pending_goal = None
         self._start_goal(goal)
 
     def _start_goal(self, goal: np.ndarray) -> None:
@@ -301,7 +319,7 @@ class PoseController(Node):
             self.skipped += 1
             self._maybe_diagnostics(now)
             return
-        if self.pending_goal is not None:
+        if self.pending_goal is not None and self.goal_gate.take(now):
             goal, self.pending_goal = self.pending_goal, None
             self._start_goal(goal)
         if not self.loop.active:
@@ -361,7 +379,7 @@ class PoseController(Node):
             level, message = 'OK', 'tracking'
         d = self.loop.decision
         goal_values = {'received': self.goals_received, 'rejected': self.goals_rejected,
-                       'message': self.last_goal_message, 'state': self.last_goal_state,
+                       'coalesced': self.goals_coalesced, 'message': self.last_goal_message, 'state': self.last_goal_state,
                        'last_goal': self.last_goal if self.last_goal is not None else []}
         if d is not None:
             goal_values.update({'goal': d.goal, 'reconfigure': d.reconfigure, 'strategy': d.strategy,

@@ -74,7 +74,7 @@ class RobotNodeSetup:
 
 
 def set_up_robot_node(node: Any, node_name: str, specs_for: SpecsFor, *, cross_check: Callable | None = None,
-                      listener: Listener | None = None) -> RobotNodeSetup:
+                      cross_check_for: Callable | None = None, listener: Listener | None = None) -> RobotNodeSetup:
     """Run the shared start-up sequence (see the module docstring) on ``node``.
 
     Parameters
@@ -87,6 +87,9 @@ def set_up_robot_node(node: Any, node_name: str, specs_for: SpecsFor, *, cross_c
         ``specs_for(robot) -> ParameterSpec rows`` of the node's table; it must contain ``slider_status``.
     cross_check : callable, optional
         Rule between parameters (see :class:`~rcdpr_ros.ros.parameters.ParameterTable`).
+    cross_check_for : callable, optional
+        ``cross_check_for(robot) -> cross_check``: a rule that depends on the loaded robot (e.g. the gain
+        bounds derived from its mass); takes the place of ``cross_check``.
     listener : callable, optional
         ``listener(snapshot, changes)`` after each accepted update of the table (keep it short).
 
@@ -98,6 +101,8 @@ def set_up_robot_node(node: Any, node_name: str, specs_for: SpecsFor, *, cross_c
     robot_params = declare_parameters(node, [robot_spec()])
     base = load_robot(robot_params.snapshot.robot)
     guard = CallbackGuard(node.get_logger(), f'{node_name}: callbacks', base.name)
+    if cross_check_for is not None:
+        cross_check = cross_check_for(base)
     params = declare_parameters(node, ParameterTable(specs_for(base), cross_check=cross_check))
     model = PendingRobot(base, params.snapshot.slider_status)
 

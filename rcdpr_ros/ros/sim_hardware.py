@@ -17,7 +17,10 @@ slows the simulated time, not the node's publishing or its taking of commands) a
 * starts in the safe hold at power-up and goes back to it after ``command_timeout_s`` without a good
   command: a *position* hold (every winch brakes and holds its cable length, with the stiffness
   ``hold_stiffness`` and the tension ceiling ``hold_tension_ceiling``; every slider brakes), and leaves
-  it on the next good command.
+  it on the next good command;
+* accepts one command source: with a second writer on ``actuator_commands`` in the ROS graph (or one
+  not in ``command_sources``) it holds at once and refuses every command, ERROR on ``/diagnostics``
+  (``sim_hardware: command source``) naming the writers.
 
 Changing ``slider_status`` at run time switches the model on the next cycle; ``actuator_names``
 (read-only, owned by the node) then lists the new command order. The status is shared with the
@@ -46,7 +49,7 @@ from std_msgs.msg import Float64MultiArray
 from rcdpr_ros.core.errors import GeometryError, InputError
 from rcdpr_ros.core.robot import Robot
 from rcdpr_ros.core.sim import RigSimulator, SimParameters
-from rcdpr_ros.ros import conversions, qos
+from rcdpr_ros.ros import conversions, input_guards, qos
 from rcdpr_ros.ros.lifecycle import ManagedNode
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, declare_parameters, frame_id_ok, larger_weakens
@@ -101,6 +104,7 @@ def parameter_specs(robot: Robot) -> list:
         ParameterSpec('diagnostics_period_s', 1.0, 'Period (s) of /diagnostics (also sent on watchdog changes).',
                       range=(0.05, 60.0)),
         autostart_spec(),
+        *input_guards.command_source_specs(),
     ]
 
 
@@ -166,6 +170,8 @@ class SimHardware(ManagedNode):
         self.command_sub = self.create_subscription(Float64MultiArray, 'actuator_commands',
                                                     self.guard.wrap(self._on_command, 'actuator_commands'),
                                                     qos.commands(), qos_overriding_options=overrides)
+        self.writers = input_guards.WriterWatch(self, 'actuator_commands')    # one command source
+        self.writers.allowed = tuple(p.command_sources)
         self._last_wall = time.monotonic()
         self._last_diag = -math.inf
         self.timer = self.create_timer(1.0 / self.params.snapshot.publish_rate_hz,
@@ -208,6 +214,9 @@ class SimHardware(ManagedNode):
         if changes.keys() & {'command_timeout_s', 'hold_tension', 'winch_time_constant_s', 'winch_rate_limit',
                              'hold_stiffness', 'hold_tension_ceiling'}:
             self._params_dirty = True
+        if 'command_sources' in changes and getattr(self, 'writers', None) is not None:
+            self.writers.allowed = tuple(changes['command_sources'])
+            self.writers.invalidate()
 
     def _apply_pending(self) -> None:
         robot = self.model.take()
@@ -227,6 +236,9 @@ class SimHardware(ManagedNode):
         if not self.is_active:      # configured but not active: the rig stays in its hold
             self.ignored_inactive += 1
             return
+        if self.writers.blocked:     # a second writer: no message can be trusted (it does not say who sent it)
+            self.writers.refused += 1
+            return
         try:
             values = conversions.actuator_command_from_msg(msg, self.sim.robot.actuator_names)
             self.sim.set_command(values)
@@ -241,6 +253,10 @@ class SimHardware(ManagedNode):
         now = time.monotonic()
         elapsed, self._last_wall = now - self._last_wall, now
         self._apply_pending()
+        if self.writers.poll(now):
+            self._last_diag = -math.inf
+        if self.writers.blocked and not self.sim.in_hold:
+            self.sim.last_command_time = -math.inf       # hold now, not after command_timeout_s
         if not self.failure:
             max_steps = max(1, int(MAX_CATCH_UP_S / self.sim.params.dt))
             t0 = time.perf_counter()
@@ -322,7 +338,7 @@ class SimHardware(ManagedNode):
             {'robot': robot.name, 'slider_status': list(robot.slider_status), 'rate_hz': 1.0 / sim.params.dt,
              'sim_time_s': sim.state.time, 'mean_step_us': step_us, 'lifecycle_state': self.lifecycle_state,
              'slider_status_adopted': self.link.adopted if self.link is not None else 0}, hardware_id=hw)
-        return [watchdog, commands, saturation, model]
+        return [watchdog, commands, saturation, model, self.writers.status(f'{NODE_NAME}: command source', hw)]
 
     @staticmethod
     def _saturation_status(robot: Robot, sim: RigSimulator, hw: str):
