@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from rcdpr_ros.core.control import PoseControlLoop, PoseControlSettings, PoseGains
+from rcdpr_ros.core.pose_control import PoseControlLoop, PoseControlSettings, PoseGains
 from rcdpr_ros.core.errors import ConfigError
 from rcdpr_ros.core.kinematics import cable_geometry
 from rcdpr_ros.core.limits import (LoopTiming, RateGate, check_slider_targets, command_writers_problem,
@@ -226,7 +226,7 @@ def test_two_carriages_of_one_rail_cannot_be_driven_through_each_other():
 
 
 def test_allocation_loop_gets_only_the_accepted_targets():
-    from rcdpr_ros.core.control import AllocationLoop
+    from rcdpr_ros.core.allocation_loop import AllocationLoop
     loop = AllocationLoop(ROBOT)
     loop.update_state(HOME, lengths_at([0.0, 0.0, 0.0]))
     problems, refused = check_slider_targets(ROBOT, ['slider1', 'slider4'], [0.5, 0.5], [1e300, 0.0], loop.targets,

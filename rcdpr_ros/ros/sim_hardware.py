@@ -171,7 +171,7 @@ class SimHardware(ManagedNode):
                                                     self.guard.wrap(self._on_command, 'actuator_commands'),
                                                     qos.commands(), qos_overriding_options=overrides)
         self.writers = input_guards.WriterWatch(self, 'actuator_commands')    # one command source
-        self.writers.allowed = tuple(p.command_sources)
+        self.writers.allowed = tuple(self.params.snapshot.command_sources)
         self._last_wall = time.monotonic()
         self._last_diag = -math.inf
         self.timer = self.create_timer(1.0 / self.params.snapshot.publish_rate_hz,
