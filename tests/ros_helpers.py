@@ -268,6 +268,7 @@ class FullLoop:
         """
         self.goal = np.array(goal, dtype=float)
         assert self.probe.wait_for(lambda: self.goal_pub.get_subscription_count() > 0, 10.0)
+
         def names_this_goal(status) -> bool:
             values = status_values(status)
             if values.get('state') != 'accepted':

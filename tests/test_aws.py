@@ -293,6 +293,7 @@ def test_statics_aws_is_the_set_reachable_within_slider_limits():
     assert np.all(np.abs(forces) <= 0.1 + 1e-12)
     wrenches = tensions @ jac.matrix[:, :4].T
     assert np.all(poly.contains(wrenches, tol=1e-12))
+
     def lp(target, force_bound):
         a_eq = np.vstack([jac.matrix, jac.equality_matrix])
         b_eq = np.concatenate([target, np.zeros(4)])

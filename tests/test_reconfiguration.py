@@ -194,7 +194,6 @@ def test_default_goal_is_wrench_closure_when_the_required_set_is_the_zero_wrench
     assert not plan_sliders(robot, pose, required=box, movable=[], budget=BUDGET).reached
 
 
-
 def test_plan_cli_default_goal_on_a_pose_without_closure(capsys):
     args = ['plan', 'paper_4rpr', '--pose', '0', '0', '0.5', '--objective', 'min_travel', '--budget', str(BUDGET),
             '--json']

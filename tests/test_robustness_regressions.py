@@ -258,6 +258,7 @@ def _degenerate_robot():
     (tension [0, 0], slider force [0, 0]), passive and active sliders on one rail."""
     from rcdpr_ros.core.robot import robot_from_dict
     top = {'origin': [0.0, 1.96875], 'travel': [-1.640625, 1.640625]}
+
     def chain(i, attach, tension, anchor=None, slider=None):
         cable = {'name': f'cable{i}', 'type': 'P', 'status': 'active', 'tension': tension, 'length': [1e-3, 70.0]}
         contact = {'name': f'contact{i}', 'type': 'R', 'status': 'passive', 'attachment': attach}

@@ -274,6 +274,7 @@ def _set_status(conductor, status: tuple, robot: Robot, printer) -> str:
         if not result.successful:
             return f'{node} refused slider_status {list(status)}: {result.reason}'
     expected = robot.with_slider_status(list(status)).actuator_names
+
     def switched() -> bool:
         latest = conductor.latest('commands')
         return latest is not None and tuple(latest[1]) == expected

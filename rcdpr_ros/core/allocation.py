@@ -842,4 +842,3 @@ def allocate(problem: AllocationProblem, solver: str = 'daqp',
              settings: AllocationSettings | None = None) -> AllocationResult:
     """One-shot allocation (a fresh :class:`TensionAllocator`: cold start, no previous command)."""
     return TensionAllocator(solver, settings).solve(problem)
-

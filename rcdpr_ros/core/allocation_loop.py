@@ -40,6 +40,7 @@ COMMAND_FRAMES = ('world', 'platform', '')
 STATUS_LAST_SAFE = 'last_safe_command'
 STATUS_HOLD = 'safe_hold'
 
+
 @dataclass(frozen=True)
 class SliderHoldGains:
     """Gains of the slider hold law (per active slider).

@@ -20,6 +20,7 @@ from .robot import Robot
 
 __all__ = ['ConfigurationEstimate', 'ConfigurationEstimator', 'twist_from_joint_rates']
 
+
 def twist_from_joint_rates(robot: Robot, pose: Any, sliders: Any, length_rates: Any,
                            slider_rates: Any = None) -> np.ndarray:
     r"""Platform twist from cable length rates and slider velocities (least squares).
@@ -216,4 +217,3 @@ class ConfigurationEstimator:
                 p[2] = float(wrap_angle(p[2]))
                 return p, residual, it, g
         return None
-

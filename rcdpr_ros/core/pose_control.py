@@ -33,6 +33,7 @@ from .wrench import FORMULATIONS
 __all__ = ['pose_error', 'PoseGains', 'MinimumJerkMove', 'ReferenceSample', 'pd_wrench', 'PdWrench',
            'PoseControlSettings', 'GoalDecision', 'ControlOutput', 'PoseControlLoop']
 
+
 def pose_error(goal: Any, pose: Any) -> np.ndarray:
     """``goal - pose`` with the angle difference wrapped to ``(-pi, pi]``, shape (3,)."""
     e = as_vector(goal, 'goal', 3) - as_vector(pose, 'pose', 3)

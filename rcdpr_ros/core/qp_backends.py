@@ -43,6 +43,7 @@ H_CHANGED, F_CHANGED = 1, 2
 #: Prefix of the solver names that go through qpsolvers.
 QPSOLVERS_PREFIX = 'qpsolvers:'
 
+
 def nullspace_solution(A: Any, b: Any, lower: Any, upper: Any, weights: Any, target: Any,
                        rank_tol: float = 1e-10) -> np.ndarray | None:
     r"""Exact minimiser with a single redundant direction (the 1-DOF null-space method).
@@ -230,7 +231,6 @@ def _bounded_lsq_scipy(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndar
         if np.all(np.isfinite(res.x)):
             return np.asarray(res.x, dtype=float), f'lsq_linear_{method}'
     return None, 'failed'
-
 
 
 class QpBuffers:
@@ -498,8 +498,6 @@ def qpsolvers_solve(ws: QpBuffers, b: np.ndarray, name: str, initvals) -> tuple:
     if sol.x is None or not sol.found or not np.all(np.isfinite(sol.x)):
         return None, FAILED, None
     return np.asarray(sol.x, dtype=float), OK, None
-
-
 
 
 def daqp_persistent(ws: QpBuffers, changed: int) -> tuple:

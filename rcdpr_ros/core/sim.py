@@ -361,6 +361,7 @@ _DEFAULT_PARAMS = SimParameters()
 # pure functions
 # ---------------------------------------------------------------------------------------------------
 
+
 class _Model:
     """Arrays of a (robot, params) pair precomputed for the step (one cached entry, by identity)."""
 

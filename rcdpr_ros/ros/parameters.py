@@ -586,4 +586,3 @@ def declare_parameters(node: Any, specs: Iterable[ParameterSpec] | ParameterTabl
         if reason is not None:
             raise ConfigError(f'{node.get_name()}: start-up parameters rejected: {reason}')
     return declared
-
