@@ -23,8 +23,8 @@ violation every solve) and a rate-limited lab_4prpr loop (``max_step`` and ``rat
 wrench path with steps the limit cannot follow at once). They report the status counts, the largest
 slider-equilibrium residual ``|E x - e|_inf`` (kept exact on every path), the median wrench error,
 bound violations against the actuator limits and the largest step ``|x - x_prev|_inf``. Fixed
-iteration counts keep the run well under a minute. BLAS is pinned to one thread; the garbage collector is off inside timed
-loops (as a real-time loop would run). ``--json`` prints one JSON object; ``--check`` exits 1 when a
+iteration counts keep the run well under a minute. BLAS is pinned to one thread; the garbage collector is off inside
+timed loops (as a real-time loop would run). ``--json`` prints one JSON object; ``--check`` exits 1 when a
 goal is missed.
 """
 from __future__ import annotations

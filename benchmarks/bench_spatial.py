@@ -186,7 +186,8 @@ def main() -> int:
               f"{p['feasible_gravity']}")
     m = data['margin']
     print(f"6D capacity margin, {m['generators']} generators: single p50 {m['single']['p50_us']:.1f} us, p99 "
-          f"{m['single']['p99_us']:.1f} us, max {m['single']['max_us']:.1f} us; batched {m['batched_rate_poses_per_s']:.0f} "
+          f"{m['single']['p99_us']:.1f} us, max {m['single']['max_us']:.1f} us; "
+          f"batched {m['batched_rate_poses_per_s']:.0f} "
           f"poses/s ({m['poses']} poses)")
     print(f"  reference {m['reference']}: p50 {m['reference_single']['p50_us']:.1f} us -> speed-up single "
           f"{m['speedup_single_p50']:.1f}x, batched {m['speedup_batched_per_pose']:.1f}x; max |error| "
@@ -194,8 +195,9 @@ def main() -> int:
     for a in data['allocation']:
         for label in ('fast', 'full'):
             r = a[label]
-            print(f"allocation {a['robot']} {a['shape']} {label:<4}: p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us, "
-                  f"max {r['max_us']:.1f} us; {r['optimal']}/{r['solves']} optimal, residual {r['wrench_residual_max']:.1e}, "
+            print(f"allocation {a['robot']} {a['shape']} {label:<4}: p50 {r['p50_us']:.1f} us, "
+                  f"p99 {r['p99_us']:.1f} us, max {r['max_us']:.1f} us; {r['optimal']}/{r['solves']} optimal, "
+                  f"residual {r['wrench_residual_max']:.1e}, "
                   f"equality {r['equality_residual_max']:.1e}, {r['bound_violations']} bound violations")
     return 0
 

@@ -514,7 +514,8 @@ def _r_cdpr_claims() -> list:
         key='4.2-single-base-gain', section='4.2',
         statement='the AWS at the end-effector is greatly increased simply with the addition of a single mobile base',
         quantity='AWS volume of paper_3rpr_1prpr / paper_4rpr at the centre, phi = 0',
-        paper=f'{vals["paper"]["ratio"]:.2f} x ({vals["paper"]["volume_1prpr"]:.3f} / {vals["paper"]["volume_4rpr"]:.3f})',
+        paper=(f'{vals["paper"]["ratio"]:.2f} x ({vals["paper"]["volume_1prpr"]:.3f} / '
+               f'{vals["paper"]["volume_4rpr"]:.3f})'),
         statics=f'{vals["statics"]["ratio"]:.2f} x ({vals["statics"]["volume_1prpr"]:.3f} / '
                 f'{vals["statics"]["volume_4rpr"]:.3f})',
         verdict=HOLDS if ok_p and ok_s else (HOLDS_PAPER if ok_p else (HOLDS_STATICS if ok_s else FAILS)),
@@ -596,7 +597,8 @@ MODEL_NOTE = ('The paper-model column is this project\'s reading of the printed 
               'keeps the Case-2 cable column, an active chain adds its slider column w_l1 and the Case-3 cable '
               'column w_l3), and every cable column is oriented so that the cable pulls (a non-negative force '
               'component along the cable, the paper\'s "positive tensions"); see `rcdpr_ros/core/wrench.py`. '
-              'A **fails** or **holds (statics only)** verdict on a wrench-set claim therefore says the claim does not follow from '
+              'A **fails** or **holds (statics only)** verdict on a wrench-set claim therefore says the claim does not '
+              'follow from '
               'these columns, not that the paper reports a different result.')
 
 
@@ -646,7 +648,8 @@ def render_markdown(report: Report, figures: Sequence[str] = ('figures/fig3_pape
                 f'| {row["robot"]} | [{", ".join(f"{v:g}" for v in lo)}] .. [{", ".join(f"{v:g}" for v in hi)}] | '
                 f'{row["grid"][0]} x {row["grid"][1]} x {len(row["orientations"])} phi '
                 f'({", ".join(f"{p:g}" for p in row["orientations"])}) | {c["union_area_m2"]["fixed"]:.3f} | '
-                f'{c["union_area_m2"]["optimal"]:.3f} | {c["feasible_poses"]["fixed"]} / {c["feasible_poses"]["optimal"]} | '
+                f'{c["union_area_m2"]["optimal"]:.3f} | '
+                f'{c["feasible_poses"]["fixed"]} / {c["feasible_poses"]["optimal"]} | '
                 f'{mm["fixed"]:.4f} / {mm["optimal"]:.4f} | {c["min_pose_gain"]:.2e} |')
     lines.append('')
     return '\n'.join(lines)

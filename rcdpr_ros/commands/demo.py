@@ -2,7 +2,8 @@
 
 Starts ``sim_hardware``, ``model_node``, ``tension_allocator`` and ``pose_controller`` as separate
 processes (loopback-only DDS; inside a private network namespace when run as root, so nothing reaches
-a real network; the rig first, and the others only once it is active and in its safe hold), then an in-process conductor node sends goal poses in turn: a translation, a second
+a real network; the rig first, and the others only once it is active and in its safe hold), then an
+in-process conductor node sends goal poses in turn: a translation, a second
 one, an orientation outside the wrench-closure interval of the home sliders (``pose_controller``
 re-plans the sliders), a goal with two sliders locked at run time (``slider_status`` set on every
 node), and a return home with the sliders active again. For each goal it waits until the ground-truth
@@ -481,7 +482,7 @@ def run(args: argparse.Namespace) -> int:
             for _, v in rec.violations[:5]:
                 print(f'  out of bounds: {v}')
         print('nodes stopped: ' + ', '.join(f'{n} exit {c}' + (f' ({signals[n]})' if signals[n] else '')
-                                           for n, c in codes.items()), flush=True)
+                                            for n, c in codes.items()), flush=True)
         if plotted:
             print(f'plot: {plot_path}', flush=True)
         print(f'rcdpr demo: {reached}/{n_goals} goals reached' + (f'; {failure}' if failure else '')

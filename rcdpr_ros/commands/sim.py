@@ -135,7 +135,8 @@ def run(args: argparse.Namespace) -> int:
     signals = {p.name: p.stop_signal for p in group.processes}
     ok = not early and all(c == 0 for c in codes.values())
     if args.json:
-        print(json.dumps({'robot': args.robot or 'from the parameter files', 'started': start, 'skipped': skipped, 'reason': reason,
+        print(json.dumps({'robot': args.robot or 'from the parameter files', 'started': start, 'skipped': skipped,
+                          'reason': reason,
                           'exit_codes': codes, 'stop_signals': signals,
                           'seconds': round(time.monotonic() - t0, 3), 'ok': ok}))
     else:

@@ -186,7 +186,7 @@ def _bounded_lsq_daqp(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarr
 
 
 def least_squares_with_equalities(J: np.ndarray, w: np.ndarray, E: np.ndarray, e: np.ndarray,
-                                   lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+                                  lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
     """``argmin ||J x - w||^2`` s.t. ``E x = e``, ``lo <= x <= hi`` (DAQP, proximal); ``None`` if infeasible.
 
     Runs every least-violation cycle, so the numpy calls are kept few (methods and dot products instead

@@ -627,7 +627,7 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
                                objective=objective, target_margin=target, slider_names=robot.slider_names,
                                movable=tuple(n for n, m in zip(robot.slider_names, cons.movable) if m))
     best_s, best_m, before, evals = _plan_max_margin(robot, poses, cur, formulation, req, budget, cons,
-                                                      tolerance, seed)
+                                                     tolerance, seed)
     target = None if target_margin is None else float(target_margin)
     reached = best_m >= (threshold if target is None else target)
     return SliderPlanBatch(sliders=best_s, margin=best_m, margin_before=before, gain=_gain(best_m, before),

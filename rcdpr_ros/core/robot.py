@@ -444,12 +444,12 @@ def robot_from_dict(raw: Mapping, source: str = 'robot') -> Robot:
     mass = as_number(_field(p, 'mass', pw, 1.0), f'{pw}.mass', positive=True)
     # (products, not **: a float power overflows with an exception, a product gives inf, rejected below)
     inertia = as_number(_field(p, 'inertia', pw, mass * (width * width + height * height) / 12.0),
-                      f'{pw}.inertia', positive=True)
+                        f'{pw}.inertia', positive=True)
     platform = Platform(width=width, height=height, mass=mass, inertia=inertia,
                         linear_damping=as_number(_field(p, 'linear_damping', pw, 0.0), f'{pw}.linear_damping',
-                                               nonnegative=True),
+                                                 nonnegative=True),
                         angular_damping=as_number(_field(p, 'angular_damping', pw, 0.0),
-                                                f'{pw}.angular_damping', nonnegative=True))
+                                                  f'{pw}.angular_damping', nonnegative=True))
     chains_raw = _field(raw, 'chains', source)
     if not isinstance(chains_raw, list) or len(chains_raw) < 1:
         raise ConfigError(f'{source}.chains: expected a non-empty list of chains, got {chains_raw!r}')

@@ -316,9 +316,10 @@ def spatial_robot_from_dict(raw: Mapping, source: str = 'robot') -> SpatialRobot
     cog = _V(_F(p, 'center_of_gravity', pw, [0.0, 0.0, 0.0]), f'{pw}.center_of_gravity', 3)
     inertia = _parse_inertia(_F(p, 'inertia', pw, None), f'{pw}.inertia', mass, np.maximum(psize, 1e-3))
     platform = Platform3(mass=mass, center_of_gravity=cog, inertia=inertia, size=psize,
-                         linear_damping=as_number(_F(p, 'linear_damping', pw, 0.0), f'{pw}.linear_damping', nonnegative=True),
+                         linear_damping=as_number(_F(p, 'linear_damping', pw, 0.0), f'{pw}.linear_damping',
+                                                  nonnegative=True),
                          angular_damping=as_number(_F(p, 'angular_damping', pw, 0.0), f'{pw}.angular_damping',
-                                            nonnegative=True))
+                                                   nonnegative=True))
     chains_raw = _F(raw, 'chains', source)
     if not isinstance(chains_raw, list) or len(chains_raw) < 1:
         raise ConfigError(f'{source}.chains: expected a non-empty list of chains, got {chains_raw!r}')

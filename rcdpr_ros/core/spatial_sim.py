@@ -146,7 +146,8 @@ def step(robot: SpatialRobot, state: SpatialSimState, tension_command: Any, slid
                 continue
             d = robot.rail_directions[:, i]
             chain = robot.chains[i].slider
-            drive = np.clip(fa[act[j]], robot.slider_force_min[j], robot.slider_force_max[j]) if status == ACTIVE else 0.0
+            drive = (np.clip(fa[act[j]], robot.slider_force_min[j], robot.slider_force_max[j])
+                     if status == ACTIVE else 0.0)
             force = drive - tensions[i] * g.rail_projection[i] + chain.mass * robot.gravity @ d
             sv[j] = (sv[j] + dt * force / chain.mass) / (1.0 + dt * chain.damping / chain.mass)
             s[j] += dt * sv[j]

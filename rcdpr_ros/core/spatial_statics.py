@@ -46,7 +46,7 @@ from __future__ import annotations
 from functools import lru_cache
 from itertools import combinations
 from math import comb
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 

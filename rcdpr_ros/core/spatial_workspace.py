@@ -37,7 +37,8 @@ def spatial_limit_problems(robot: SpatialRobot, pose: Any, sliders: Any = None, 
                             f'[{robot.slider_travel_min[j]:.6g}, {robot.slider_travel_max[j]:.6g}] m')
     lo, hi = robot.frame_bounds
     if np.any(p < lo - tol) or np.any(p > hi + tol):
-        problems.append(f'platform origin {np.round(p, 6).tolist()} outside the frame box {lo.tolist()} .. {hi.tolist()}')
+        problems.append(f'platform origin {np.round(p, 6).tolist()} outside the frame box '
+                        f'{lo.tolist()} .. {hi.tolist()}')
     try:
         lengths = spatial_geometry(robot, pose, s).lengths
     except GeometryError as exc:

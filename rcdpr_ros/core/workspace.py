@@ -423,7 +423,7 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
     if not isinstance(workers, (int, np.integer)) or workers < 1:
         raise InputError(f'workers: must be an integer >= 1, got {workers!r}')
     fixed = robot.home_sliders() if fixed_sliders is None else as_array(fixed_sliders, 'fixed_sliders',
-                                                                         (robot.n_sliders,))
+                                                                        (robot.n_sliders,))
     if fixed.ndim != 1:
         raise InputError(f'fixed_sliders: expected shape ({robot.n_sliders},), got {fixed.shape}')
     if sliders == 'optimal' and robot.n_sliders == 0:

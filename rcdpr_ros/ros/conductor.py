@@ -162,7 +162,7 @@ class Conductor(BackgroundNode):
             elif st.name == 'pose_controller: goal':
                 with self._lock:
                     self.rec.controller.append((t, {kv.key: kv.value for kv in st.values} | {'message': st.message,
-                                                                                                 'level': st.level}))
+                                                                                             'level': st.level}))
 
     # ----- queries -------------------------------------------------------------------------------
     def latest(self, what: str) -> Any:

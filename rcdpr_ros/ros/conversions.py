@@ -53,7 +53,8 @@ __all__ = [
     'diagnostic_status', 'diagnostic_array', 'triangle_list_marker', 'stamp_from_seconds',
     'stamp_to_seconds', 'DIAGNOSTIC_LEVELS', 'WRENCH_ROWS',
     'twist_to_msg', 'twist_from_msg', 'labelled_vector_to_msg', 'labelled_vector_from_msg',
-    'AWS_SUMMARY_FIELDS', 'aws_summary_to_msg', 'aws_summary_from_msg', 'ActuatorCommandWriter', 'ExtraJointWatch', 'StampWatch',
+    'AWS_SUMMARY_FIELDS', 'aws_summary_to_msg', 'aws_summary_from_msg', 'ActuatorCommandWriter', 'ExtraJointWatch',
+    'StampWatch',
     'fill_wrench_msg',
 ]
 

@@ -160,7 +160,7 @@ class PoseController(Node):
         self.pose_sub = self.create_subscription(PoseStamped, 'platform_pose_estimate',
                                                  self.guard.wrap(self._on_pose, 'platform_pose_estimate'),
                                                  qos.sensor_data(), qos_overriding_options=overrides,
-                                                  event_callbacks=quiet_sub)
+                                                 event_callbacks=quiet_sub)
         self.twist_sub = self.create_subscription(TwistStamped, 'platform_twist_estimate',
                                                   self.guard.wrap(self._on_twist, 'platform_twist_estimate'),
                                                   qos.sensor_data(), qos_overriding_options=overrides,
@@ -379,7 +379,8 @@ class PoseController(Node):
             level, message = 'OK', 'tracking'
         d = self.loop.decision
         goal_values = {'received': self.goals_received, 'rejected': self.goals_rejected,
-                       'coalesced': self.goals_coalesced, 'message': self.last_goal_message, 'state': self.last_goal_state,
+                       'coalesced': self.goals_coalesced, 'message': self.last_goal_message,
+                       'state': self.last_goal_state,
                        'last_goal': self.last_goal if self.last_goal is not None else []}
         if d is not None:
             goal_values.update({'goal': d.goal, 'reconfigure': d.reconfigure, 'strategy': d.strategy,
