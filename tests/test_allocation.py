@@ -363,7 +363,7 @@ def test_solve_safe_returns_invalid_input_and_holds_the_previous_command():
     good = allocator.solve_safe(problem)
     assert good.status == STATUS_OPTIMAL
     fields = {name: getattr(problem, name) for name in ('matrix', 'lower', 'upper', 'n_cables',
-                                                         'equality_matrix', 'equality_rhs', 'columns')}
+                                                        'equality_matrix', 'equality_rhs', 'columns')}
     held = allocator.solve_safe(wrench=[0.0, np.inf, 0.0], **fields)
     assert held.status == STATUS_INVALID and 'wrench' in held.message
     np.testing.assert_array_equal(held.x, good.x)

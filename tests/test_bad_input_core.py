@@ -324,7 +324,8 @@ def test_singular_poses_are_answered_not_crashed_on(robot_name):
 
 def result_bounds(robot):
     act = list(robot.active_sliders)
-    return (np.r_[robot.tension_min, robot.slider_force_min[act]], np.r_[robot.tension_max, robot.slider_force_max[act]])
+    return (np.r_[robot.tension_min, robot.slider_force_min[act]],
+            np.r_[robot.tension_max, robot.slider_force_max[act]])
 
 
 class _Boom(Exception):

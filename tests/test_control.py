@@ -92,7 +92,7 @@ def test_pd_wrench_compensates_gravity_and_feeds_the_reference_forward():
     heavy = dataclasses.replace(ROBOT, gravity=np.array([0.0, -9.81]))
     gains = PC.PoseGains(kp=[100.0, 100.0, 2.0], kd=[20.0, 20.0, 0.4])
     ref = PC.ReferenceSample(pose=np.array([0.1, 0.0, 0.05]), twist=np.array([0.2, 0.0, 0.1]),
-                            accel=np.array([1.0, 0.0, 0.5]), done=False)
+                             accel=np.array([1.0, 0.0, 0.5]), done=False)
     w = PC.pd_wrench(heavy, [0.0, 0.0, 0.0], [0.1, 0.0, 0.0], ref, gains)
     pf = heavy.platform
     np.testing.assert_allclose(w.feedforward, [pf.mass * 1.0 + pf.linear_damping * 0.2, pf.mass * 9.81,
@@ -137,7 +137,7 @@ def test_scale_into_halfspaces_keeps_the_feedforward_and_stops_at_the_boundary()
 
 def test_slider_hold_acceleration_is_the_clipped_pd_law():
     a = AL.slider_hold_acceleration([0.5, 0.5, 0.0], [0.49, 0.0, 0.0], [0.1, 0.0, -0.05], kp=100.0, kd=20.0,
-                                   max_accel=4.0)
+                                    max_accel=4.0)
     np.testing.assert_allclose(a, [100 * 0.01 - 20 * 0.1, 4.0, 20 * 0.05])
 
 

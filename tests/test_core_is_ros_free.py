@@ -19,7 +19,7 @@ def test_core_sources_have_no_ros_imports():
                 names = [node.module]
             offenders += [f'{path.name}: {n}' for n in names
                           if n.split('.')[0] in {'rclpy', 'rosidl_runtime_py', 'std_msgs', 'geometry_msgs',
-                                                  'sensor_msgs', 'visualization_msgs', 'diagnostic_msgs'}]
+                                                 'sensor_msgs', 'visualization_msgs', 'diagnostic_msgs'}]
     assert offenders == [], offenders
     assert len(list(CORE.rglob('*.py'))) >= 2
 

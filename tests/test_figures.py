@@ -96,7 +96,8 @@ def test_paper_figure_files_exist_and_plotted_vertices_match_the_core(fig3):
             for c, phi in enumerate((0.0, -0.35, 0.35)):
                 poly = available_wrench_set(robot, [0.0, 0.0, phi], None, form)
                 key = f'r{r}c{c}'
-                np.testing.assert_allclose(sorted_rows(d[f'{key}_aws_vertices']), sorted_rows(poly.vertices), atol=1e-12)
+                np.testing.assert_allclose(sorted_rows(d[f'{key}_aws_vertices']), sorted_rows(poly.vertices),
+                                           atol=1e-12)
                 for at in ('max', 'min'):
                     sub = poly.with_actuator_fixed('cable1', at)
                     np.testing.assert_allclose(sorted_rows(d[f'{key}_{at}_vertices']), sorted_rows(sub.vertices),
@@ -259,8 +260,8 @@ def test_figure_paper_cli_draws_chosen_figures_and_names_non_default_actuator_fi
     bad = tmp_path / 'bad'
     for argv, message in ((['--figures', '5'], 'figures: 5 is not one of [3, 4]'),
                           (['--actuator', 'slider1'], "actuator: 'slider1' is not an actuator of Figure 3"),
-                          (['--figures', '4', '--actuator', 'slider9'], "actuator: 'slider9' is not an actuator of "
-                                                                          'Figure 4')):
+                          (['--figures', '4', '--actuator', 'slider9'],
+                           "actuator: 'slider9' is not an actuator of Figure 4")):
         assert main(['figure', 'paper', *argv, '--out', str(bad)]) == 2
         assert message in capsys.readouterr().err, argv
     assert not bad.exists()
@@ -353,7 +354,8 @@ def test_report_rows_match_the_core(report):
         p8 = available_wrench_set(r8, [0, 0, 0], None, form)
         assert report.claim('4.1-256-vertices').values[form]['images'] == p8.n_images
         assert report.claim('4.2-single-base-gain').values[form]['ratio'] == pytest.approx(p5.volume / p4.volume)
-        assert report.claim('4.1-extreme-orientation').values[form]['closure'] == closure_intervals(r4, [0, 0], None, form)
+        assert (report.claim('4.1-extreme-orientation').values[form]['closure']
+                == closure_intervals(r4, [0, 0], None, form))
         low = available_wrench_set(r5, [0, 0, -0.4], None, form)
         assert report.claim('4.2-lowest-vertex').values[form]['min_mz'] == pytest.approx(low.vertices[:, 2].min())
     assert report.claim('4.2-16-vertices').values['paper']['images'] == 32  # 2^5, not the text's 16
@@ -382,9 +384,9 @@ def test_report_numbers_match_independent_references(report):
     assert zonotope_volume(w0) == pytest.approx(0.8427, abs=5e-5)
     for form in ('paper', 'statics'):   # (locked sliders: both formulations are the plain 4-RPR)
         assert report.claim('4.2-single-base-gain').values[form]['volume_4rpr'] == pytest.approx(zonotope_volume(w0),
-                                                                                                  rel=1e-9)
+                                                                                                 rel=1e-9)
         assert report.claim('5-redundancy-gain').values[form]['volume_4rpr'] == pytest.approx(zonotope_volume(w0),
-                                                                                               rel=1e-9)
+                                                                                              rel=1e-9)
     # Closure at the centre ends where the null vector changes sign: bisection on the hand-built columns.
     lo, hi = 0.3, 0.5
     for _ in range(40):
@@ -435,7 +437,8 @@ def test_committed_reproduction_report_is_what_the_command_writes(tmp_path, caps
     out = tmp_path / 'reproduction.md'
     assert main(['report', '--out', str(out)]) == 0
     committed = (REPO / 'docs' / 'reproduction.md').read_text()
-    assert out.read_text() == committed, 'docs/reproduction.md is stale: rerun `rcdpr report --out docs/reproduction.md`'
+    assert out.read_text() == committed, \
+        'docs/reproduction.md is stale: rerun `rcdpr report --out docs/reproduction.md`'
 
 
 def test_report_extension_matches_a_direct_sweep(report):

@@ -138,7 +138,8 @@ def test_sim_hardware_holds_with_a_second_writer_unless_command_sources_names_bo
         assert sim.sim.in_hold and watch.status('sim_hardware: command source', 'lab_4prpr').level == b'\x02'
         sim._on_command(Float64MultiArray(data=[5.0] * 8))
         assert watch.refused == 1 and sim.sim.command is None          # not applied
-        assert sim.set_parameters([Parameter('command_sources', value=['tension_allocator', '/latency_1'])])[0].successful
+        assert sim.set_parameters([Parameter('command_sources',
+                                             value=['tension_allocator', '/latency_1'])])[0].successful
         assert polled() and not watch.blocked
         assert watch.status('sim_hardware: command source', 'lab_4prpr').level == b'\x00'
         assert len(pubs) == 2

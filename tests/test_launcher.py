@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_node_command_builds_ros_args():
     cmd = launcher.node_command('sim_hardware', namespace='rig1', params_files=['a.yaml'],
-                                parameters={'robot': 'lab_4prpr', 'rate_hz': 500.0, 'slider_status': ('locked', 'active'),
-                                            'frame_id': '1'},
+                                parameters={'robot': 'lab_4prpr', 'rate_hz': 500.0,
+                                            'slider_status': ('locked', 'active'), 'frame_id': '1'},
                                 remappings={'joint_states': 'js'}, log_level='warn')
     assert cmd[:4] == [sys.executable, '-m', 'rcdpr_ros.ros.sim_hardware', '--ros-args']
     text = ' '.join(cmd[4:])
@@ -142,7 +142,7 @@ def test_launch_file_declares_the_loop_and_its_arguments():
     assert all(a[2] for a in module.ARGUMENTS)  # every argument has a description
     # a robot given on the command line wins; none given: the parameter files' robot is kept
     assert module.node_parameters('c.yaml', 'mine.yaml', 'paper_4rpr') == ['c.yaml', 'mine.yaml',
-                                                                          {'robot': 'paper_4rpr'}]
+                                                                           {'robot': 'paper_4rpr'}]
     assert module.node_parameters('c.yaml', 'mine.yaml', '') == ['c.yaml', 'mine.yaml']
     if not module.HAVE_LAUNCH_ROS:
         with pytest.raises(RuntimeError, match='rcdpr sim'):

@@ -133,7 +133,7 @@ def test_output_folders_that_are_files_are_refused_up_front(tmp_path, capsys, co
     blocker = tmp_path / 'not_a_folder'
     blocker.write_text('x')
     _refused(capsys, command + ['--out', str(blocker)], f"--out: '{blocker}' exists and is not a folder")
-    _refused(capsys, command + ['--out', str(blocker / 'sub')], f"is not a folder")
+    _refused(capsys, command + ['--out', str(blocker / 'sub')], 'is not a folder')
     assert blocker.read_text() == 'x' and not list(tmp_path.glob('*.png'))
 
 

@@ -71,7 +71,8 @@ def test_stale_and_out_of_order_stamps_stop_the_commands_until_fresh_data_return
         return joint_state_msg(ROBOT, POSE, stamp=conversions.stamp_from_seconds(old - counter['k'] * 0.5))
 
     for label, make in (('old, backwards', backwards),
-                        ('unstamped', lambda s: joint_state_msg(ROBOT, POSE, stamp=conversions.stamp_from_seconds(0.0)))):
+                        ('unstamped',
+                         lambda s: joint_state_msg(ROBOT, POSE, stamp=conversions.stamp_from_seconds(0.0)))):
         t = time.monotonic()
         rig.joints.make = make
         assert _stops_commanding(rig), label

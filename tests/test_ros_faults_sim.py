@@ -133,7 +133,8 @@ def test_malformed_commands_are_rejected_and_the_last_good_one_is_kept(ros_env):
 
 
 @pytest.mark.parametrize('values', [
-    [1e300] * 8, [-1e300] * 8, [1e6, 200.0, -5.0, 0.0, 1e6, -1e6, 41.0, -41.0], [100.0] * 4 + [40.0, -40.0, 40.0, -40.0],
+    [1e300] * 8, [-1e300] * 8, [1e6, 200.0, -5.0, 0.0, 1e6, -1e6, 41.0, -41.0],
+    [100.0] * 4 + [40.0, -40.0, 40.0, -40.0],
 ], ids=['huge', '-huge', 'mixed', 'at_limits'])
 def test_out_of_range_commands_are_clamped_to_the_actuator_limits(ros_env, values):
     rig = SimRig(ros_env, command_timeout_s=5.0)

@@ -61,7 +61,7 @@ def test_a_cable_velocity_glitch_does_not_throw_the_platform(ros_env):
     files = launcher.default_params_files()
     params = {'robot': 'lab_4prpr'}
     procs = {'sim_hardware': ros_env.start_node('sim_hardware', params_files=files, parameters=params,
-                                                 remappings={'joint_states': 'joint_states_raw'})}
+                                                remappings={'joint_states': 'joint_states_raw'})}
     for n in ('model_node', 'tension_allocator', 'pose_controller'):
         procs[n] = ros_env.start_node(n, params_files=files, parameters=params)
     probe = ros_env.probe()

@@ -23,7 +23,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from ros_helpers import (ROBOT, Feeder, find_status, joint_state_msg, sigkill, status_values,
-                        stop_feeders, wrench_msg)
+                         stop_feeders, wrench_msg)
 
 from rcdpr_ros.core.kinematics import cable_geometry
 from rcdpr_ros.ros import conversions, qos
@@ -68,8 +68,8 @@ def test_allocator_lifecycle_commands_only_while_active_and_refuses_weakening_ch
                                                                'diagnostics_period_s': 0.1})
     probe = ros_env.probe()
     commands = Commands(probe)
-    joints = Feeder(probe, 'joint_states', JointState, qos.sensor_data(),
-                    lambda stamp: joint_state_msg(ROBOT, (0.05, -0.03, 0.05), stamp=stamp), 100.0)
+    Feeder(probe, 'joint_states', JointState, qos.sensor_data(),
+           lambda stamp: joint_state_msg(ROBOT, (0.05, -0.03, 0.05), stamp=stamp), 100.0)
     wrenches = Feeder(probe, 'wrench_command', WrenchStamped, qos.commands(),
                       lambda stamp: wrench_msg(2.0, -1.0, 0.1, stamp=stamp), 50.0)
     try:
@@ -118,8 +118,8 @@ def test_a_deactivated_rig_holds_at_once_and_ignores_commands(ros_env):
     diag = probe.subscribe('/diagnostics', DiagnosticArray, qos.diagnostics())
     g = cable_geometry(ROBOT, np.zeros(3), ROBOT.home_sliders())
     good = np.r_[np.full(4, 40.0), 40.0 * g.rail_projection]
-    cmd = Feeder(probe, 'actuator_commands', Float64MultiArray, qos.commands(),
-                 lambda stamp: conversions.actuator_command_to_msg(good, ROBOT.actuator_names), 50.0)
+    Feeder(probe, 'actuator_commands', Float64MultiArray, qos.commands(),
+           lambda stamp: conversions.actuator_command_to_msg(good, ROBOT.actuator_names), 50.0)
 
     def tensions():
         return conversions.joint_state_to_arrays(states.latest, ROBOT.joint_names).select(ROBOT.cable_names).efforts
@@ -208,7 +208,7 @@ def test_a_huge_parameter_request_is_refused_from_its_size_and_the_node_keeps_it
     try:
         assert probe.wait_for(lambda: len(estimates) > 50, 20.0), node.output()
         huge = ParameterMsg(name='marker_scale', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-                                                                       double_array_value=[1.0] * 1_000_000))
+                                                                      double_array_value=[1.0] * 1_000_000))
         request = SetParameters.Request(parameters=[huge])
         t_req = time.monotonic()
         reply = probe._call(SetParameters, '/model_node/set_parameters', request, 20.0).results[0]

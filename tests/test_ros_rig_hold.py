@@ -21,7 +21,7 @@ OFF_CENTRE = [0.5, 0.3, 0.0]
 
 def test_powered_up_off_centre_without_a_controller_the_platform_holds(ros_env):
     sim = ros_env.start_node('sim_hardware', parameters={'robot': 'lab_4prpr', 'initial_pose': OFF_CENTRE,
-                                                          'diagnostics_period_s': 0.2})
+                                                         'diagnostics_period_s': 0.2})
     probe = ros_env.probe()
     pose = probe.subscribe('platform_pose', PoseStamped, qos.sensor_data())
     joints = probe.subscribe('joint_states', JointState, qos.sensor_data())

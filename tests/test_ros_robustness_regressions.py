@@ -36,8 +36,8 @@ def test_a_joint_states_flood_does_not_starve_the_commands(ros_env):
     """tension_allocator: with joint_states at 1 kHz (10x; the latest rig sample replayed) the gaps between
     actuator commands reach 125-250 ms (wrench latency p99 up to 370 ms, max 0.74 s once) while the
     controller asks at 100 Hz: every sample runs forward kinematics + the wrench Jacobian (~0.6 ms) in the
-    single-threaded executor. Expected: gaps well below the 0.5 s watchdog, e.g. by keeping only the latest sample in the
-    callback and solving the kinematics once per wrench command."""
+    single-threaded executor. Expected: gaps well below the 0.5 s watchdog, e.g. by keeping only the latest sample in
+    the callback and solving the kinematics once per wrench command."""
     from test_ros_load import burst_scenario
     from sensor_msgs.msg import JointState
     from rcdpr_ros.ros import qos

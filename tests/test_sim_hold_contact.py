@@ -196,7 +196,8 @@ def test_exit_point_cannot_enter_the_platform():
         state = step(robot, state, slack, 1e-3)
         c, s = np.cos(state.pose[2]), np.sin(state.pose[2])
         local = np.array([[c, s], [-s, c]]) @ (exits - state.pose[:2, None])
-        inside = (np.abs(local[0]) < robot.platform.width / 2 - 1e-9) & (np.abs(local[1]) < robot.platform.height / 2 - 1e-9)
+        inside = ((np.abs(local[0]) < robot.platform.width / 2 - 1e-9)
+                  & (np.abs(local[1]) < robot.platform.height / 2 - 1e-9))
         assert not inside.any()
     assert np.all(np.abs(_corners(robot, state.pose)) <= 0.5 + 1e-9)
     assert np.hypot(*(state.pose[:2] - target)) > 0.05
@@ -240,7 +241,8 @@ def test_no_bundled_robot_sits_at_an_end_stop_at_home(name):
 
 @pytest.mark.parametrize('kwargs, field', [
     ({'hold_stiffness': 0.0}, 'hold_stiffness'), ({'hold_stiffness': float('inf')}, 'hold_stiffness'),
-    ({'hold_damping_ratio': -0.1}, 'hold_damping_ratio'), ({'hold_tension_ceiling': float('nan')}, 'hold_tension_ceiling'),
+    ({'hold_damping_ratio': -0.1}, 'hold_damping_ratio'),
+    ({'hold_tension_ceiling': float('nan')}, 'hold_tension_ceiling'),
     ({'hold_tension_ceiling': 0.0}, 'hold_tension_ceiling'), ({'end_stop_margin': -1e-3}, 'end_stop_margin'),
 ])
 def test_hold_and_end_stop_parameters_are_validated(kwargs, field):

@@ -359,7 +359,6 @@ def test_facet_normals_are_null_vectors():
 
 def _hull_margin(w, lo, hi, verts):
     """Reference: facets of the convex hull of the 2^m vertex images, min over facets and required vertices."""
-    m = w.shape[1]
     corners = np.array(list(itertools.product(*zip(lo, hi))))
     pts = corners @ w.T
     hull = ConvexHull(pts)

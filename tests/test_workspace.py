@@ -78,7 +78,7 @@ def test_feasible_fraction_matches_a_per_pose_loop_of_the_core():
     i, j, k = idx[len(idx) // 2]
     pose = g.poses()[i, j, k]
     assert wmap.margin[i, j, k] == pytest.approx(float(robot_capacity_margin(robot, pose, home, 'statics', BOX)),
-                                                  abs=1e-12)
+                                                 abs=1e-12)
     np.testing.assert_allclose(wmap.feasible_area(), wmap.feasible.sum(axis=(0, 1)) * g.cell_area)
 
 

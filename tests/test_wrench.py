@@ -217,7 +217,7 @@ def test_paper_columns_are_the_printed_snrws_moved_to_the_platform():
             assert abs(w_l1 @ twists[:, 3]) > 1e-6  # ...but not to the contact revolute
             # "Positive tensions": the cable column pulls along the cable.
             u_body = lie.se2_inverse(lie.se2(0, 0, pose[2]))[:2, :2] @ wrench_matrix(robot, pose, sliders,
-                                                                                      frame='world')[:2, i]
+                                                                                     frame='world')[:2, i]
             assert mat[:2, i] @ u_body >= 0
 
 
