@@ -18,6 +18,7 @@ from .core.errors import RcdprError
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``rcdpr`` argument parser, with one subcommand per ``rcdpr_ros.commands`` module that has ``register``."""
     parser = argparse.ArgumentParser(prog='rcdpr', description='Command-line front end of rcdpr_ros: '
                                      'kinematics, wrench sets, allocation, analysis and the simulated suite.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
@@ -30,6 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``rcdpr`` with ``argv``; returns the exit code (2 on an ``RcdprError``, 130 on Ctrl-C)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -311,14 +311,17 @@ class ManagedProcess:
 
     @property
     def pid(self) -> int:
+        """Process id of the child."""
         return self.popen.pid
 
     @property
     def returncode(self) -> int | None:
+        """Exit code (negative: killed by a signal), or ``None`` while it runs."""
         return self.popen.poll()
 
     @property
     def running(self) -> bool:
+        """True while the child has not exited."""
         return self.popen.poll() is None
 
     def _read(self) -> None:
@@ -373,6 +376,7 @@ class ManagedProcess:
         return stop_processes([self], sigint_timeout, sigterm_timeout)[self.name]
 
     def close(self) -> None:
+        """Wait (up to 2 s) for the output reader thread to finish."""
         self._reader.join(timeout=2.0)
 
 
@@ -423,6 +427,7 @@ class ProcessGroup:
 
     def start(self, name: str, cmd: Sequence[str], env: Mapping[str, str] | None = None,
               **kwargs) -> ManagedProcess:
+        """Start a :class:`ManagedProcess` named ``name`` in this group; the name must be unused."""
         if any(p.name == name for p in self.processes):
             raise ValueError(f'process name {name!r} already used in this group')
         kwargs.setdefault('sink', self._sink)

@@ -75,12 +75,14 @@ class Report:
     settings: dict
 
     def claim(self, key: str) -> Claim:
+        """The claim with this ``key``; raises ``KeyError`` if there is none."""
         for c in self.claims:
             if c.key == key:
                 return c
         raise KeyError(key)
 
     def as_dict(self) -> dict:
+        """The report as plain dicts and lists (settings, claims, extension), for JSON."""
         return {'settings': self.settings,
                 'claims': [dict(c.__dict__) for c in self.claims],
                 'extension': self.extension}

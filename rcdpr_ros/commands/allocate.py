@@ -29,6 +29,7 @@ def limit_fields(command: str, robot: Robot, pose: Any, sliders: Any) -> dict:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``allocate`` subcommand and its options."""
     parser = subparsers.add_parser(
         'allocate', help='tension distribution: cable tensions and slider forces for a wrench',
         description='Solve the tension-distribution QP at one configuration: x = [T; F] with J x = w, '
@@ -58,6 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr allocate``: solve the tension distribution and print it; 1 when infeasible."""
     robot = load_robot(args.robot)
     if is_spatial(robot):
         return spatial_cli.run_allocate(args, robot)

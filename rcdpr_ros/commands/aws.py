@@ -25,6 +25,7 @@ from .jacobian import add_configuration_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``aws`` subcommand and its options."""
     parser = subparsers.add_parser(
         'aws', help='available wrench set: capacity margin, closure and polytope at a pose',
         description='Available wrench set (zonotope of the actuator bounds) at one configuration: capacity '
@@ -50,6 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def required_set(args: argparse.Namespace) -> RequiredWrenchSet:
+    """The required wrench set of the options (``--required-box`` or a single wrench)."""
     if args.required_box is not None:
         box = np.asarray(args.required_box, dtype=float).reshape(2, 3)
         if np.any(box[0] > box[1]):
@@ -69,6 +71,7 @@ def json_numbers(values) -> list:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr aws``: print capacity margin, closure and polytope counts at one configuration."""
     robot = load_robot(args.robot)
     if is_spatial(robot):
         return spatial_cli.run_aws(args, robot)

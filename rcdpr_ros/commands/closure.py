@@ -16,6 +16,7 @@ from ..core.wrench import FORMULATIONS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``closure`` subcommand and its options."""
     parser = subparsers.add_parser(
         'closure', help='orientation intervals with wrench closure at a platform position',
         description='Scan the platform orientation at a fixed position and report the intervals where the '
@@ -36,6 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr closure``: print the orientation intervals with wrench closure (text or JSON)."""
     lo, hi = args.phi_range
     robot = load_robot(args.robot)
     # (the core validates the position, sliders, phi_range and samples, naming the field)

@@ -14,6 +14,7 @@ from ..core.wirex import wcrfx_to_yaml
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``convert`` subcommand and its options."""
     parser = subparsers.add_parser(
         'convert', help='convert a WireX .wcrfx robot file to a spatial YAML description',
         description='Import a WireX .wcrfx design (fixed exit points, pulleys, tension limits, platform mass and '
@@ -25,6 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr convert``: convert a WireX .wcrfx file to YAML, write it to ``--out`` or stdout."""
     src = Path(args.file)
     if src.suffix != '.wcrfx':
         raise InputError(f'FILE: expected a WireX .wcrfx file, got {str(src)!r}')

@@ -52,6 +52,7 @@ class Step:
 
     @property
     def is_goal(self) -> bool:
+        """True when this step sends a goal pose."""
         return bool(self.pose)
 
 
@@ -96,12 +97,14 @@ class GoalResult:
     slider_status: tuple = ()
 
     def as_dict(self) -> dict:
+        """The fields as a dict for JSON (tuples as lists, non-finite floats as ``None``)."""
         def num(v):
             return None if isinstance(v, float) and not math.isfinite(v) else v
         return {k: num(v) if not isinstance(v, tuple) else list(v) for k, v in self.__dict__.items()}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``demo`` subcommand and its options."""
     parser = subparsers.add_parser('demo', help='run the closed loop end to end: goals, reconfiguration, lock',
                                    description=__doc__.split('\n\n')[1].replace('\n', ' '))
     parser.add_argument('--robot', default='lab_4prpr',
@@ -136,6 +139,7 @@ class StatusLine:
         self._width = 0
 
     def show(self, text: str) -> None:
+        """Show ``text`` as the status line (rewritten at most every 0.1 s on a terminal)."""
         now = time.monotonic()
         if self.tty:
             if now - self._last < 0.1:
@@ -151,6 +155,7 @@ class StatusLine:
         self.stream.flush()
 
     def done(self, text: str = '') -> None:
+        """End the status line: clear it on a terminal, then write ``text`` (if any) on its own line."""
         if self.tty and self._width:
             self.stream.write('\r' + ' ' * self._width + '\r')
         if text:
@@ -375,6 +380,7 @@ def _plot(rec, results: list, events: list, path: Path, t_origin: float) -> None
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr demo``: check the options, run the closed-loop demo, report and plot it."""
     resolve_robot_path(args.robot)
     check_output_file(args.out)
     for name in ('goal_timeout', 'position_tolerance', 'angle_tolerance', 'hold'):

@@ -16,6 +16,7 @@ from .output_paths import check_output_dir
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``figure`` subcommand with its ``paper`` and ``closure`` figures."""
     parser = subparsers.add_parser('figure', help="figures: the paper's AWS polytopes, closure vs slider position",
                                    description="The paper's AWS figures (rcdpr figure paper) and the closure-vs-slider "
                                                'plot (rcdpr figure closure ROBOT --slider NAME).')
@@ -65,6 +66,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_paper(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr figure paper``: render the paper's AWS figures into ``--out``."""
     from ..analysis.figures import paper_figures
     check_output_dir(args.out)
     if not 10 <= args.dpi <= 1200:
@@ -81,6 +83,7 @@ def run_paper(args: argparse.Namespace) -> int:
 
 
 def run_closure(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr figure closure``: render the closure-vs-slider plot into ``--out``."""
     from ..analysis.figures import closure_curve, render_closure_figure
     from ..core.robot import load_robot
     check_output_dir(args.out)

@@ -27,6 +27,7 @@ def add_configuration_options(parser: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``jacobian`` subcommand and its options."""
     parser = subparsers.add_parser(
         'jacobian', help='wrench Jacobian: platform wrench per unit actuator force at a pose',
         description='Wrench Jacobian at one configuration: columns are the actuators (cables, then active '
@@ -49,6 +50,7 @@ def format_table(row_names: Sequence[str], columns: Sequence[str], matrix, width
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr jacobian``: print the wrench Jacobian at one configuration (table or JSON)."""
     robot = load_robot(args.robot)
     if is_spatial(robot):
         return spatial_cli.run_jacobian(args, robot)

@@ -36,6 +36,7 @@ from .workspace import REQUIRED_HELP, add_planner_options, required_from_args
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``plan`` subcommand and its options."""
     parser = subparsers.add_parser(
         'plan', help='reconfiguration planner: slider positions that maximise the capacity margin at a pose '
                      '(or a list of poses)',
@@ -119,6 +120,7 @@ def _gather_poses(single: Sequence[Sequence[float]] | None, file: str | None) ->
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr plan``: plan the sliders for each pose and print the plans (text or JSON)."""
     robot = load_robot(args.robot)
     if is_spatial(robot):
         return spatial_cli.run_plan(args, robot)

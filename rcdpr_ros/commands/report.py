@@ -9,6 +9,7 @@ from .output_paths import check_output_file
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``report`` subcommand and its options."""
     parser = subparsers.add_parser(
         'report', help="reproduction report: the paper's section-4 claims vs the numbers computed here",
         description="Compute every claim of the paper's section 4 (plus the Case-1 rank claim of 3.2 and the "
@@ -23,6 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr report``: build the reproduction report, print it (JSON or Markdown) or write
+    ``--out``."""
     from ..analysis.report import build_report, render_markdown
     if args.out:
         check_output_file(args.out)

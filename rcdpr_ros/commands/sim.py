@@ -38,6 +38,7 @@ DEFAULT_PARAMS, CONTROL_PARAMS = launcher.PARAMS_FILES[1], launcher.PARAMS_FILES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``sim`` subcommand and its options."""
     parser = subparsers.add_parser(
         'sim', help='run the simulated closed loop (sim_hardware + model, allocator, controller nodes)',
         description=__doc__.split('\n\n')[1].replace('\n', ' '))
@@ -77,6 +78,8 @@ class _Stop(Exception):
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr sim``: start the simulated node suite, run it, stop it; 0 when every node exits
+    cleanly."""
     if args.robot is not None:
         # fail early (exit 2) on an unknown or invalid robot, or a spatial one (the node suite is planar)
         refuse_spatial(load_robot(args.robot), 'rcdpr sim')

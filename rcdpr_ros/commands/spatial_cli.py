@@ -102,6 +102,7 @@ def _formulation(args: argparse.Namespace) -> None:
 
 
 def run_jacobian(args: argparse.Namespace, robot) -> int:
+    """``rcdpr jacobian`` for a spatial robot: print the 6-row wrench Jacobian."""
     _formulation(args)
     pose = spatial_pose(args.pose, args.quaternion)
     s = _sliders(robot, args.sliders)
@@ -150,6 +151,7 @@ def _required6(args: argparse.Namespace) -> Any:
 
 
 def run_aws(args: argparse.Namespace, robot) -> int:
+    """``rcdpr aws`` for a spatial robot: print the available wrench set summary."""
     _formulation(args)
     pose = spatial_pose(args.pose, args.quaternion)
     s = _sliders(robot, args.sliders)
@@ -177,6 +179,7 @@ def run_aws(args: argparse.Namespace, robot) -> int:
 
 
 def run_allocate(args: argparse.Namespace, robot) -> int:
+    """``rcdpr allocate`` for a spatial robot: solve and print the tension distribution for a 6-D wrench."""
     _formulation(args)
     pose = spatial_pose(args.pose, args.quaternion)
     s = _sliders(robot, args.sliders)
@@ -212,6 +215,7 @@ def _orientations(args: argparse.Namespace) -> np.ndarray | None:
 
 
 def run_workspace(args: argparse.Namespace, robot) -> int:
+    """``rcdpr workspace`` for a spatial robot: sweep the 3-D pose grid, save the maps in ``--out``, print a summary."""
     _formulation(args)
     grid = args.grid3 if args.grid3 is not None else (9, 7, 5)
     required = _required6(args)
@@ -253,6 +257,7 @@ def run_workspace(args: argparse.Namespace, robot) -> int:
 
 
 def run_plan(args: argparse.Namespace, robot) -> int:
+    """``rcdpr plan`` for a spatial robot: plan the sliders for each ``--pose`` and report the plans."""
     _formulation(args)
     if args.poses is not None:
         raise InputError('--poses: CSV pose lists are planar only; give --pose X Y Z RX RY RZ (repeatable)')

@@ -40,6 +40,7 @@ class ProgressBar:
         self.last = -1e9
 
     def __call__(self, done: int, total: int) -> None:
+        """Redraw the bar for ``done`` of ``total`` (throttled to ``interval``; always at the end)."""
         now = time.perf_counter()
         if done < total and now - self.last < self.interval:
             return
@@ -156,6 +157,7 @@ def required_from_args(values: Sequence[float] | None) -> Any:
 
 
 def add_planner_options(parser: argparse.ArgumentParser, budget: int) -> None:
+    """Add the slider planner options (``--budget``, ``--min-gap``, ``--allow-crossing``, ...) to ``parser``."""
     parser.add_argument('--budget', type=int, default=budget,
                         help=f'planner margin evaluations per pose (default {budget})')
     parser.add_argument('--min-gap', type=float, default=0.0, metavar='M',
@@ -167,6 +169,7 @@ def add_planner_options(parser: argparse.ArgumentParser, budget: int) -> None:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``workspace`` subcommand and its options."""
     parser = subparsers.add_parser(
         'workspace', help='wrench-feasible workspace: capacity margin over an (x, y, phi) grid',
         description='Capacity margin of the AWS over a cell-centred (x, y, phi) grid inside the frame. Poses '
@@ -234,6 +237,7 @@ def _print_summary(s: dict, stream: TextIO) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr workspace``: sweep the grid, save the maps (and figures) in ``--out``, print a summary."""
     check_output_dir(args.out)
     robot = load_robot(args.robot)
     if is_spatial(robot):

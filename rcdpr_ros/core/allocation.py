@@ -507,10 +507,12 @@ class TensionAllocator:
     # -- state --------------------------------------------------------------------------------------
     @property
     def solver(self) -> str:
+        """Name of the QP solver."""
         return self._solver
 
     @property
     def settings(self) -> AllocationSettings:
+        """The allocation settings in use."""
         return self._settings
 
     @property

@@ -91,6 +91,7 @@ class RequiredWrenchSet:
 
     @classmethod
     def point(cls, wrench: Any = (0.0, 0.0, 0.0)) -> 'RequiredWrenchSet':
+        """A single required wrench (a zero-size box), (3,)."""
         return cls(np.asarray(wrench, dtype=float), np.zeros(3))
 
     @classmethod
@@ -783,10 +784,12 @@ class Polytope:
 
     @property
     def n_images(self) -> int:
+        """Number of vertex images (rows of ``images``)."""
         return int(self.images.shape[0])
 
     @property
     def n_hull_vertices(self) -> int:
+        """Number of vertices of the convex hull."""
         return int(self.vertices.shape[0])
 
     @property
@@ -1001,6 +1004,7 @@ class AwsSummary:
     formulation: str
 
     def as_dict(self) -> dict:
+        """The summary fields as a dict."""
         return dict(self.__dict__)
 
 

@@ -62,6 +62,7 @@ class LoopTiming:
         return int(math.ceil(self.delay / self.period - 1e-9))
 
     def describe(self) -> str:
+        """Short text: loop rate, delay in periods and actuator lag."""
         return (f'{1.0 / self.period:g} Hz, {self.delay_steps} period(s) of delay, '
                 f'{self.actuator_lag:g} s actuator lag')
 

@@ -155,6 +155,7 @@ class JointPlausibility:
 
     @property
     def limits(self) -> PlausibilityLimits:
+        """The plausibility limits in use."""
         return self._limits
 
     @limits.setter

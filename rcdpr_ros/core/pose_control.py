@@ -130,6 +130,7 @@ class PdWrench:
 
     @property
     def total(self) -> np.ndarray:
+        """Feed-forward plus feedback wrench, shape (3,)."""
         return self.feedforward + self.feedback
 
 

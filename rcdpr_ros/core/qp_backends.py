@@ -353,6 +353,8 @@ class QpBuffers:
 
 
 def daqp_fresh(ws: QpBuffers, b: np.ndarray) -> tuple:
+    """Solve the QP of ``ws`` with equality rhs ``b`` by a fresh (non-persistent) DAQP call; ``(x, flag,
+    iterations)``."""
     bu = np.concatenate([ws.hi, b])
     bl = np.concatenate([ws.lo, b])
     try:
@@ -391,6 +393,7 @@ def daqp_warm(ws: QpBuffers, b: np.ndarray) -> tuple:
 
 
 def quadprog_solve(ws: QpBuffers, b: np.ndarray) -> tuple:
+    """Solve the QP of ``ws`` with equality rhs ``b`` with quadprog; ``(x, flag, iterations)``."""
     import quadprog
     m, p = ws.m, ws.p
     C = np.empty((m, p + 2 * m))
@@ -444,6 +447,7 @@ def reduced_solve(ws: QpBuffers, b: np.ndarray) -> tuple:
 
 
 def osqp_solve(ws: QpBuffers, b: np.ndarray, changed: int) -> tuple:
+    """Solve the QP of ``ws`` with equality rhs ``b`` with OSQP; ``(x, flag, iterations)``."""
     import osqp
     import scipy.sparse as sp
     m, p = ws.m, ws.p
@@ -486,6 +490,7 @@ def osqp_solve(ws: QpBuffers, b: np.ndarray, changed: int) -> tuple:
 
 
 def qpsolvers_solve(ws: QpBuffers, b: np.ndarray, name: str, initvals) -> tuple:
+    """Solve the QP of ``ws`` with equality rhs ``b`` through qpsolvers solver ``name``; ``(x, flag, None)``."""
     import qpsolvers
     try:
         prob = qpsolvers.Problem(ws.H.copy(), ws.f.copy(), A=ws.A.copy(), b=b.copy(), lb=ws.lo.copy(),

@@ -112,6 +112,7 @@ class SliderConstraints:
 
     @property
     def n_pairs(self) -> int:
+        """Number of slider pairs with a gap constraint (0 without ``min_gap``)."""
         return int(self.pair_a.size) if self.min_gap is not None else 0
 
     def line_positions(self, sliders: np.ndarray) -> np.ndarray:

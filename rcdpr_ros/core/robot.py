@@ -207,10 +207,12 @@ class Robot:
 
     @cached_property
     def cable_names(self) -> tuple:
+        """Cable names, in chain order."""
         return tuple(c.cable for c in self.chains)
 
     @cached_property
     def slider_names(self) -> tuple:
+        """Slider names, in slider order."""
         return tuple(self.chains[i].slider.name for i in self.slider_chains)
 
     @cached_property
@@ -235,6 +237,7 @@ class Robot:
 
     @property
     def frame_half(self) -> np.ndarray:
+        """Half the frame size (m)."""
         return 0.5 * np.asarray(self.frame_size, dtype=float)
 
     # ----- modification --------------------------------------------------------------------------------

@@ -312,10 +312,12 @@ class SimMeasurement:
 
     @property
     def joint_velocities(self) -> np.ndarray:
+        """Velocities in ``robot.joint_names`` order (sliders then cables), m/s."""
         return np.concatenate([self.slider_velocities, self.cable_length_rates])
 
     @property
     def joint_efforts(self) -> np.ndarray:
+        """Efforts in ``robot.joint_names`` order (slider forces then cable tensions), N."""
         return np.concatenate([self.slider_forces, self.tensions])
 
 
@@ -350,6 +352,8 @@ class Saturation:
 
     @property
     def any(self) -> bool:
+        """True if any limit is hit: a clamped tension or slider force, an end stop, a cable length, contact or a
+        slipping brake."""
         return bool(self.tension_clamped.any() or self.slider_force_clamped.any() or self.at_end_stop.any()
                     or self.length_out_of_range.any() or self.in_contact
                     or (self.brake_slipping is not None and self.brake_slipping.any()))
@@ -953,7 +957,9 @@ class RigSimulator:
 
     # ----- outputs ---------------------------------------------------------------------------------
     def measure(self) -> SimMeasurement:
+        """The measurement (joint positions, velocities, efforts) of the current state under the applied command."""
         return measure(self.robot, self.state, self.applied_command)
 
     def saturation(self) -> Saturation:
+        """The saturation report of the current state under the applied command."""
         return saturation(self.robot, self.state, self.applied_command, self.params)

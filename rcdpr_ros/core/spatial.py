@@ -147,6 +147,7 @@ class SpatialRobot:
 
     @property
     def frame_half(self) -> np.ndarray:
+        """Half the frame size (m)."""
         return 0.5 * np.asarray(self.frame_size, dtype=float)
 
     @property

@@ -82,6 +82,7 @@ class SpatialPlan:
     feasible: bool
 
     def as_dict(self) -> dict:
+        """The plan as plain numbers for JSON (non-finite margins as ``None``)."""
         fin = (lambda v: float(v) if np.isfinite(v) else None)  # noqa: E731
         return {'sliders': self.sliders.tolist(), 'capacity_margin': fin(self.margin),
                 'start_margin': fin(self.start_margin), 'evaluations': self.evaluations, 'feasible': self.feasible}

@@ -86,6 +86,7 @@ class WorkspaceGrid:
 
     @property
     def shape(self) -> tuple:
+        """Grid shape ``(nx, ny, nphi)``."""
         return (self.x.size, self.y.size, self.phi.size)
 
     @property

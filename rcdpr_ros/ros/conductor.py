@@ -172,13 +172,16 @@ class Conductor(BackgroundNode):
             return items[-1] if items else None
 
     def snapshot(self) -> Recording:
+        """A copy of everything recorded so far (taken under the lock)."""
         with self._lock:
             return Recording(**{k: list(v) for k, v in self.rec.__dict__.items()})
 
     def since(self, what: str, t0: float) -> list:
+        """The recorded ``what`` items stamped at or after ``t0``."""
         with self._lock:
             return [item for item in getattr(self.rec, what) if item[0] >= t0]
 
     # ----- actions -------------------------------------------------------------------------------
     def send_goal(self, pose: Sequence[float]) -> None:
+        """Publish ``pose`` as a goal pose in the world frame, stamped now."""
         self.goal_pub.publish(conversions.pose_to_msg(pose, 'world', stamp=self.node.get_clock().now().to_msg()))

@@ -63,9 +63,11 @@ class ThrottledLogger:
         return True
 
     def warning(self, text: str, period: float = 1.0) -> None:
+        """Log ``text`` as a warning unless this call site logged within ``period`` s."""
         if self._ready(period):
             self.logger.warning(text)
 
     def error(self, text: str, period: float = 1.0) -> None:
+        """Log ``text`` as an error unless this call site logged within ``period`` s."""
         if self._ready(period):
             self.logger.error(text)

@@ -82,6 +82,7 @@ class PlausibilityReport:
         return ''
 
     def rejected(self, reason: str) -> None:
+        """Record that a sample was rejected for ``reason`` (reported as a recent rejection)."""
         self.last_rejection = reason
         self._last_rejection_time = time.monotonic()
 

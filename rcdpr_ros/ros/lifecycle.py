@@ -90,6 +90,7 @@ class ManagedNode(LifecycleNode):
     # ----- state ------------------------------------------------------------------------------------
     @property
     def is_active(self) -> bool:
+        """True in the ``active`` lifecycle state."""
         return self.lifecycle_state == 'active'
 
     @property
@@ -116,9 +117,11 @@ class ManagedNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Lifecycle configure transition: create the entities, go to inactive."""
         return self._transition('configure', self.create_entities, 'inactive')
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Lifecycle activate transition: activate the managed publishers, run :meth:`activated`, go to active."""
         def activate() -> None:
             if super(ManagedNode, self).on_activate(state) != TransitionCallbackReturn.SUCCESS:
                 raise RuntimeError('a managed publisher refused to activate')
@@ -126,15 +129,18 @@ class ManagedNode(LifecycleNode):
         return self._transition('activate', activate, 'active')
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Lifecycle deactivate transition: run :meth:`deactivating`, deactivate the publishers, go to inactive."""
         def deactivate() -> None:
             self.deactivating()
             super(ManagedNode, self).on_deactivate(state)
         return self._transition('deactivate', deactivate, 'inactive')
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Lifecycle cleanup transition: destroy the entities, go to unconfigured."""
         return self._transition('cleanup', self.destroy_entities, 'unconfigured')
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Lifecycle shutdown transition: deactivate and destroy the entities as needed, go to finalized."""
         def shutdown() -> None:
             if self.is_active:
                 self.deactivating()

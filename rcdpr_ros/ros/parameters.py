@@ -213,10 +213,12 @@ class ParameterSpec:
     # ----- values -----------------------------------------------------------------------------------
     @property
     def is_array(self) -> bool:
+        """True for the ``*_array`` parameter types."""
         return self.type.endswith('_array')
 
     @property
     def element_type(self) -> str:
+        """The type of one element (the type itself for a scalar parameter)."""
         return self.type[:-len('_array')] if self.is_array else self.type
 
     def coerce(self, value: Any) -> Any:
@@ -327,6 +329,7 @@ class ParameterSnapshot(Mapping):
         return len(self._values)
 
     def replace(self, **changes: Any) -> 'ParameterSnapshot':
+        """A new snapshot with ``changes`` applied over these values."""
         return ParameterSnapshot({**self._values, **changes})
 
     def __repr__(self) -> str:
@@ -363,6 +366,7 @@ class ParameterTable:
         return iter(self.specs.values())
 
     def defaults(self) -> ParameterSnapshot:
+        """Snapshot of every parameter at its (coerced) default value."""
         return ParameterSnapshot({n: s.coerce(s.default) for n, s in self.specs.items()})
 
     def check(self, updates: Mapping[str, Any], current: Mapping[str, Any] | None = None, *,

@@ -179,6 +179,7 @@ class SimHardware(ManagedNode):
         self.link = SliderStatusLink(self, self.setup)
 
     def destroy_entities(self) -> None:
+        """Cleanup: destroy the timer, the actuator_commands subscription and the publishers."""
         self.link.close()
         self.link = None
         self.destroy_timer(self.timer)
@@ -299,6 +300,7 @@ class SimHardware(ManagedNode):
                                                       stamp=stamp))
 
     def diagnostic_statuses(self) -> list:
+        """The diagnostic statuses of the simulated rig (watchdog, saturation, state)."""
         robot, sim = self.sim.robot, self.sim
         hw = robot.name
         age = sim.state.time - sim.last_command_time

@@ -204,6 +204,8 @@ class TensionAllocatorNode(ManagedNode):
 
     # ----- lifecycle -------------------------------------------------------------------------------
     def create_entities(self) -> None:
+        """Configure: create the actuator_commands / achieved_wrench publishers, the /diagnostics publisher, the
+        joint_states, wrench_command and slider_targets subscriptions and the diagnostics timer."""
         overrides = QoSOverridingOptions.with_default_policies()
         # hot-path entities without polled QoS event handlers (see rcdpr_ros.ros.hot_path)
         quiet_pub, quiet_sub = hot_path.quiet_publisher(), hot_path.quiet_subscription()
@@ -232,6 +234,7 @@ class TensionAllocatorNode(ManagedNode):
         self.link = SliderStatusLink(self, self.setup)
 
     def destroy_entities(self) -> None:
+        """Cleanup: destroy the timer, subscriptions and publishers created by :meth:`create_entities`."""
         self.link.close()
         self.link = None
         self.destroy_timer(self.diag_timer)
@@ -433,6 +436,7 @@ class TensionAllocatorNode(ManagedNode):
     # ----- diagnostics -----------------------------------------------------------------------------
     def diagnostic_statuses(self, window: dict, times: list, cycles: list, period: float,
                             ages: list = ()) -> list:
+        """The diagnostic statuses of the allocator (solve times, cycle times, sample ages, status counts)."""
         robot, hw = self.loop.robot, self.loop.robot.name
         tot = self.stats.total
         t = np.array(times) * 1e3 if times else np.zeros(0)
