@@ -280,7 +280,7 @@ class ModelNode(Node):
 
     # ----- diagnostics -----------------------------------------------------------------------------
     def diagnostic_statuses(self) -> list:
-        """The diagnostic statuses of the model node (estimate, staleness of joint_states)."""
+        """The diagnostic statuses of the model node: pose estimate (and its staleness), plausibility, AWS."""
         robot, hw = self.model.robot, self.model.robot.name
         est = self.estimator.last
         age = time.monotonic() - self.last_state_time

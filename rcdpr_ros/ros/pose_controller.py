@@ -358,7 +358,7 @@ class PoseController(Node):
 
     # ----- diagnostics -----------------------------------------------------------------------------
     def diagnostic_statuses(self, now: float) -> list:
-        """The diagnostic statuses of the controller (cycles, estimate age, feedback scale, goal state)."""
+        """The diagnostic statuses of the controller: control (cycles, estimate age, feedback scale) and goal."""
         hw = self.model.robot.name
         age = now - self.estimate_time
         values = {'cycles': self.cycles, 'skipped': self.skipped, 'estimate_age_s': age,

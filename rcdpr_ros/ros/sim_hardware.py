@@ -300,7 +300,7 @@ class SimHardware(ManagedNode):
                                                       stamp=stamp))
 
     def diagnostic_statuses(self) -> list:
-        """The diagnostic statuses of the simulated rig (watchdog, saturation, state)."""
+        """The diagnostic statuses of the simulated rig: watchdog, commands, saturation, model and command source."""
         robot, sim = self.sim.robot, self.sim
         hw = robot.name
         age = sim.state.time - sim.last_command_time
