@@ -139,7 +139,7 @@ class StatusLine:
         self._width = 0
 
     def show(self, text: str) -> None:
-        """Show ``text`` as the status line (rewritten at most every 0.1 s on a terminal)."""
+        """Show ``text``: rewritten in place at most every 0.1 s on a terminal, else one line a second."""
         now = time.monotonic()
         if self.tty:
             if now - self._last < 0.1:

@@ -91,7 +91,7 @@ class RequiredWrenchSet:
 
     @classmethod
     def point(cls, wrench: Any = (0.0, 0.0, 0.0)) -> 'RequiredWrenchSet':
-        """A single required wrench (a zero-size box), (3,)."""
+        """A single required wrench ``(3,)``: a box with zero half widths."""
         return cls(np.asarray(wrench, dtype=float), np.zeros(3))
 
     @classmethod
