@@ -2,7 +2,8 @@
 
 Starts ``sim_hardware``, ``model_node``, ``tension_allocator`` and ``pose_controller`` as separate
 processes (loopback-only DDS; inside a private network namespace when run as root, so nothing reaches
-a real network; the rig first, and the others only once it is active and in its safe hold), then an in-process conductor node sends goal poses in turn: a translation, a second
+a real network; the rig first, and the others only once it is active and in its safe hold), then an
+in-process conductor node sends goal poses in turn: a translation, a second
 one, an orientation outside the wrench-closure interval of the home sliders (``pose_controller``
 re-plans the sliders), a goal with two sliders locked at run time (``slider_status`` set on every
 node), and a return home with the sliders active again. For each goal it waits until the ground-truth
@@ -51,6 +52,7 @@ class Step:
 
     @property
     def is_goal(self) -> bool:
+        """True when this step sends a goal pose."""
         return bool(self.pose)
 
 
@@ -95,12 +97,14 @@ class GoalResult:
     slider_status: tuple = ()
 
     def as_dict(self) -> dict:
+        """The fields as a dict for JSON (tuples as lists, non-finite floats as ``None``)."""
         def num(v):
             return None if isinstance(v, float) and not math.isfinite(v) else v
         return {k: num(v) if not isinstance(v, tuple) else list(v) for k, v in self.__dict__.items()}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``demo`` subcommand and its options."""
     parser = subparsers.add_parser('demo', help='run the closed loop end to end: goals, reconfiguration, lock',
                                    description=__doc__.split('\n\n')[1].replace('\n', ' '))
     parser.add_argument('--robot', default='lab_4prpr',
@@ -135,6 +139,7 @@ class StatusLine:
         self._width = 0
 
     def show(self, text: str) -> None:
+        """Show ``text``: rewritten in place at most every 0.1 s on a terminal, else one line a second."""
         now = time.monotonic()
         if self.tty:
             if now - self._last < 0.1:
@@ -150,6 +155,7 @@ class StatusLine:
         self.stream.flush()
 
     def done(self, text: str = '') -> None:
+        """End the status line: clear it on a terminal, then write ``text`` (if any) on its own line."""
         if self.tty and self._width:
             self.stream.write('\r' + ' ' * self._width + '\r')
         if text:
@@ -274,6 +280,7 @@ def _set_status(conductor, status: tuple, robot: Robot, printer) -> str:
         if not result.successful:
             return f'{node} refused slider_status {list(status)}: {result.reason}'
     expected = robot.with_slider_status(list(status)).actuator_names
+
     def switched() -> bool:
         latest = conductor.latest('commands')
         return latest is not None and tuple(latest[1]) == expected
@@ -373,6 +380,7 @@ def _plot(rec, results: list, events: list, path: Path, t_origin: float) -> None
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr demo``: check the options, run the closed-loop demo, report and plot it."""
     resolve_robot_path(args.robot)
     check_output_file(args.out)
     for name in ('goal_timeout', 'position_tolerance', 'angle_tolerance', 'hold'):
@@ -480,7 +488,7 @@ def run(args: argparse.Namespace) -> int:
             for _, v in rec.violations[:5]:
                 print(f'  out of bounds: {v}')
         print('nodes stopped: ' + ', '.join(f'{n} exit {c}' + (f' ({signals[n]})' if signals[n] else '')
-                                           for n, c in codes.items()), flush=True)
+                                            for n, c in codes.items()), flush=True)
         if plotted:
             print(f'plot: {plot_path}', flush=True)
         print(f'rcdpr demo: {reached}/{n_goals} goals reached' + (f'; {failure}' if failure else '')

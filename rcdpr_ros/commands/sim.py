@@ -38,6 +38,7 @@ DEFAULT_PARAMS, CONTROL_PARAMS = launcher.PARAMS_FILES[1], launcher.PARAMS_FILES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``sim`` subcommand and its options."""
     parser = subparsers.add_parser(
         'sim', help='run the simulated closed loop (sim_hardware + model, allocator, controller nodes)',
         description=__doc__.split('\n\n')[1].replace('\n', ' '))
@@ -77,6 +78,8 @@ class _Stop(Exception):
 
 
 def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr sim``: start the simulated node suite, run it, stop it; 0 when every node exits
+    cleanly."""
     if args.robot is not None:
         # fail early (exit 2) on an unknown or invalid robot, or a spatial one (the node suite is planar)
         refuse_spatial(load_robot(args.robot), 'rcdpr sim')
@@ -135,7 +138,8 @@ def run(args: argparse.Namespace) -> int:
     signals = {p.name: p.stop_signal for p in group.processes}
     ok = not early and all(c == 0 for c in codes.values())
     if args.json:
-        print(json.dumps({'robot': args.robot or 'from the parameter files', 'started': start, 'skipped': skipped, 'reason': reason,
+        print(json.dumps({'robot': args.robot or 'from the parameter files', 'started': start, 'skipped': skipped,
+                          'reason': reason,
                           'exit_codes': codes, 'stop_signals': signals,
                           'seconds': round(time.monotonic() - t0, 3), 'ok': ok}))
     else:

@@ -507,10 +507,12 @@ class TensionAllocator:
     # -- state --------------------------------------------------------------------------------------
     @property
     def solver(self) -> str:
+        """Name of the QP solver."""
         return self._solver
 
     @property
     def settings(self) -> AllocationSettings:
+        """The allocation settings in use."""
         return self._settings
 
     @property
@@ -842,4 +844,3 @@ def allocate(problem: AllocationProblem, solver: str = 'daqp',
              settings: AllocationSettings | None = None) -> AllocationResult:
     """One-shot allocation (a fresh :class:`TensionAllocator`: cold start, no previous command)."""
     return TensionAllocator(solver, settings).solve(problem)
-

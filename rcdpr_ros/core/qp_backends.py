@@ -43,6 +43,7 @@ H_CHANGED, F_CHANGED = 1, 2
 #: Prefix of the solver names that go through qpsolvers.
 QPSOLVERS_PREFIX = 'qpsolvers:'
 
+
 def nullspace_solution(A: Any, b: Any, lower: Any, upper: Any, weights: Any, target: Any,
                        rank_tol: float = 1e-10) -> np.ndarray | None:
     r"""Exact minimiser with a single redundant direction (the 1-DOF null-space method).
@@ -185,7 +186,7 @@ def _bounded_lsq_daqp(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarr
 
 
 def least_squares_with_equalities(J: np.ndarray, w: np.ndarray, E: np.ndarray, e: np.ndarray,
-                                   lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+                                  lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
     """``argmin ||J x - w||^2`` s.t. ``E x = e``, ``lo <= x <= hi`` (DAQP, proximal); ``None`` if infeasible.
 
     Runs every least-violation cycle, so the numpy calls are kept few (methods and dot products instead
@@ -230,7 +231,6 @@ def _bounded_lsq_scipy(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndar
         if np.all(np.isfinite(res.x)):
             return np.asarray(res.x, dtype=float), f'lsq_linear_{method}'
     return None, 'failed'
-
 
 
 class QpBuffers:
@@ -353,6 +353,8 @@ class QpBuffers:
 
 
 def daqp_fresh(ws: QpBuffers, b: np.ndarray) -> tuple:
+    """Solve the QP of ``ws`` with equality rhs ``b`` by a fresh (non-persistent) DAQP call; ``(x, flag,
+    iterations)``."""
     bu = np.concatenate([ws.hi, b])
     bl = np.concatenate([ws.lo, b])
     try:
@@ -391,6 +393,7 @@ def daqp_warm(ws: QpBuffers, b: np.ndarray) -> tuple:
 
 
 def quadprog_solve(ws: QpBuffers, b: np.ndarray) -> tuple:
+    """Solve the QP of ``ws`` with equality rhs ``b`` with quadprog; ``(x, flag, iterations)``."""
     import quadprog
     m, p = ws.m, ws.p
     C = np.empty((m, p + 2 * m))
@@ -444,6 +447,7 @@ def reduced_solve(ws: QpBuffers, b: np.ndarray) -> tuple:
 
 
 def osqp_solve(ws: QpBuffers, b: np.ndarray, changed: int) -> tuple:
+    """Solve the QP of ``ws`` with equality rhs ``b`` with OSQP; ``(x, flag, iterations)``."""
     import osqp
     import scipy.sparse as sp
     m, p = ws.m, ws.p
@@ -486,6 +490,7 @@ def osqp_solve(ws: QpBuffers, b: np.ndarray, changed: int) -> tuple:
 
 
 def qpsolvers_solve(ws: QpBuffers, b: np.ndarray, name: str, initvals) -> tuple:
+    """Solve the QP of ``ws`` with equality rhs ``b`` through qpsolvers solver ``name``; ``(x, flag, None)``."""
     import qpsolvers
     try:
         prob = qpsolvers.Problem(ws.H.copy(), ws.f.copy(), A=ws.A.copy(), b=b.copy(), lb=ws.lo.copy(),
@@ -498,8 +503,6 @@ def qpsolvers_solve(ws: QpBuffers, b: np.ndarray, name: str, initvals) -> tuple:
     if sol.x is None or not sol.found or not np.all(np.isfinite(sol.x)):
         return None, FAILED, None
     return np.asarray(sol.x, dtype=float), OK, None
-
-
 
 
 def daqp_persistent(ws: QpBuffers, changed: int) -> tuple:

@@ -112,6 +112,7 @@ class SliderConstraints:
 
     @property
     def n_pairs(self) -> int:
+        """Number of slider pairs with a gap constraint (0 without ``min_gap``)."""
         return int(self.pair_a.size) if self.min_gap is not None else 0
 
     def line_positions(self, sliders: np.ndarray) -> np.ndarray:
@@ -627,7 +628,7 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
                                objective=objective, target_margin=target, slider_names=robot.slider_names,
                                movable=tuple(n for n, m in zip(robot.slider_names, cons.movable) if m))
     best_s, best_m, before, evals = _plan_max_margin(robot, poses, cur, formulation, req, budget, cons,
-                                                      tolerance, seed)
+                                                     tolerance, seed)
     target = None if target_margin is None else float(target_margin)
     reached = best_m >= (threshold if target is None else target)
     return SliderPlanBatch(sliders=best_s, margin=best_m, margin_before=before, gain=_gain(best_m, before),

@@ -207,10 +207,12 @@ class Robot:
 
     @cached_property
     def cable_names(self) -> tuple:
+        """Cable names, in chain order."""
         return tuple(c.cable for c in self.chains)
 
     @cached_property
     def slider_names(self) -> tuple:
+        """Slider names, in slider order."""
         return tuple(self.chains[i].slider.name for i in self.slider_chains)
 
     @cached_property
@@ -235,6 +237,7 @@ class Robot:
 
     @property
     def frame_half(self) -> np.ndarray:
+        """Half the frame size (m)."""
         return 0.5 * np.asarray(self.frame_size, dtype=float)
 
     # ----- modification --------------------------------------------------------------------------------
@@ -444,12 +447,12 @@ def robot_from_dict(raw: Mapping, source: str = 'robot') -> Robot:
     mass = as_number(_field(p, 'mass', pw, 1.0), f'{pw}.mass', positive=True)
     # (products, not **: a float power overflows with an exception, a product gives inf, rejected below)
     inertia = as_number(_field(p, 'inertia', pw, mass * (width * width + height * height) / 12.0),
-                      f'{pw}.inertia', positive=True)
+                        f'{pw}.inertia', positive=True)
     platform = Platform(width=width, height=height, mass=mass, inertia=inertia,
                         linear_damping=as_number(_field(p, 'linear_damping', pw, 0.0), f'{pw}.linear_damping',
-                                               nonnegative=True),
+                                                 nonnegative=True),
                         angular_damping=as_number(_field(p, 'angular_damping', pw, 0.0),
-                                                f'{pw}.angular_damping', nonnegative=True))
+                                                  f'{pw}.angular_damping', nonnegative=True))
     chains_raw = _field(raw, 'chains', source)
     if not isinstance(chains_raw, list) or len(chains_raw) < 1:
         raise ConfigError(f'{source}.chains: expected a non-empty list of chains, got {chains_raw!r}')
