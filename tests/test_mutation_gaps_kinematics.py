@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import yaml
 
-from rcdpr_ros.core.errors import GeometryError, InputError, KinematicsError, RcdprError
+from rcdpr_ros.core.errors import ConfigError, GeometryError, InputError, KinematicsError, RcdprError
 from rcdpr_ros.core.kinematics import (as_array, cable_geometry, cable_length_problems, cable_lengths,
-                                       cold_start_poses, forward_kinematics, inverse_kinematics, limit_problems)
+                                       forward_kinematics, inverse_kinematics, limit_problems)
 from rcdpr_ros.core.robot import load_robot, resolve_robot_path, robot_from_dict
 
 ROBOT = 'lab_4prpr'
@@ -150,11 +150,13 @@ def test_kinematics_error_defaults_say_nothing_was_measured():
     assert isinstance(err, RcdprError)
 
 
-def test_cold_start_poses_of_a_two_cable_robot_is_an_empty_pose_list():
+def test_a_two_cable_robot_never_reaches_the_cold_start_it_cannot_constrain():
+    # cold_start_poses keeps an empty list for fewer than three cables; the loader now refuses such a
+    # robot first (fewer chains than DOF + 1), naming the count
     raw = copy.deepcopy(yaml.safe_load(resolve_robot_path(ROBOT).read_text()))
     raw['chains'] = raw['chains'][:2]
-    robot = robot_from_dict(raw, source='two_cables')
-    assert cold_start_poses(robot, np.array([1.0, 1.0])).shape == (0, 3)
+    with pytest.raises(ConfigError, match=r'two_cables\.chains: 2 chain\(s\) cannot fully constrain'):
+        robot_from_dict(raw, source='two_cables')
 
 
 def test_pivot_angle_on_a_slanted_rail_is_measured_from_the_rail():

@@ -56,11 +56,11 @@ class Commands:
 def change_state(probe, node: str, transition: int) -> bool:
     req = ChangeState.Request()
     req.transition.id = transition
-    return bool(probe._call(ChangeState, f'{node}/change_state', req, 10.0).success)
+    return bool(probe.call(ChangeState, f'{node}/change_state', req, 10.0).success)
 
 
 def lifecycle_state(probe, node: str) -> int:
-    return probe._call(GetState, f'{node}/get_state', GetState.Request(), 10.0).current_state.id
+    return probe.call(GetState, f'{node}/get_state', GetState.Request(), 10.0).current_state.id
 
 
 def test_allocator_lifecycle_commands_only_while_active_and_refuses_weakening_changes(ros_env):
@@ -211,7 +211,7 @@ def test_a_huge_parameter_request_is_refused_from_its_size_and_the_node_keeps_it
                                                                       double_array_value=[1.0] * 1_000_000))
         request = SetParameters.Request(parameters=[huge])
         t_req = time.monotonic()
-        reply = probe._call(SetParameters, '/model_node/set_parameters', request, 20.0).results[0]
+        reply = probe.call(SetParameters, '/model_node/set_parameters', request, 20.0).results[0]
         took = time.monotonic() - t_req
         assert not reply.successful and '1000000 elements' in reply.reason and len(reply.reason) < 200, reply.reason
         # (the round trip carries 8 MB over loopback, and rclpy itself turns the request into a Parameter
