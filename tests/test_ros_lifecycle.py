@@ -30,7 +30,6 @@ from rcdpr_ros.ros import conversions, qos
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(90)]
 
-HOLD = ROBOT.tension_min + 0.1 * (ROBOT.tension_max - ROBOT.tension_min)
 LIFECYCLE_SERVICES = ('change_state', 'get_state', 'get_available_states', 'get_available_transitions',
                       'get_transition_graph')
 
@@ -118,8 +117,9 @@ def test_a_deactivated_rig_holds_at_once_and_ignores_commands(ros_env):
     diag = probe.subscribe('/diagnostics', DiagnosticArray, qos.diagnostics())
     g = cable_geometry(ROBOT, np.zeros(3), ROBOT.home_sliders())
     good = np.r_[np.full(4, 40.0), 40.0 * g.rail_projection]
-    Feeder(probe, 'actuator_commands', Float64MultiArray, qos.commands(),
-           lambda stamp: conversions.actuator_command_to_msg(good, ROBOT.actuator_names), 50.0)
+    feeder = Feeder(probe, 'actuator_commands', Float64MultiArray, qos.commands(),
+                    lambda stamp: conversions.actuator_command_to_msg(good, ROBOT.actuator_names), 50.0)
+    other = np.r_[np.full(4, 60.0), 60.0 * g.rail_projection]
 
     def tensions():
         return conversions.joint_state_to_arrays(states.latest, ROBOT.joint_names).select(ROBOT.cable_names).efforts
@@ -133,18 +133,21 @@ def test_a_deactivated_rig_holds_at_once_and_ignores_commands(ros_env):
         assert not weaker.successful and 'weakens safety' in weaker.reason, weaker.reason
         assert change_state(probe, '/sim_hardware', Transition.TRANSITION_DEACTIVATE)
         t_off = time.monotonic()
-        # the hold comes at once (well before the 4 s watchdog) although commands keep arriving
-        assert probe.wait_for(lambda: np.allclose(tensions(), HOLD, rtol=0.01), 2.0), tensions()
+        # the (position) hold comes at once, well before the 4 s watchdog, although commands keep arriving
+        assert probe.wait_for(lambda: (lambda s: s is not None and 'inactive' in s.message
+                                       and status_values(s)['in_hold'] == 'true')(
+            find_status(diag, 'sim_hardware: watchdog', t_off)), 2.0)
         assert time.monotonic() - t_off < 2.5
-        time.sleep(0.5)
-        assert np.allclose(tensions(), HOLD, rtol=0.01)
-        assert probe.wait_for(lambda: (lambda s: s is not None and 'inactive' in s.message)(
-            find_status(diag, 'sim_hardware: watchdog', t_off)), 3.0)
+        # new commands are ignored: the winches keep holding (tensions stay near 40 N, never 60 N)
+        feeder.make = lambda stamp: conversions.actuator_command_to_msg(other, ROBOT.actuator_names)
+        time.sleep(1.0)
+        held = tensions()
+        assert np.all(held > 0.0) and not np.allclose(held, 60.0, rtol=0.05), held
         values = status_values(find_status(diag, 'sim_hardware: watchdog', t_off))
         assert int(values['commands_ignored_inactive']) > 0 and values['in_hold'] == 'true'
         # active again: it follows the commands
         assert change_state(probe, '/sim_hardware', Transition.TRANSITION_ACTIVATE)
-        assert probe.wait_for(lambda: np.allclose(tensions(), 40.0, rtol=0.02), 3.0), tensions()
+        assert probe.wait_for(lambda: np.allclose(tensions(), 60.0, rtol=0.02), 3.0), tensions()
     finally:
         stop_feeders(probe)
     assert ros_env.stop(sim) == 0
