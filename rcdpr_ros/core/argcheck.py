@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import ConfigError, InputError, RcdprError
 
-__all__ = ['as_number', 'as_vector', 'as_matrix', 'as_number_or_tuple']
+__all__ = ['as_number', 'as_vector', 'as_matrix', 'as_number_or_tuple', 'batched_bounds']
 
 _NUMBER_TYPES = (int, float, np.integer, np.floating)
 
@@ -172,3 +172,17 @@ def as_matrix(value: Any, name: str, shape: Sequence[int | None] = (None, None),
         bad = arr[~np.isfinite(arr)].ravel()[0]
         raise error(f'{name}: contains non-finite value {bad}')
     return arr
+
+
+def batched_bounds(lower: Any, upper: Any, batch: tuple, m: int) -> tuple:
+    """Actuator bounds broadcast to one row per pose of a batch, shapes ``(prod(batch), m)`` each.
+
+    Raises :class:`InputError` naming both shapes when they do not broadcast to ``batch + (m,)``.
+    """
+    try:
+        lo = np.broadcast_to(np.asarray(lower, dtype=float), tuple(batch) + (m,)).reshape(-1, m)
+        hi = np.broadcast_to(np.asarray(upper, dtype=float), tuple(batch) + (m,)).reshape(-1, m)
+    except ValueError as exc:
+        raise InputError(f'lower/upper: shapes {np.shape(lower)}, {np.shape(upper)} do not match the {m} '
+                         f'generators of batch {tuple(batch)}') from exc
+    return lo, hi

@@ -46,7 +46,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .argcheck import as_vector
+from .argcheck import as_vector, batched_bounds
 from .errors import GeometryError, InputError
 from .kinematics import as_array, cable_geometry
 from .robot import Robot
@@ -454,19 +454,10 @@ def capacity_margin(wrench_matrices: Any, lower: Any, upper: Any, required: Any 
         raise InputError(f'wrench_matrices: expected shape (..., 3, m), got {w.shape}')
     m = w.shape[-1]
     batch_shape = w.shape[:-2]
-    lo = np.asarray(lower, dtype=float)
-    hi = np.asarray(upper, dtype=float)
-    try:
-        if lo.ndim <= 1 and hi.ndim <= 1:
-            lo, hi = np.broadcast_to(lo, (m,)), np.broadcast_to(hi, (m,))
-            shared = True
-        else:
-            lo = np.broadcast_to(lo, batch_shape + (m,)).reshape(-1, m)
-            hi = np.broadcast_to(hi, batch_shape + (m,)).reshape(-1, m)
-            shared = False
-    except ValueError as exc:
-        raise InputError(f'lower/upper: shapes {np.shape(lower)}, {np.shape(upper)} do not match the '
-                         f'{m} generators of batch {batch_shape}') from exc
+    shared = np.ndim(lower) <= 1 and np.ndim(upper) <= 1   # one bound row for every pose of the batch
+    lo, hi = batched_bounds(lower, upper, () if shared else batch_shape, m)
+    if shared:
+        lo, hi = lo[0], hi[0]
     req = as_required(required)
     wf = w.reshape(-1, 3, m)
     total = wf.shape[0]

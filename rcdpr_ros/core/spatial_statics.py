@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from .argcheck import batched_bounds
 from .aws import FEASIBILITY_RTOL, wrench_closure
 from .errors import InputError
 from .se3 import SpatialGeometry, spatial_geometry
@@ -328,12 +329,7 @@ def capacity_margin6(wrench_matrices: Any, lower: Any, upper: Any, required: Any
         raise InputError('wrench_matrices: contains non-finite values')
     m = w.shape[-1]
     batch = w.shape[:-2]
-    try:
-        lo = np.broadcast_to(np.asarray(lower, dtype=float), batch + (m,)).reshape(-1, m)
-        hi = np.broadcast_to(np.asarray(upper, dtype=float), batch + (m,)).reshape(-1, m)
-    except ValueError as exc:
-        raise InputError(f'lower/upper: shapes {np.shape(lower)}, {np.shape(upper)} do not match the {m} '
-                         f'generators of batch {batch}') from exc
+    lo, hi = batched_bounds(lower, upper, batch, m)
     verts = required_vertices(required)
     wf = w.reshape(-1, 6, m)
     total = wf.shape[0]
