@@ -71,11 +71,27 @@ def time_calls(fn: Callable[[int], object], n: int, *, warmup: int = 50, budget_
     return out[:k]
 
 
+#: Seconds to the unit of a percentile table.
+TIME_UNITS = {'s': 1.0, 'ms': 1e3, 'us': 1e6}
+
+
+def percentiles(seconds: Sequence[float], *, unit: str = 'us', suffixed: bool = False) -> dict:
+    """p50 / p99 / max of times (s) in ``unit`` (``'us'``, ``'ms'`` or ``'s'``): the benchmarks' one
+    percentile routine.
+
+    Keys are ``p50``, ``p99``, ``max``, or with ``suffixed`` ``p50_us``, ``p99_us``, ``max_us`` (the
+    unit appended: the layout of ``bench_allocation``, ``bench_aws`` and ``bench_spatial``).
+    """
+    t = np.asarray(seconds, dtype=float) * TIME_UNITS[unit]
+    tail = f'_{unit}' if suffixed else ''
+    return {f'p50{tail}': float(np.percentile(t, 50)), f'p99{tail}': float(np.percentile(t, 99)),
+            f'max{tail}': float(t.max())}
+
+
 def latency_row(case: str, method: str, role: str, seconds: np.ndarray, **extra) -> dict:
     """A latency row (us): p50 / p99 / max of the samples."""
-    us = np.asarray(seconds) * 1e6
-    row = {'case': case, 'method': method, 'role': role, 'unit': 'us', 'p50': float(np.percentile(us, 50)),
-           'p99': float(np.percentile(us, 99)), 'max': float(us.max()), 'samples': int(us.size), 'ratio': {}}
+    row = {'case': case, 'method': method, 'role': role, 'unit': 'us', **percentiles(seconds),
+           'samples': int(np.size(seconds)), 'ratio': {}}
     row.update(extra)
     return row
 

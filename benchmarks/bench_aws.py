@@ -124,9 +124,7 @@ def robot_case(name: str, formulation: str, n: int, rng: np.random.Generator) ->
 def percentiles_us(per_pose_seconds: list) -> dict:
     """p50 / p99 / max (us) and the best rate (poses/s of the fastest sample: on a shared machine
     the closest to the uncontended speed)."""
-    t = np.asarray(per_pose_seconds) * 1e6
-    return {'p50_us': float(np.percentile(t, 50)), 'p99_us': float(np.percentile(t, 99)), 'max_us': float(t.max()),
-            'best_poses_per_s': float(1e6 / t.min())}
+    return {**C.percentiles(per_pose_seconds, suffixed=True), 'best_poses_per_s': float(1.0 / min(per_pose_seconds))}
 
 
 def timed(fn: Callable[[], object]) -> float:

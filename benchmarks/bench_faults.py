@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import os
 import sys
 import time
 import warnings
@@ -33,13 +34,11 @@ from rcdpr_ros.core.errors import InputError
 from rcdpr_ros.core.kinematics import cable_lengths
 from rcdpr_ros.core.robot import load_robot
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _common as C  # noqa: E402
+
 COMMAND_P99_GOAL_US = 2000.0
 STATE_P99_GOAL_US = 1000.0
-
-
-def percentiles(samples_s: list) -> dict:
-    us = np.asarray(samples_s) * 1e6
-    return {'p50': float(np.percentile(us, 50)), 'p99': float(np.percentile(us, 99)), 'max': float(us.max())}
 
 
 def run(samples: int) -> dict:
@@ -70,7 +69,7 @@ def run(samples: int) -> dict:
                 t0 = time.perf_counter()
                 loop.update_state(sliders, noisy, np.zeros(robot.n_sliders))
                 times.append(time.perf_counter() - t0)
-            out['state'] = percentiles(times)
+            out['state'] = C.percentiles(times)
             for name, make in wrenches.items():
                 times, statuses = [], set()
                 for k in range(samples):
@@ -80,7 +79,7 @@ def run(samples: int) -> dict:
                     times.append(time.perf_counter() - t0)
                     statuses.add(result.status)
                     assert np.all(np.isfinite(result.command))
-                out[name] = {**percentiles(times), 'statuses': sorted(statuses)}
+                out[name] = {**C.percentiles(times), 'statuses': sorted(statuses)}
             times = []
             for k in range(samples):
                 t0 = time.perf_counter()
@@ -89,7 +88,7 @@ def run(samples: int) -> dict:
                 except InputError:
                     pass
                 times.append(time.perf_counter() - t0)
-            out['invalid'] = percentiles(times)
+            out['invalid'] = C.percentiles(times)
         finally:
             gc.enable()
     base = out['command']['p50']

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import os
 import sys
 import time
 
@@ -26,13 +27,11 @@ from rcdpr_ros.core.kinematics import cable_geometry
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.sim import RigSimulator
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _common as C  # noqa: E402
+
 ROBOTS = ('lab_4prpr', 'paper_4prpr', 'paper_3rpr_1prpr', 'paper_4rpr')
 GOAL_P50_US = 250.0
-
-
-def percentiles(samples_s: list) -> dict:
-    us = np.asarray(samples_s) * 1e6
-    return {'p50': float(np.percentile(us, 50)), 'p99': float(np.percentile(us, 99)), 'max': float(us.max())}
 
 
 def bench_robot(name: str, steps: int) -> dict:
@@ -58,7 +57,7 @@ def bench_robot(name: str, steps: int) -> dict:
             geom_t.append(time.perf_counter() - t0)
     finally:
         gc.enable()
-    step_p, geom_p = percentiles(step_t), percentiles(geom_t)
+    step_p, geom_p = C.percentiles(step_t), C.percentiles(geom_t)
     return {'robot': name, 'steps': steps, 'step_us': step_p, 'geometry_us': geom_p,
             'ratio_p50': step_p['p50'] / geom_p['p50'], 'cpu_share_at_1khz': step_p['p50'] * 1e-3,
             'finite': bool(np.all(np.isfinite(sim.state.pose)))}
