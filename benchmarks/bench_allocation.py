@@ -49,10 +49,16 @@ try:  # optional: also pins BLAS libraries loaded before the environment took ef
 except ImportError:  # pragma: no cover - not a dependency
     threadpool_limits = None
 
-from rcdpr_ros.core.allocation import (STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationProblem,  # noqa: E402
-                                       AllocationSettings, TensionAllocator, allocation_problem)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _common as C  # noqa: E402
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'tests'))
+import problems as P  # noqa: E402
+
+from rcdpr_ros.core.allocation import (STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationSettings,  # noqa: E402
+                                       TensionAllocator, allocation_problem)
 from rcdpr_ros.core.robot import load_robot  # noqa: E402
-from rcdpr_ros.core.wrench import effective_tension_bounds, wrench_jacobian  # noqa: E402
+from rcdpr_ros.core.wrench import wrench_jacobian  # noqa: E402
 
 P99_GOAL_US = 25.0
 SPEEDUP_GOAL = 15.0
@@ -63,44 +69,25 @@ def robot_case(name: str, formulation: str, steps: int) -> list:
     """Feasible problems along a smooth path of a bundled robot (sliders moving around home)."""
     robot = load_robot(name)
     half = 0.1 * min(robot.frame_size)
-    span = robot.slider_travel_max - robot.slider_travel_min
     problems = []
     k = 0
     while len(problems) < steps:
         t = 0.01 * k
         k += 1
         pose = np.array([half * np.sin(1.3 * t), half * np.sin(0.7 * t + 0.4), 0.1 * np.sin(0.9 * t)])
-        sliders = np.clip(robot.slider_home - np.sign(robot.slider_home) * (0.1 + 0.05 * np.sin(t)) * span,
-                          robot.slider_travel_min, robot.slider_travel_max)
+        sliders = P.sliders_near_home(robot, 0.1 + 0.05 * np.sin(t))
         jac = wrench_jacobian(robot, pose, sliders, formulation=formulation)
         u = 0.5 + 0.35 * np.sin(2.1 * t + np.arange(jac.lower.size))
-        if formulation == 'paper':
-            x_f = jac.lower + u * (jac.upper - jac.lower)
-        else:
-            lo, hi = effective_tension_bounds(robot, jac.geometry)
-            if np.any(hi - lo <= 1e-6):
-                continue
-            tensions = lo + u[:robot.n_cables] * (hi - lo)
-            c = jac.geometry.rail_projection
-            x_f = np.concatenate([tensions, [c[robot.slider_chains[j]] * tensions[robot.slider_chains[j]]
-                                             for j in robot.active_sliders]])
+        x_f = P.feasible_actuation(robot, jac, lambda count: u[:count])
+        if x_f is None:
+            continue
         problems.append(allocation_problem(robot, pose, sliders, jac.matrix @ x_f, formulation=formulation))
     return problems
 
 
 def random_case(m: int, n: int, d: int, r: int, steps: int, seed: int) -> list:
     """Random feasible problems along a smooth path (constraint matrix and wrench drift slowly)."""
-    rng = np.random.default_rng(seed)
-    A0, dA = rng.normal(size=(d + r, m)), rng.normal(size=(d + r, m))
-    lower, upper = np.zeros(m), np.ones(m)
-    problems = []
-    for k in range(steps):
-        A = A0 + 0.3 * np.sin(0.01 * k) * dA
-        x_f = 0.5 + 0.4 * np.sin(0.013 * k + np.arange(m))
-        b = A @ x_f
-        problems.append(AllocationProblem(matrix=A[:d], wrench=b[:d], lower=lower, upper=upper, n_cables=n,
-                                          equality_matrix=A[d:], equality_rhs=b[d:]))
-    return problems
+    return P.smooth_problems(np.random.default_rng(seed), m, n, d, r, steps)
 
 
 def cases(steps: int) -> list:
@@ -149,12 +136,6 @@ def fallback_cases(steps: int) -> list:
             ('lab_4prpr statics, rate-limited', 8, rate_limited_case(steps), RATE_CASE_SETTINGS)]
 
 
-def percentiles(times: list) -> dict:
-    us = np.asarray(times) * 1e6
-    return {'p50_us': float(np.percentile(us, 50)), 'p99_us': float(np.percentile(us, 99)),
-            'max_us': float(np.max(us))}
-
-
 def accuracy(problems: list, xs: list) -> dict:
     worst, violations, viol_max = 0.0, 0, 0.0
     for p, x in zip(problems, xs):
@@ -164,6 +145,13 @@ def accuracy(problems: list, xs: list) -> dict:
         violations += int(np.sum(below > 0.0) + np.sum(above > 0.0))
         viol_max = max(viol_max, float(np.max(below)), float(np.max(above)), 0.0)
     return {'equality_residual_max': worst, 'bound_violations': violations, 'bound_violation_max': viol_max}
+
+
+def figures(times: list, problems: list, xs: list, optimal: int, **extra) -> dict:
+    """One path's entry of a case: p50_us / p99_us / max_us, the accuracy of its answers (``accuracy``),
+    the optimal and solve counts, and ``extra``."""
+    return {**C.percentiles(times, suffixed=True), **accuracy(problems, xs), 'optimal': optimal,
+            'solves': len(problems), **extra}
 
 
 def fallback_accuracy(problems: list, xs: list, statuses: list, settings: AllocationSettings | None) -> dict:
@@ -213,7 +201,7 @@ def _timed_passes(solve, inputs: list, passes: int, statuses: list | None = None
         finally:
             gc.enable()
         times += block
-        pass_p99.append(float(np.percentile(np.asarray(block) * 1e6, 99)))
+        pass_p99.append(C.percentiles(block)['p99'])
     return times, pass_p99, xs, optimal
 
 
@@ -233,11 +221,12 @@ def time_fast(problems: list, passes: int, settings: AllocationSettings | None =
     return _timed_passes(factory, args, passes, statuses)
 
 
-def time_full(problems: list, passes: int, settings: AllocationSettings | None = None,
-              statuses: list | None = None) -> tuple:
+def _solve_factory(problems: list, solver: str, settings: AllocationSettings | None, warmup: int):
+    """A fresh ``TensionAllocator(solver, settings)``, warmed up on the first ``warmup`` problems and
+    reset, behind ``step(problem) -> (x, status)`` (``solve``: the full result)."""
     def factory():
-        allocator = TensionAllocator(settings=settings)
-        for p in problems[:200]:
+        allocator = TensionAllocator(solver, settings)
+        for p in problems[:warmup]:
             allocator.solve(p)
         allocator.reset()
 
@@ -245,24 +234,17 @@ def time_full(problems: list, passes: int, settings: AllocationSettings | None =
             res = allocator.solve(p)
             return res.x, res.status
         return step
+    return factory
 
-    return _timed_passes(factory, problems, passes, statuses)
+
+def time_full(problems: list, passes: int, settings: AllocationSettings | None = None,
+              statuses: list | None = None) -> tuple:
+    return _timed_passes(_solve_factory(problems, 'daqp', settings, 200), problems, passes, statuses)
 
 
 def time_allocator(problems: list, solver: str) -> tuple:
     """Another solver behind the same wrapper (one pass, cold start)."""
-    def factory():
-        allocator = TensionAllocator(solver)
-        for p in problems[:20]:
-            allocator.solve(p)
-        allocator.reset()
-
-        def step(p):
-            res = allocator.solve(p)
-            return res.x, res.status
-        return step
-
-    return _timed_passes(factory, problems, 1)
+    return _timed_passes(_solve_factory(problems, solver, None, 20), problems, 1)
 
 
 def time_daqp_floor(problems: list, passes: int) -> tuple:
@@ -381,25 +363,20 @@ def run(iterations: int, baseline_iterations: int, passes: int) -> dict:
         row = {'case': name, 'n_actuators': m, 'rows': int(problems[0].constraint_matrix().shape[0])}
         for label, timer in (('fast', time_fast), ('full', time_full)):
             times, pass_p99, xs, optimal = timer(problems, passes)
-            row[label] = {**percentiles(times), 'p99_us_quietest_pass': min(pass_p99), **accuracy(problems, xs),
-                          'optimal': optimal, 'solves': len(problems), 'passes': passes}
+            row[label] = figures(times, problems, xs, optimal, p99_us_quietest_pass=min(pass_p99), passes=passes)
         times, pass_p99, xs, optimal = time_daqp_floor(problems, passes)
-        row['daqp_floor'] = {**percentiles(times), 'p99_us_quietest_pass': min(pass_p99),
-                             **accuracy(problems, xs), 'optimal': optimal, 'solves': len(problems)}
+        row['daqp_floor'] = figures(times, problems, xs, optimal, p99_us_quietest_pass=min(pass_p99))
         for label, solver in (('daqp_solve_raw', 'daqp'), ('quadprog_raw', 'quadprog')):
             times, _, xs, optimal = time_raw_one_shot(problems, solver)
-            row[label] = {**percentiles(times), **accuracy(problems, xs), 'optimal': optimal,
-                          'solves': len(problems)}
+            row[label] = figures(times, problems, xs, optimal)
         base = problems[:baseline_iterations]
-        times, _, xs, optimal = time_allocator(base, 'quadprog')
-        row['quadprog'] = {**percentiles(times), **accuracy(base, xs), 'optimal': optimal, 'solves': len(base)}
-        times, _, xs, optimal = time_allocator(base, 'osqp')
-        row['osqp_persistent'] = {**percentiles(times), **accuracy(base, xs), 'optimal': optimal,
-                                  'solves': len(base)}
+        for label, solver in (('quadprog', 'quadprog'), ('osqp_persistent', 'osqp')):
+            times, _, xs, optimal = time_allocator(base, solver)
+            row[label] = figures(times, base, xs, optimal)
         times, xs, optimal = time_qpsolvers_osqp(base, reference)
-        row['osqp'] = {**percentiles(times), **accuracy(base, xs), 'optimal': optimal, 'solves': len(base)}
+        row['osqp'] = figures(times, base, xs, optimal)
         times, xs, optimal = time_qpsolvers_osqp(base, reference, eps_abs=1e-10, eps_rel=1e-10, polish=True)
-        row['osqp_tight'] = {**percentiles(times), **accuracy(base, xs), 'optimal': optimal, 'solves': len(base)}
+        row['osqp_tight'] = figures(times, base, xs, optimal)
         row['speedup_p50'] = row['osqp']['p50_us'] / row['fast']['p50_us']
         row['speedup_p99'] = row['osqp']['p99_us'] / row['fast']['p99_us']
         # against the limit: a direct daqp.solve of the same QP (> 1 would mean faster than the bare call)
@@ -418,7 +395,7 @@ def run(iterations: int, baseline_iterations: int, passes: int) -> dict:
         for label, timer in (('fast', time_fast), ('full', time_full)):
             statuses = []
             times, pass_p99, xs, _ = timer(problems, passes, settings, statuses)
-            row[label] = {**percentiles(times), 'p99_us_quietest_pass': min(pass_p99),
+            row[label] = {**C.percentiles(times, suffixed=True), 'p99_us_quietest_pass': min(pass_p99),
                           **fallback_accuracy(problems, xs, statuses, settings), 'solves': len(problems),
                           'passes': passes}
         out['fallback_cases'].append(row)

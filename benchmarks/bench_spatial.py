@@ -25,10 +25,17 @@ for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
 import argparse  # noqa: E402
 import gc  # noqa: E402
 import json  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from itertools import combinations  # noqa: E402
 
 import numpy as np  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _common as C  # noqa: E402
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'tests'))
+import problems as P  # noqa: E402
 
 from rcdpr_ros.core.allocation import TensionAllocator  # noqa: E402
 from rcdpr_ros.core.robot import load_robot  # noqa: E402
@@ -43,14 +50,8 @@ REPORT_POSES = {'home': [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
 
 
 def percentiles(times: list) -> dict:
-    us = np.asarray(times) * 1e6
-    return {'p50_us': float(np.percentile(us, 50)), 'p99_us': float(np.percentile(us, 99)),
-            'max_us': float(np.max(us)), 'samples': int(us.size)}
-
-
-def random_poses(rng: np.random.Generator, count: int) -> np.ndarray:
-    pos = np.array([0.0, 0.0, 1.0]) + rng.uniform(-1, 1, (count, 3)) * [1.5, 1.1, 0.7]
-    return np.hstack([pos, rng.uniform(-0.15, 0.15, (count, 3))])
+    """p50 / p99 / max (us, keys ``p50_us`` ...) and the number of samples."""
+    return {**C.percentiles(times, suffixed=True), 'samples': len(times)}
 
 
 def numpy_reference_margin(w: np.ndarray, lo: np.ndarray, hi: np.ndarray, wrench: np.ndarray) -> float:
@@ -96,7 +97,7 @@ def section_numbers() -> dict:
 def section_margin(count: int, singles: int, ref_count: int, seed: int = 0) -> dict:
     robot = load_robot('ipanema_8')
     rng = np.random.default_rng(seed)
-    poses = random_poses(rng, count)
+    poses = P.random_spatial_poses(rng, count, spread=(1.5, 1.1, 0.7), angle=0.15)
     w, lo, hi, _ = spatial_aws_generators(robot, poses)
     zero = np.zeros(6)
     capacity_margin6(w[:4], lo[:4], hi[:4])  # warm caches

@@ -44,6 +44,9 @@ from pathlib import Path  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'tests'))
+import problems as P  # noqa: E402
+
 from rcdpr_ros.core.aws import robot_capacity_margin  # noqa: E402
 from rcdpr_ros.core.reconfiguration import (DEFAULT_BUDGET, FAST_BUDGET, cable_lengths_ok,  # noqa: E402
                                             configuration_margin, plan_sliders)
@@ -56,18 +59,6 @@ PLANNER_P99_GOAL_MS = 50.0
 SWEEP_SPEEDUP_GOAL = 20.0
 SWEEP_REFERENCE_GOAL = 2.0
 ROBOTS = ('paper_4rpr', 'paper_4prpr', 'lab_4prpr')
-
-
-def percentiles_ms(times: list) -> dict:
-    t = 1e3 * np.asarray(times)
-    return {'p50': float(np.percentile(t, 50)), 'p99': float(np.percentile(t, 99)), 'max': float(t.max())}
-
-
-def random_poses(robot, n: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    half = 0.2 * np.asarray(robot.frame_size)
-    return np.column_stack([rng.uniform(-half[0], half[0], n), rng.uniform(-half[1], half[1], n),
-                            rng.uniform(-0.3, 0.3, n)])
 
 
 class _Projection:
@@ -203,7 +194,7 @@ def nelder_mead(robot, pose: np.ndarray, maxfev: int) -> tuple:
 
 
 def bench_planner(robot, n_poses: int, nm_poses: int, nm_fev: int) -> dict:
-    poses = random_poses(robot, n_poses, seed=11)
+    poses = P.random_planar_poses(robot, n_poses, seed=11)
     plan_sliders(robot, poses[0])  # warm-up (candidate grid cache)
     plan_sliders(robot, poses[0], budget=FAST_BUDGET)
     out = {}
@@ -216,7 +207,7 @@ def bench_planner(robot, n_poses: int, nm_poses: int, nm_fev: int) -> dict:
             margins.append(plan.margin)
             before.append(plan.margin_before)
             evals.append(plan.evaluations)
-        out[label] = {'budget': budget, **percentiles_ms(times), 'mean_margin': float(np.mean(margins)),
+        out[label] = {'budget': budget, **C.percentiles(times, unit='ms'), 'mean_margin': float(np.mean(margins)),
                       'mean_margin_home': float(np.mean(before)), 'mean_evaluations': float(np.mean(evals)),
                       'margins': margins}
     times, margins = [], []
@@ -226,8 +217,9 @@ def bench_planner(robot, n_poses: int, nm_poses: int, nm_fev: int) -> dict:
         times.append(time.perf_counter() - t0)
         margins.append(m)
     ours = np.asarray(out['default']['margins'][:nm_poses])
-    out['nelder_mead'] = {'evaluations': nm_fev, **percentiles_ms(times), 'mean_margin': float(np.mean(margins)),
-                          'poses': nm_poses, 'planner_mean_margin_same_poses': float(ours.mean()),
+    out['nelder_mead'] = {'evaluations': nm_fev, **C.percentiles(times, unit='ms'),
+                          'mean_margin': float(np.mean(margins)), 'poses': nm_poses,
+                          'planner_mean_margin_same_poses': float(ours.mean()),
                           'planner_better_or_equal': int(np.sum(ours >= np.asarray(margins) - 1e-12))}
     for label in ('default', 'fast'):
         del out[label]['margins']

@@ -15,22 +15,12 @@ from rcdpr_ros.core.allocation import (STATUS_INFEASIBLE, STATUS_INVALID, STATUS
 from rcdpr_ros.core.qp_backends import closed_form_solution, nullspace_solution
 from rcdpr_ros.core.errors import ConfigError, InputError
 
+from problems import random_problem, smooth_problems
+
 # (m actuators, n cables, d wrench rows, r slider rows)
 SHAPES = [(4, 4, 3, 0), (5, 4, 3, 1), (8, 4, 3, 4), (8, 8, 3, 0), (12, 8, 3, 4), (12, 12, 6, 0)]
 ONE_DOF = [s for s in SHAPES if s[0] - (s[2] + s[3]) == 1]
 EXACT_SOLVERS = ['daqp', 'quadprog', 'osqp', 'qpsolvers:quadprog', 'qpsolvers:daqp']
-
-
-def random_problem(rng, m, n, d, r, *, margin=0.1, **extra):
-    """Feasible by construction: b = A x_f with x_f strictly inside the bounds."""
-    A = rng.normal(size=(d + r, m))
-    lower = rng.uniform(-1.0, 0.5, m)
-    upper = lower + rng.uniform(0.5, 3.0, m)
-    x_f = lower + rng.uniform(margin, 1.0 - margin, m) * (upper - lower)
-    b = A @ x_f
-    problem = AllocationProblem(matrix=A[:d], wrench=b[:d], lower=lower, upper=upper, n_cables=n,
-                                equality_matrix=A[d:], equality_rhs=b[d:], **extra)
-    return problem, x_f
 
 
 def random_settings(rng, m, n, rate=False):
@@ -429,17 +419,7 @@ def test_rate_term_matches_the_reference_objective(solver):
 
 def _trajectory(rng, m, n, d, r, steps):
     """Smoothly varying feasible problems (a control loop following a path)."""
-    A0 = rng.normal(size=(d + r, m))
-    dA = rng.normal(size=(d + r, m))
-    lower, upper = np.zeros(m), np.full(m, 2.0)
-    out = []
-    for k in range(steps):
-        A = A0 + 0.3 * np.sin(0.05 * k) * dA
-        x_f = 1.0 + 0.8 * np.sin(0.07 * k + np.arange(m))
-        b = A @ x_f
-        out.append(AllocationProblem(matrix=A[:d], wrench=b[:d], lower=lower, upper=upper, n_cables=n,
-                                     equality_matrix=A[d:], equality_rhs=b[d:]))
-    return out
+    return smooth_problems(rng, m, n, d, r, steps, upper=2.0, drift=0.05, turn=0.07)
 
 
 @pytest.mark.parametrize('solver', ['daqp', 'osqp'])

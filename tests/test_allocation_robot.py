@@ -10,36 +10,11 @@ from rcdpr_ros.core.allocation import (STATUS_INFEASIBLE, STATUS_OPTIMAL, Alloca
                                        TensionAllocator, allocate, allocation_problem)
 from rcdpr_ros.core.errors import InputError
 from rcdpr_ros.core.robot import load_robot
-from rcdpr_ros.core.wrench import effective_tension_bounds, wrench_jacobian
+from rcdpr_ros.core.wrench import wrench_jacobian
+
+from problems import feasible_actuation, sample_configuration
 
 ROBOTS = ['paper_4rpr', 'paper_4prpr', 'lab_4prpr', 'paper_3rpr_1prpr']
-
-
-def sample_configuration(robot, rng):
-    """A pose near the frame centre and sliders near home (within travel)."""
-    half = 0.1 * min(robot.frame_size)
-    pose = np.array([rng.uniform(-half, half), rng.uniform(-half, half), rng.uniform(-0.15, 0.15)])
-    span = robot.slider_travel_max - robot.slider_travel_min
-    sliders = np.clip(robot.slider_home - np.sign(robot.slider_home) * rng.uniform(0.0, 0.2, robot.n_sliders) * span,
-                      robot.slider_travel_min, robot.slider_travel_max)
-    return pose, sliders
-
-
-def feasible_actuation(robot, jac, rng, slider_accel=None, margin=0.1):
-    """x_f strictly inside the bounds that satisfies the statics slider rows (None if the slider limits
-    leave no tension interval here)."""
-    n = robot.n_cables
-    if jac.formulation == 'paper':
-        return jac.lower + rng.uniform(margin, 1 - margin, jac.lower.size) * (jac.upper - jac.lower)
-    lo, hi = effective_tension_bounds(robot, jac.geometry, slider_accel)
-    if np.any(hi - lo <= 1e-6):
-        return None
-    tensions = lo + rng.uniform(margin, 1 - margin, n) * (hi - lo)
-    acc = np.zeros(robot.n_sliders) if slider_accel is None else np.asarray(slider_accel, dtype=float)
-    c = jac.geometry.rail_projection
-    forces = [c[robot.slider_chains[j]] * tensions[robot.slider_chains[j]] + robot.slider_mass[j] * acc[j]
-              for j in robot.active_sliders]
-    return np.concatenate([tensions, forces])
 
 
 @pytest.mark.parametrize('frame', ['platform', 'world'])

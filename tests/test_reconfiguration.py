@@ -14,14 +14,9 @@ from rcdpr_ros.core.reconfiguration import (FAST_BUDGET, FEASIBILITY_RTOL, confi
                                             robot_feasibility_threshold, slider_constraints)
 from rcdpr_ros.core.robot import load_robot
 
+from problems import random_planar_poses
+
 BUDGET = 600  # coarse budget: keeps the tests fast
-
-
-def random_poses(robot, n, seed, phi=0.3):
-    rng = np.random.default_rng(seed)
-    half = 0.5 * np.asarray(robot.frame_size) - 0.3 * np.asarray(robot.frame_size)
-    return np.column_stack([rng.uniform(-half[0], half[0], n), rng.uniform(-half[1], half[1], n),
-                            rng.uniform(-phi, phi, n)])
 
 
 def with_length_limits(robot, lo, hi):
@@ -38,7 +33,7 @@ def test_rail_lines_of_bundled_robots_pair_top_and_bottom_sliders():
 def test_plans_respect_rails_ordering_and_cable_lengths(name):
     robot = load_robot(name)
     gap = 0.05
-    poses = random_poses(robot, 6, seed=3)
+    poses = random_planar_poses(robot, 6, seed=3)
     batch = plan_sliders_batch(robot, poses, None, budget=BUDGET, min_gap=gap)
     s = batch.sliders
     assert np.all(s >= robot.slider_travel_min - 1e-12) and np.all(s <= robot.slider_travel_max + 1e-12)
@@ -65,7 +60,7 @@ def test_planner_strictly_improves_the_paper_robot_at_the_centre():
 
 def test_planner_is_deterministic_and_batch_equals_single():
     robot = load_robot('lab_4prpr')
-    poses = random_poses(robot, 3, seed=5)
+    poses = random_planar_poses(robot, 3, seed=5)
     batch = plan_sliders_batch(robot, poses, None, budget=BUDGET, seed=7)
     again = plan_sliders_batch(robot, poses, None, budget=BUDGET, seed=7)
     np.testing.assert_array_equal(batch.sliders, again.sliders)

@@ -22,6 +22,8 @@ from rcdpr_ros.core.errors import ConfigError, GeometryError, InputError
 from rcdpr_ros.core.robot import load_robot, resolve_robot_path
 from rcdpr_ros.core.spatial import SpatialRobot, is_spatial, spatial_robot_from_dict, spatial_robot_to_dict
 
+from problems import random_spatial_poses
+
 HOME = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
 
 
@@ -38,11 +40,6 @@ def rails():
 @pytest.fixture(scope='module')
 def raw_rails():
     return yaml.safe_load(resolve_robot_path('spatial_8prpr').read_text())
-
-
-def random_poses(rng, count, spread=(1.2, 0.9, 0.5), angle=0.35, centre=(0.0, 0.0, 1.0)):
-    pos = np.asarray(centre) + rng.uniform(-1, 1, (count, 3)) * np.asarray(spread)
-    return np.hstack([pos, rng.uniform(-angle, angle, (count, 3))])
 
 
 def pulley_robot(ipanema):
@@ -188,7 +185,7 @@ def _fd_length_jacobian(robot, pose, sliders=None, h=1e-6):
 def test_length_jacobian_is_minus_wrench_transpose_by_finite_differences(ipanema, with_pulleys):
     robot = pulley_robot(ipanema) if with_pulleys else ipanema
     rng = np.random.default_rng(3)
-    for pose in random_poses(rng, 6):
+    for pose in random_spatial_poses(rng, 6):
         jac = se3.length_jacobian(robot, pose)
         np.testing.assert_allclose(jac, _fd_length_jacobian(robot, pose), atol=2e-7)
         w = ss.wrench_matrix6(robot, pose)
@@ -198,7 +195,7 @@ def test_length_jacobian_is_minus_wrench_transpose_by_finite_differences(ipanema
 def test_pulley_geometry_wraps_and_is_tangent(ipanema):
     robot = pulley_robot(ipanema)
     rng = np.random.default_rng(4)
-    pose = random_poses(rng, 1)[0]
+    pose = random_spatial_poses(rng, 1)[0]
     g = se3.spatial_geometry(robot, pose)
     assert np.all(g.wrap > 0) and np.all(g.wrap < 2 * np.pi)
     # Total length = arc + free length; the free segment leaves the pulley tangentially:
@@ -239,7 +236,7 @@ def test_pulley_wrap_by_hand(ipanema):
 def test_slider_length_jacobian_by_finite_differences(rails):
     rng = np.random.default_rng(5)
     s0 = rails.home_sliders() + rng.uniform(-0.3, 0.0, 8) * np.where(rails.slider_home > 1.5, 1, -1)
-    pose = random_poses(rng, 1)[0]
+    pose = random_spatial_poses(rng, 1)[0]
     jac = se3.slider_length_jacobian(rails, pose, s0)
     h = 1e-6
     fd = np.column_stack([(se3.cable_lengths(rails, pose, s0 + h * e) - se3.cable_lengths(rails, pose, s0 - h * e))
@@ -252,7 +249,7 @@ def test_chain_twist_jacobian_gives_length_rates(rails):
     equals the finite-difference rate of the cable length; the cable wrench is reciprocal to the six
     revolutes and has power -1 on the cable joint."""
     rng = np.random.default_rng(6)
-    pose = random_poses(rng, 1)[0]
+    pose = random_spatial_poses(rng, 1)[0]
     s = rails.home_sliders()
     w = ss.wrench_matrix6(rails, pose, s)
     fd = _fd_length_jacobian(rails, pose, s)
@@ -274,7 +271,7 @@ def test_forward_kinematics_recovers_random_poses(robot_name):
     robot = load_robot(robot_name)
     rng = np.random.default_rng(7)
     s = robot.home_sliders()
-    for pose in random_poses(rng, 5, angle=0.3):
+    for pose in random_spatial_poses(rng, 5, angle=0.3):
         lengths = se3.cable_lengths(robot, pose, s)
         fk = se3.forward_kinematics(robot, lengths, s)
         assert fk.converged and fk.residual < 1e-9, fk
@@ -369,7 +366,7 @@ def _hull_margin(w, lo, hi, verts):
 def test_margin_matches_convex_hull_facets(ipanema):
     rng = np.random.default_rng(9)
     robot = ipanema.with_tension_limits(7.2, 720.0)
-    for pose in random_poses(rng, 3):
+    for pose in random_spatial_poses(rng, 3):
         w, lo, hi, _ = ss.spatial_aws_generators(robot, pose)
         for req in (None, ss.gravity_box(robot, pose, [5, 5, 5, 1, 1, 1])):
             verts = ss.required_vertices(req)
@@ -395,7 +392,7 @@ def _lp_contains(w, lo, hi, wrench):
 
 def test_margin_sign_agrees_with_lp_on_random_poses(ipanema):
     rng = np.random.default_rng(11)
-    poses = random_poses(rng, 40, spread=(1.9, 1.4, 0.95), angle=0.6)
+    poses = random_spatial_poses(rng, 40, spread=(1.9, 1.4, 0.95), angle=0.6)
     req = np.array([0.0, 0.0, 98.1, 0.0, 0.0, 0.0])
     margins = ss.spatial_capacity_margin(ipanema, poses, required=req)
     agree = 0
@@ -410,7 +407,7 @@ def test_margin_sign_agrees_with_lp_on_random_poses(ipanema):
 
 def test_batched_margin_equals_single_pose(ipanema):
     rng = np.random.default_rng(12)
-    poses = random_poses(rng, 7)
+    poses = random_spatial_poses(rng, 7)
     batch = ss.spatial_capacity_margin(ipanema, poses.reshape(7, 6))
     singles = [float(ss.spatial_capacity_margin(ipanema, p)) for p in poses]
     np.testing.assert_allclose(batch, singles, rtol=1e-12)
