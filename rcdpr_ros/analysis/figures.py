@@ -607,32 +607,12 @@ def _workspace_legend(fig: Any, closure: bool) -> None:
     fig.legend(handles=handles, loc='lower center', ncol=2, fontsize=8, frameon=False, bbox_to_anchor=(0.47, 0.0))
 
 
-def render_workspace_maps(maps: Sequence[WorkspaceMap], out_dir: str | Path, stem: str,
-                          formats: Sequence[str] = ('png',), dpi: int = 100, max_slices: int = MAX_SLICES) -> list:
-    """Heatmaps of capacity margin: one row per map, a panel per orientation slice and a union panel.
-
-    The union panel shows the largest margin over the orientations (a position is feasible if some
-    orientation is). Colours: red where the margin is negative (the required set is not available),
-    blue where it is positive, white around 0; grey cells are excluded poses (platform outside the
-    frame, or a cable outside its length limits), which are not evaluated. The black line is the
-    feasibility boundary, the margin at :attr:`~rcdpr_ros.core.workspace.WorkspaceMap.threshold`:
-    ``margin = 0`` (within round-off) for a required box, the edge of wrench closure for the default
-    zero wrench. A legend under the panels says so; the colour bar is labelled as a wrench-space
-    distance (it mixes N and N m). With more than ``max_slices`` orientations, evenly spaced slices
-    are drawn (the union always uses all of them).
-    """
+def _margin_colours(maps: Sequence[WorkspaceMap]) -> tuple:
+    """The margins as drawn (round-off set to 0), the smallest drawn value, and the colour norm and map
+    shared by every panel: white at 0, red below, blue above (only one half where all margins share a
+    sign); excluded cells are grey."""
     from matplotlib import colormaps
     from matplotlib.colors import ListedColormap, Normalize, TwoSlopeNorm
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    if not maps:
-        raise InputError('maps: nothing to draw')
-    if not isinstance(max_slices, (int, np.integer)) or max_slices < 1:
-        raise InputError(f'max_slices: must be an integer >= 1, got {max_slices!r}')
-    nphi = maps[0].grid.phi.size
-    show = np.unique(np.linspace(0, nphi - 1, min(nphi, max_slices)).round().astype(int))
-    n_cols = show.size + 1
-    fig = _figure(2.8 * n_cols + 1.2, 2.7 * len(maps) + 0.9)
     # Round-off (|margin| below the feasibility tolerance) is drawn as 0: with T_min = 0 and the zero
     # wrench, poses without closure have margins of +-1e-17 that would otherwise set the colour range.
     shown = [np.where(np.abs(m.margin) <= abs(m.threshold), 0.0, m.margin) for m in maps]
@@ -647,7 +627,34 @@ def render_workspace_maps(maps: Sequence[WorkspaceMap], out_dir: str | Path, ste
         norm, cmap = Normalize(0.0, max(vmax, 1e-300)), ListedColormap(base(np.linspace(0.5, 1.0, 128)))
     else:                # nothing positive: the red half, white at 0
         norm, cmap = Normalize(vmin, 0.0), ListedColormap(base(np.linspace(0.0, 0.5, 128)))
-    cmap = cmap.with_extremes(bad=_EXCLUDED)
+    return shown, vmin, norm, cmap.with_extremes(bad=_EXCLUDED)
+
+
+def render_workspace_maps(maps: Sequence[WorkspaceMap], out_dir: str | Path, stem: str,
+                          formats: Sequence[str] = ('png',), dpi: int = 100, max_slices: int = MAX_SLICES) -> list:
+    """Heatmaps of capacity margin: one row per map, a panel per orientation slice and a union panel.
+
+    The union panel shows the largest margin over the orientations (a position is feasible if some
+    orientation is). Colours: red where the margin is negative (the required set is not available),
+    blue where it is positive, white around 0; grey cells are excluded poses (platform outside the
+    frame, or a cable outside its length limits), which are not evaluated. The black line is the
+    feasibility boundary, the margin at :attr:`~rcdpr_ros.core.workspace.WorkspaceMap.threshold`:
+    ``margin = 0`` (within round-off) for a required box, the edge of wrench closure for the default
+    zero wrench. A legend under the panels says so; the colour bar is labelled as a wrench-space
+    distance (it mixes N and N m). With more than ``max_slices`` orientations, evenly spaced slices
+    are drawn (the union always uses all of them).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if not maps:
+        raise InputError('maps: nothing to draw')
+    if not isinstance(max_slices, (int, np.integer)) or max_slices < 1:
+        raise InputError(f'max_slices: must be an integer >= 1, got {max_slices!r}')
+    nphi = maps[0].grid.phi.size
+    show = np.unique(np.linspace(0, nphi - 1, min(nphi, max_slices)).round().astype(int))
+    n_cols = show.size + 1
+    fig = _figure(2.8 * n_cols + 1.2, 2.7 * len(maps) + 0.9)
+    shown, vmin, norm, cmap = _margin_colours(maps)
     im = None
     for r, (wmap, margin) in enumerate(zip(maps, shown)):
         g = wmap.grid

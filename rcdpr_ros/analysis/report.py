@@ -192,6 +192,13 @@ def _asymmetry_reason(vals: dict) -> str:
     return '; '.join(parts)
 
 
+def _verdict(ok_paper: bool, ok_statics: bool) -> str:
+    """The verdict of a claim checked in both models: holds in both, in one of them only, or fails."""
+    if ok_paper and ok_statics:
+        return HOLDS
+    return HOLDS_PAPER if ok_paper else (HOLDS_STATICS if ok_statics else FAILS)
+
+
 def _combination_count_verdict(images: int, hull_vertices: int, claimed: int) -> str:
     """Verdict of a vertex-count claim that counts extreme actuator combinations."""
     if images != claimed:
@@ -269,6 +276,11 @@ def _setup() -> Claim:
 
 
 def _fig3_claims() -> list:
+    """The claims of section 4.1 about Fig. 3 (paper_4rpr's AWS at five orientations), in the paper's order.
+
+    Long by design: a flat list of claims, one paragraph each (values in both models, the check, the
+    wording); every paragraph reads the same shared polytopes, and splitting the list would scatter it.
+    """
     robot = load_robot('paper_4rpr')
     claims = []
     polys = {(f, phi): _aws(robot, phi, f) for f in ('paper', 'statics') for phi in (0.0, -0.35, 0.35, -0.4, 0.4)}
@@ -419,6 +431,12 @@ def _fig3_claims() -> list:
 
 
 def _r_cdpr_claims() -> list:
+    """The claims about the r-CDPRs (paper_4prpr, paper_3rpr_1prpr against paper_4rpr: sections 4.1, 4.2
+    and the conclusion), in the paper's order.
+
+    Long by design: a flat list of claims, one paragraph each (values in both models, the verdict, the
+    reason where a model disagrees); splitting it would scatter the list.
+    """
     r4 = load_robot('paper_4rpr')
     r8 = load_robot('paper_4prpr')
     r5 = load_robot('paper_3rpr_1prpr')
@@ -463,7 +481,7 @@ def _r_cdpr_claims() -> list:
         statement='as phi approaches -0.4 the cables reach their limits and no pose with phi < -0.4 can be generated',
         quantity='orientation interval with wrench closure at the centre (rad), searched over [-pi/2, pi/2]',
         paper=_fmt_iv(vals['paper']['closure']), statics=_fmt_iv(vals['statics']['closure']),
-        verdict=HOLDS if ok_p and ok_s else (HOLDS_STATICS if ok_s else (HOLDS_PAPER if ok_p else FAILS)),
+        verdict=_verdict(ok_p, ok_s),
         reason=('paper model: the slider column keeps wrench closure over the whole searched range'
                 if ok_s and not ok_p else ''), values=vals))
 
@@ -476,7 +494,7 @@ def _r_cdpr_claims() -> list:
         statement='at phi = -0.4 the lowest vertex lies just above m_z = 0: no further negative moment',
         quantity='smallest m_z of the AWS at phi = -0.4 (N m)',
         paper=_f(vals['paper']['min_mz']), statics=_f(vals['statics']['min_mz']),
-        verdict=HOLDS if ok_p and ok_s else (HOLDS_STATICS if ok_s else (HOLDS_PAPER if ok_p else FAILS)),
+        verdict=_verdict(ok_p, ok_s),
         reason=('paper model: the slider column reaches negative moments; statics: the lowest vertex is the '
                 'zero-tension image, on the plane (with T_min = 0 it cannot lie above it)')
         if ok_s and not ok_p else '', values=vals))
@@ -501,7 +519,7 @@ def _r_cdpr_claims() -> list:
         statement='unlike phi = -0.4, phi = +0.4 stays realizable thanks to the mobile slider: further positive '
                   'moments can be sustained', quantity='AWS extent past m_z = 0 (N m) and capacity margin at -/+0.4',
         paper=fmt5(vals['paper']), statics=fmt5(vals['statics']),
-        verdict=HOLDS if ok_p and ok_s else (HOLDS_PAPER if ok_p else (HOLDS_STATICS if ok_s else FAILS)),
+        verdict=_verdict(ok_p, ok_s),
         reason=_asymmetry_reason(vals) if not (ok_p and ok_s) else '', values=vals))
 
     # Single mobile base greatly increases the AWS.
@@ -520,7 +538,7 @@ def _r_cdpr_claims() -> list:
                f'{vals["paper"]["volume_4rpr"]:.3f})'),
         statics=f'{vals["statics"]["ratio"]:.2f} x ({vals["statics"]["volume_1prpr"]:.3f} / '
                 f'{vals["statics"]["volume_4rpr"]:.3f})',
-        verdict=HOLDS if ok_p and ok_s else (HOLDS_PAPER if ok_p else (HOLDS_STATICS if ok_s else FAILS)),
+        verdict=_verdict(ok_p, ok_s),
         reason=(f'statics: the slider adds no platform wrench and its +-0.1 N limit caps cable 1 at '
                 f'{vals["statics"]["cable1_effective_max_N"]:.3f} N, so the AWS shrinks') if ok_p and not ok_s else '',
         values=vals))
@@ -537,7 +555,7 @@ def _r_cdpr_claims() -> list:
                   'at those poses is significantly increased',
         quantity='AWS volume of paper_4prpr / paper_4rpr at the centre, phi = 0, sliders at home',
         paper=f'{vals["paper"]["ratio"]:.2f} x', statics=f'{vals["statics"]["ratio"]:.3f} x',
-        verdict=HOLDS if ok_p and ok_s else (HOLDS_PAPER if ok_p else (HOLDS_STATICS if ok_s else FAILS)),
+        verdict=_verdict(ok_p, ok_s),
         reason=('statics, at the same pose and slider positions: active sliders only cap their cables; the '
                 'redundancy pays off by moving the sliders (see the reconfiguration section)')
         if ok_p and not ok_s else '', values=vals))

@@ -249,6 +249,14 @@ def statics_generators(robot: Robot, poses: np.ndarray, sliders: np.ndarray) -> 
     lengths : ndarray (B, n)
         Cable lengths (m); a zero length gives NaN directions (callers exclude such poses by length).
     """
+    mats, ux, uy, lengths = _statics_matrices(robot, poses, sliders)
+    lo, hi = _statics_tension_bounds(robot, ux, uy)
+    return mats, lo, hi, lengths
+
+
+def _statics_matrices(robot: Robot, poses: np.ndarray, sliders: np.ndarray) -> tuple:
+    """The geometry half of :func:`statics_generators`: wrench matrices ``(B, 3, n)`` in ``{O}``, the
+    world-frame cable unit vectors ``u_x, u_y`` ``(B, n)`` and the cable lengths ``(B, n)`` (m)."""
     bsz, n = poses.shape[0], robot.n_cables
     c = np.cos(poses[:, 2])[:, None]
     sn = np.sin(poses[:, 2])[:, None]
@@ -278,6 +286,13 @@ def statics_generators(robot: Robot, poses: np.ndarray, sliders: np.ndarray) -> 
     mats[:, 0] += sn * ay
     np.multiply(-sn, ax, out=mats[:, 1])
     mats[:, 1] += c * ay
+    return mats, ax, ay, lengths
+
+
+def _statics_tension_bounds(robot: Robot, ax: np.ndarray, ay: np.ndarray) -> tuple:
+    """The bounds half of :func:`statics_generators`: effective tension bounds ``(B, n)`` (N) from the
+    world-frame cable unit vectors ``(ax, ay)`` ``(B, n)`` (slider equilibrium, zero accelerations)."""
+    bsz = ax.shape[0]
     lo = np.repeat(robot.tension_min[None], bsz, axis=0)
     hi = np.repeat(robot.tension_max[None], bsz, axis=0)
     status = robot.slider_status
@@ -307,7 +322,7 @@ def statics_generators(robot: Robot, poses: np.ndarray, sliders: np.ndarray) -> 
             along = np.abs(ci[:, na:]) > 1e-9
             lo[:, ip] = np.where(along, np.maximum(lo[:, ip], 0.0), lo[:, ip])
             hi[:, ip] = np.where(along, np.minimum(hi[:, ip], 0.0), hi[:, ip])
-    return mats, lo, hi, lengths
+    return lo, hi
 
 
 def configuration_margin(robot: Robot, poses: Any, sliders: Any, formulation: str = 'statics',
@@ -811,6 +826,24 @@ def _refine_block(robot: Robot, poses: np.ndarray, base: np.ndarray, cands: np.n
     best_s[ps[better]] = final_s[better]
 
 
+class _PoseMargins:
+    """Capacity margins of candidate slider rows at one pose (``-inf`` where the order or the rails
+    forbid them), counting the evaluations in ``count``."""
+
+    def __init__(self, robot: Robot, pose: np.ndarray, formulation: str, req: Any, cons: SliderConstraints,
+                 signs: np.ndarray, count: int) -> None:
+        self.robot, self.pose, self.formulation, self.req = robot, pose, formulation, req
+        self.cons, self.signs, self.count = cons, signs, count
+
+    def __call__(self, cands: np.ndarray) -> np.ndarray:
+        ok = self.cons.admissible(cands, self.signs)
+        out = np.full(cands.shape[0], -np.inf)
+        if ok.any():
+            out[ok] = configuration_margin(self.robot, self.pose, cands[ok], self.formulation, self.req)
+        self.count += int(ok.sum())
+        return out
+
+
 def _plan_min_travel(robot: Robot, pose: np.ndarray, cur: np.ndarray, formulation: str, req: Any,
                      target: float, budget: int, cons: SliderConstraints, tolerance: float, seed: int) -> tuple:
     """Least-travel plan reaching ``target`` for one pose: (sliders, margin, before, travel, evals)."""
@@ -818,21 +851,36 @@ def _plan_min_travel(robot: Robot, pose: np.ndarray, cur: np.ndarray, formulatio
     signs = cons.order_signs(cur, home)
     mov = np.flatnonzero(cons.movable)
     before = float(configuration_margin(robot, pose, cur, formulation, req))
-    evals = 1
     cur_ok = bool(cons.admissible(cur, signs))
     if (cur_ok and before >= target) or mov.size == 0:
-        return cur.copy(), before, before, 0.0, evals
-
-    def evaluate(cands: np.ndarray) -> np.ndarray:
-        nonlocal evals
-        ok = cons.admissible(cands, signs)
-        out = np.full(cands.shape[0], -np.inf)
-        if ok.any():
-            out[ok] = configuration_margin(robot, pose, cands[ok], formulation, req)
-        evals += int(ok.sum())
-        return out
-
+        return cur.copy(), before, before, 0.0, 1
+    evaluate = _PoseMargins(robot, pose, formulation, req, cons, signs, 1)
     # 1. One batch: single-slider moves along each rail, and the multi-start grid.
+    cands = _min_travel_candidates(cons, signs, cur, mov, budget, seed)
+    margins = evaluate(cands)
+    feasible = margins >= target
+    if not feasible.any():
+        # 2. Nothing reaches the target on the coarse set: maximise the margin instead.
+        s, m, _, e = _plan_max_margin(robot, pose[None], cur[None], formulation, req,
+                                      max(10, budget - evaluate.count), cons, tolerance, seed)
+        evaluate.count += int(e[0])
+        if not m[0] >= target:
+            return s[0], float(m[0]), before, float(np.abs(s[0] - cur).sum()), evaluate.count
+        best = s[0]
+        best_margin = float(m[0])
+    else:
+        travel = np.abs(cands - cur).sum(axis=1)
+        i = int(np.argmin(np.where(feasible, travel, np.inf)))
+        best, best_margin = cands[i].copy(), float(margins[i])
+    # 3. Pull the solution back towards the current coordinates while the target holds.
+    best, best_margin = _pull_back(evaluate, cur, best, best_margin, mov, target, budget, tolerance)
+    return best, best_margin, before, float(np.abs(best - cur).sum()), evaluate.count
+
+
+def _min_travel_candidates(cons: SliderConstraints, signs: np.ndarray, cur: np.ndarray, mov: np.ndarray,
+                           budget: int, seed: int) -> np.ndarray:
+    """Step 1 of :func:`_plan_min_travel`: single-slider moves from ``cur`` along each movable rail
+    (24 points each), then the multi-start grid of the movable coordinates, as one ``(C, k)`` batch."""
     axis_points = 24
     singles = []
     for j in mov:
@@ -843,26 +891,17 @@ def _plan_min_travel(robot: Robot, pose: np.ndarray, cur: np.ndarray, formulatio
     grid_m, _ = _coarse_candidates(cons, signs, max(10, budget // 2), seed)
     grid = np.repeat(cur[None], grid_m.shape[0], axis=0)
     grid[:, mov] = grid_m
-    cands = np.vstack(singles + [grid])
-    margins = evaluate(cands)
-    feasible = margins >= target
-    if not feasible.any():
-        # 2. Nothing reaches the target on the coarse set: maximise the margin instead.
-        s, m, _, e = _plan_max_margin(robot, pose[None], cur[None], formulation, req,
-                                      max(10, budget - evals), cons, tolerance, seed)
-        evals += int(e[0])
-        if not m[0] >= target:
-            return s[0], float(m[0]), before, float(np.abs(s[0] - cur).sum()), evals
-        best = s[0]
-        best_margin = float(m[0])
-    else:
-        travel = np.abs(cands - cur).sum(axis=1)
-        i = int(np.argmin(np.where(feasible, travel, np.inf)))
-        best, best_margin = cands[i].copy(), float(margins[i])
-    # 3. Pull the solution back towards the current coordinates while the target holds.
+    return np.vstack(singles + [grid])
+
+
+def _pull_back(evaluate: _PoseMargins, cur: np.ndarray, best: np.ndarray, best_margin: float, mov: np.ndarray,
+               target: float, budget: int, tolerance: float) -> tuple:
+    """Step 3 of :func:`_plan_min_travel`: move ``best`` back towards ``cur`` (the whole segment, then
+    one slider at a time) while the margin stays at or above ``target``; up to six rounds, stopping
+    when a round gains nothing or the budget is spent. Returns ``(best, best_margin)``."""
     fractions = np.linspace(0.0, 1.0, 17)[:-1]
     for _ in range(6):
-        if evals >= budget:
+        if evaluate.count >= budget:
             break
         improved = False
         # Along the segment current -> best (all coordinates together).
@@ -896,4 +935,4 @@ def _plan_min_travel(robot: Robot, pose: np.ndarray, cur: np.ndarray, formulatio
                     best, best_margin, improved = trial[i].copy(), float(tm[i]), True
         if not improved:
             break
-    return best, best_margin, before, float(np.abs(best - cur).sum()), evals
+    return best, best_margin

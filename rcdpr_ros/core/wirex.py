@@ -42,7 +42,7 @@ import math
 import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -140,28 +140,8 @@ def wcrfx_to_dict(path: str | os.PathLike) -> dict:
 
     bases, atts, joints = [], [], []
     for k, ch in enumerate(chains_xml):
-        where = f'{src}.chain[{ch.get("id", k + 1)}]'
-        base, plat = ch.find('base'), ch.find('platform')
-        if base is None or plat is None:
-            raise ConfigError(f'{where}: needs a <base> and a <platform> element')
-        a, b = _point(base, f'{where}.base'), _point(plat, f'{where}.platform')
-        rp = _rotation(plat, f'{where}.platform')
-        if not np.allclose(rp, np.eye(3), atol=1e-9):
-            raise ConfigError(f'{where}.platform: a non-identity attachment frame is not supported '
-                              f'(point attachments only)')
-        ra = _rotation(base, f'{where}.base')
-        if not np.allclose(ra.T @ ra, np.eye(3), atol=1e-6):
-            raise ConfigError(f'{where}.base: rotation a11..a33 is not orthonormal')
-        radius = _num(base, 'radius', f'{where}.base', 0.0)
-        (t_lo, t_hi), l_min = tension_range(ch.get('winchtype', ''), where)
-        pivot: dict = {'name': f'pivot{k + 1}', 'type': 'R', 'status': 'passive', 'anchor': a.tolist()}
-        if radius > 0:
-            pivot['pulley'] = {'radius': radius, 'axis': ra[:, 2].tolist()}
-        length = [max(l_min, 1e-3), max_length if max_length > 0 else 1e3]
-        joints.append([pivot,
-                       {'name': f'cable{k + 1}', 'type': 'P', 'status': 'active', 'tension': [t_lo, t_hi],
-                        'length': length},
-                       {'name': f'contact{k + 1}', 'type': 'R', 'status': 'passive', 'attachment': b.tolist()}])
+        a, b, chain_joints = _chain_joints(ch, k, src, tension_range, max_length)
+        joints.append(chain_joints)
         bases.append(a)
         atts.append(b)
     bases, atts = np.array(bases), np.array(atts)
@@ -169,7 +149,55 @@ def wcrfx_to_dict(path: str | os.PathLike) -> dict:
     if np.linalg.matrix_rank(pts[1:] - pts[0], tol=1e-9 * max(1.0, float(np.ptp(pts)))) < 3:
         raise ConfigError(f'{src}: motion pattern 3R3T declared, but every exit point and attachment lies in one '
                           f'plane: a planar design, which this importer does not map to a planar robot')
-    pl = robot.find('platform')
+    mass, cog, inertia = _platform_inertia(robot.find('platform'), src)
+    size = np.maximum(2 * np.max(np.abs(atts), axis=0), 1e-3)
+    size = np.maximum(size, 2 * np.abs(cog))
+    lo, hi = bases.min(0), bases.max(0)
+    span = hi - lo
+    pad = np.where(span < 1e-9, 0.01 * max(float(span.max()), 1.0), 0.0)
+    name = (robot.get('name') or path.stem).strip().replace(',', ' ').replace(':', ' ') or path.stem
+    out = {'name': name, 'description': f'Imported from WireX file {src} ({robot.get("author", "unknown author")}).',
+           'dof': 6, 'frame': {'size': (span + 2 * pad).tolist(), 'center': (0.5 * (lo + hi)).tolist()},
+           'platform': {'mass': mass, 'center_of_gravity': cog.tolist(), 'size': size.tolist()},
+           'gravity': list(DEFAULT_GRAVITY),
+           'chains': [{'name': f'chain{k + 1}', 'joints': j} for k, j in enumerate(joints)]}
+    if inertia is not None:
+        out['platform']['inertia'] = inertia
+    return out
+
+
+def _chain_joints(ch: ET.Element, k: int, src: str, tension_range: Callable[[str, str], tuple],
+                  max_length: float) -> tuple:
+    """Exit point ``a`` (3,), attachment ``b`` (3,) (m) and the three YAML joints (pivot, cable, contact)
+    of the ``k``-th ``<chain>``; ``tension_range(winchtype, where)`` gives ``((t_lo, t_hi), l_min)``."""
+    where = f'{src}.chain[{ch.get("id", k + 1)}]'
+    base, plat = ch.find('base'), ch.find('platform')
+    if base is None or plat is None:
+        raise ConfigError(f'{where}: needs a <base> and a <platform> element')
+    a, b = _point(base, f'{where}.base'), _point(plat, f'{where}.platform')
+    rp = _rotation(plat, f'{where}.platform')
+    if not np.allclose(rp, np.eye(3), atol=1e-9):
+        raise ConfigError(f'{where}.platform: a non-identity attachment frame is not supported '
+                          f'(point attachments only)')
+    ra = _rotation(base, f'{where}.base')
+    if not np.allclose(ra.T @ ra, np.eye(3), atol=1e-6):
+        raise ConfigError(f'{where}.base: rotation a11..a33 is not orthonormal')
+    radius = _num(base, 'radius', f'{where}.base', 0.0)
+    (t_lo, t_hi), l_min = tension_range(ch.get('winchtype', ''), where)
+    pivot: dict = {'name': f'pivot{k + 1}', 'type': 'R', 'status': 'passive', 'anchor': a.tolist()}
+    if radius > 0:
+        pivot['pulley'] = {'radius': radius, 'axis': ra[:, 2].tolist()}
+    length = [max(l_min, 1e-3), max_length if max_length > 0 else 1e3]
+    return a, b, [pivot,
+                  {'name': f'cable{k + 1}', 'type': 'P', 'status': 'active', 'tension': [t_lo, t_hi],
+                   'length': length},
+                  {'name': f'contact{k + 1}', 'type': 'R', 'status': 'passive', 'attachment': b.tolist()}]
+
+
+def _platform_inertia(pl: ET.Element | None, src: str) -> tuple:
+    """Mass (kg), centre of gravity (3,) (m, platform frame) and inertia tensor (3 x 3 list, kg m^2, or
+    ``None``) of the ``<platform>`` element: missing diagonal entries get the mean of the given ones,
+    missing off-diagonal ones their symmetric partner or 0 (``None`` when no diagonal entry is given)."""
     mass = _num(pl, 'mass', f'{src}.platform') if pl is not None else 1.0
     cog_e = pl.find('centerofgravity') if pl is not None else None
     cog = _point(cog_e, f'{src}.platform.centerofgravity') if cog_e is not None else np.zeros(3)
@@ -189,20 +217,7 @@ def wcrfx_to_dict(path: str | os.PathLike) -> dict:
                         inertia[i][j] = given[j][i]
                     if given[j][i] is None and given[i][j] is not None:
                         inertia[j][i] = given[i][j]
-    size = np.maximum(2 * np.max(np.abs(atts), axis=0), 1e-3)
-    size = np.maximum(size, 2 * np.abs(cog))
-    lo, hi = bases.min(0), bases.max(0)
-    span = hi - lo
-    pad = np.where(span < 1e-9, 0.01 * max(float(span.max()), 1.0), 0.0)
-    name = (robot.get('name') or path.stem).strip().replace(',', ' ').replace(':', ' ') or path.stem
-    out = {'name': name, 'description': f'Imported from WireX file {src} ({robot.get("author", "unknown author")}).',
-           'dof': 6, 'frame': {'size': (span + 2 * pad).tolist(), 'center': (0.5 * (lo + hi)).tolist()},
-           'platform': {'mass': mass, 'center_of_gravity': cog.tolist(), 'size': size.tolist()},
-           'gravity': list(DEFAULT_GRAVITY),
-           'chains': [{'name': f'chain{k + 1}', 'joints': j} for k, j in enumerate(joints)]}
-    if inertia is not None:
-        out['platform']['inertia'] = inertia
-    return out
+    return mass, cog, inertia
 
 
 def load_wcrfx(path: str | os.PathLike) -> SpatialRobot:

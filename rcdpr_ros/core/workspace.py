@@ -417,6 +417,26 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
     -------
     WorkspaceMap
     """
+    job, size = _sweep_job(robot, formulation, required, sliders, fixed_sliders, budget, min_gap, movable,
+                           tolerance, seed, workers, chunk)
+    poses = grid.poses().reshape(-1, 3)
+    total = poses.shape[0]
+    bounds = [(a, min(a + size, total)) for a in range(0, total, size)]
+    t0 = time.perf_counter()
+    results = _ChunkResults(bounds, total, robot.n_sliders, progress)
+    _run_chunks(job, poses, bounds, results, workers, runner)
+    shape = grid.shape
+    return WorkspaceMap(robot=robot.name, formulation=formulation, slider_mode=sliders, required=job.required,
+                        grid=grid, margin=results.margin.reshape(shape), status=results.status.reshape(shape),
+                        sliders=results.sliders.reshape(shape + (robot.n_sliders,)), slider_names=robot.slider_names,
+                        tension_scale=float(np.max(robot.tension_max)), evaluations=results.evaluations,
+                        elapsed=time.perf_counter() - t0)
+
+
+def _sweep_job(robot: Robot, formulation: str, required: Any, sliders: str, fixed_sliders: Any, budget: int,
+               min_gap: float | None, movable: Sequence[str] | None, tolerance: float, seed: int, workers: int,
+               chunk: int | None) -> tuple:
+    """The checked arguments of :func:`sweep_workspace` as a picklable job, and the chunk size."""
     if sliders not in SLIDER_MODES:
         raise InputError(f'sliders: {sliders!r} is not one of {SLIDER_MODES}')
     if formulation not in ('statics', 'paper'):
@@ -437,38 +457,49 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
                     fixed_sliders=np.array(fixed, dtype=float), budget=int(budget), min_gap=min_gap,
                     movable=None if movable is None else tuple(movable), tolerance=float(tolerance),
                     seed=int(seed))
-    poses = grid.poses().reshape(-1, 3)
-    total = poses.shape[0]
-    bounds = [(a, min(a + size, total)) for a in range(0, total, size)]
-    margin = np.empty(total)
-    status = np.empty(total, dtype=np.int8)
-    slider_out = np.empty((total, robot.n_sliders))
-    evaluations = 0
-    done = 0
-    t0 = time.perf_counter()
-    delivered = np.zeros(len(bounds), dtype=bool)
-    index_of = {a: q for q, (a, _) in enumerate(bounds)}
+    return job, size
 
-    def deliver(a: int, b: int, result: tuple) -> None:
-        nonlocal evaluations, done
-        q = index_of.get(a)
-        if q is None or bounds[q][1] != b:
+
+class _ChunkResults:
+    """The arrays of a sweep, filled chunk by chunk as results arrive (in any order; a chunk delivered
+    twice, e.g. retried by an engine, is counted once), with the evaluation count and the progress."""
+
+    def __init__(self, bounds: list, total: int, n_sliders: int,
+                 progress: Callable[[int, int], None] | None) -> None:
+        self.bounds, self.total, self.progress = bounds, total, progress
+        self.margin = np.empty(total)
+        self.status = np.empty(total, dtype=np.int8)
+        self.sliders = np.empty((total, n_sliders))
+        self.evaluations = 0
+        self.done = 0
+        self.delivered = np.zeros(len(bounds), dtype=bool)
+        self._index_of = {a: q for q, (a, _) in enumerate(bounds)}
+
+    def __call__(self, a: int, b: int, result: tuple) -> None:
+        """Copy the result of chunk ``[a, b)`` into the arrays (the ``deliver`` of a runner)."""
+        q = self._index_of.get(a)
+        if q is None or self.bounds[q][1] != b:
             raise RcdprError(f'runner: delivered an unknown chunk [{a}, {b})')
-        if delivered[q]:        # a chunk computed twice (an engine retried it): same answer, count it once
+        if self.delivered[q]:        # a chunk computed twice (an engine retried it): same answer, count it once
             return
         m, st, sl, ev = result
-        margin[a:b], status[a:b], slider_out[a:b] = m, st, sl
-        delivered[q] = True
-        evaluations += ev
-        done += b - a
-        if progress is not None:
-            progress(done, total)
+        self.margin[a:b], self.status[a:b], self.sliders[a:b] = m, st, sl
+        self.delivered[q] = True
+        self.evaluations += ev
+        self.done += b - a
+        if self.progress is not None:
+            self.progress(self.done, self.total)
 
+
+def _run_chunks(job: _SweepJob, poses: np.ndarray, bounds: list, deliver: _ChunkResults, workers: int,
+                runner: Callable | None) -> None:
+    """Evaluate every chunk ``[a, b)`` of ``poses`` on ``runner``, a process pool of ``workers`` or in this
+    process, handing each result to ``deliver`` as it completes."""
     if runner is not None:
         runner(evaluate_chunk, job, [(a, b, poses[a:b]) for a, b in bounds], deliver)
-        if not delivered.all():
-            missing = [bounds[q] for q in np.flatnonzero(~delivered)[:3]]
-            raise RcdprError(f'runner: {int((~delivered).sum())} chunk(s) never delivered, e.g. {missing}')
+        if not deliver.delivered.all():
+            missing = [bounds[q] for q in np.flatnonzero(~deliver.delivered)[:3]]
+            raise RcdprError(f'runner: {int((~deliver.delivered).sum())} chunk(s) never delivered, e.g. {missing}')
     elif workers == 1 or len(bounds) == 1:
         for a, b in bounds:
             deliver(a, b, _evaluate_chunk(job, poses[a:b]))
@@ -483,12 +514,6 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
         except BrokenProcessPool as exc:
             raise RcdprError(f'workers: the process pool broke ({exc}); a script that sweeps with workers > 1 '
                              "must guard its entry point with `if __name__ == '__main__':`") from exc
-    shape = grid.shape
-    return WorkspaceMap(robot=robot.name, formulation=formulation, slider_mode=sliders, required=req, grid=grid,
-                        margin=margin.reshape(shape), status=status.reshape(shape),
-                        sliders=slider_out.reshape(shape + (robot.n_sliders,)), slider_names=robot.slider_names,
-                        tension_scale=float(np.max(robot.tension_max)), evaluations=evaluations,
-                        elapsed=time.perf_counter() - t0)
 
 
 def compare_workspaces(fixed: WorkspaceMap, optimal: WorkspaceMap) -> dict:
