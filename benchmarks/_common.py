@@ -14,6 +14,7 @@ run (> 1: the project is faster).
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import gc
 import os
@@ -40,6 +41,16 @@ def header(name: str) -> dict:
     """The fixed top-level fields of a benchmark's JSON object."""
     return {'benchmark': name, 'schema': SCHEMA_VERSION, 'load': load_info(), 'python': platform.python_version(),
             'numpy': np.__version__, 'rows': [], 'goals': []}
+
+
+def one_blas_thread() -> contextlib.AbstractContextManager:
+    """A context that pins BLAS libraries to one thread (``threadpoolctl``, when installed: it also reaches
+    libraries loaded before the ``*_NUM_THREADS`` variables took effect); else a context that does nothing."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - not a dependency
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1)
 
 
 def time_calls(fn: Callable[[int], object], n: int, *, warmup: int = 50, budget_s: float = 20.0) -> np.ndarray:

@@ -44,11 +44,6 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-try:  # optional: also pins BLAS libraries loaded before the environment took effect
-    from threadpoolctl import threadpool_limits
-except ImportError:  # pragma: no cover - not a dependency
-    threadpool_limits = None
-
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _common as C  # noqa: E402
 
@@ -453,10 +448,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.iterations < 250 or args.baseline_iterations < 30 or not 1 <= args.passes <= 10:
         parser.error('--iterations must be >= 250, --baseline-iterations >= 30, --passes in 1..10')
-    if threadpool_limits is not None:
-        with threadpool_limits(limits=1):
-            out = run(args.iterations, min(args.baseline_iterations, args.iterations), args.passes)
-    else:
+    with C.one_blas_thread():
         out = run(args.iterations, min(args.baseline_iterations, args.iterations), args.passes)
     if args.json:
         print(json.dumps(out))

@@ -55,11 +55,6 @@ from typing import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-try:  # optional: also pins BLAS libraries loaded before the environment took effect
-    from threadpoolctl import threadpool_limits
-except ImportError:  # pragma: no cover - not a dependency
-    threadpool_limits = None
-
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _common as C  # noqa: E402
 
@@ -325,6 +320,22 @@ def goal_summary(rows: list) -> dict:
                                                   default=None)}
 
 
+def measure(args: argparse.Namespace) -> tuple:
+    """Every case's rows, the goal summary and (unless ``--no-workspace``) the workspace section."""
+    started = time.perf_counter()
+    rows = []
+    for case in build_cases(args.poses, args.seed):
+        rows += case_rows(case, args.repeats, args.single_calls, args.hull_poses, args.quick)
+    summary = goal_summary(rows)
+    summary['wall_s'] = time.perf_counter() - started
+    workspace = None
+    if args.workspace:
+        import bench_workspace
+        workspace = bench_workspace.run(args.quick)
+        summary['workspace_goals_met'] = all(g['met'] for g in workspace['goals'].values())
+    return rows, summary, workspace
+
+
 def main(argv: list | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--poses', type=int, default=200_000, help='configurations per case (default 200000)')
@@ -340,21 +351,8 @@ def main(argv: list | None = None) -> int:
     args = parser.parse_args(argv)
     if args.quick:
         args.poses, args.repeats, args.single_calls, args.hull_poses = 50_000, 3, 300, 40
-    limits = threadpool_limits(1) if threadpool_limits is not None else None
-    started = time.perf_counter()
-    rows = []
-    for case in build_cases(args.poses, args.seed):
-        rows += case_rows(case, args.repeats, args.single_calls, args.hull_poses, args.quick)
-    summary = goal_summary(rows)
-    summary['wall_s'] = time.perf_counter() - started
-    workspace = None
-    if args.workspace:
-        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-        import bench_workspace
-        workspace = bench_workspace.run(args.quick)
-        summary['workspace_goals_met'] = all(g['met'] for g in workspace['goals'].values())
-    if limits is not None:
-        limits.unregister()
+    with C.one_blas_thread():
+        rows, summary, workspace = measure(args)
     if args.json:
         print(json.dumps({**C.header('bench_aws'), 'machine': platform.machine(), 'rows': rows,
                           'summary': summary, 'workspace': workspace}))
@@ -365,6 +363,7 @@ def main(argv: list | None = None) -> int:
               f'{summary["batched_min_poses_per_s"]:,.0f} poses/s); largest |margin - hull| '
               f'{summary["max_abs_error_vs_hull"]:.1e}; wall {summary["wall_s"]:.1f} s')
         if workspace is not None:
+            import bench_workspace
             print()
             bench_workspace.print_table(workspace)
     met = summary['batched_goal_met'] and summary.get('workspace_goals_met', True)

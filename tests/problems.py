@@ -101,6 +101,14 @@ def feasible_actuation(robot, jac, fractions: np.random.Generator | Callable[[in
     return np.concatenate([tensions, forces])
 
 
+def random_configuration(robot, rng: np.random.Generator, phi: float = 0.3) -> tuple:
+    """A pose ``(x, y, phi)`` well inside the frame (60 % of the half-size left once the platform is taken
+    off, ``|phi| <= phi`` rad) and slider coordinates anywhere on their rails (m)."""
+    half = robot.frame_half - np.array([robot.platform.width, robot.platform.height])
+    pose = np.array([*rng.uniform(-0.6, 0.6, 2) * half, rng.uniform(-phi, phi)])
+    return pose, rng.uniform(robot.slider_travel_min, robot.slider_travel_max)
+
+
 def random_planar_poses(robot, n: int, seed: int, phi: float = 0.3) -> np.ndarray:
     """``(n, 3)`` poses ``(x, y, phi)`` uniform in the central 40 % of the frame, ``|phi| <= phi`` (rad)."""
     rng = np.random.default_rng(seed)

@@ -11,13 +11,9 @@ from rcdpr_ros.core.errors import GeometryError, InputError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import effective_tension_bounds, wrench_jacobian, wrench_matrix
 
+from problems import random_configuration
+
 HOME = np.zeros(3)
-
-
-def random_configuration(robot, rng):
-    half = robot.frame_half - np.array([robot.platform.width, robot.platform.height])
-    pose = np.array([*rng.uniform(-0.6, 0.6, 2) * half, rng.uniform(-0.35, 0.35)])
-    return pose, rng.uniform(robot.slider_travel_min, robot.slider_travel_max)
 
 
 def random_required(rng, scale, center=np.zeros(3)):
@@ -174,7 +170,7 @@ def test_hyperplane_shifting_equals_the_hull_distance(m):
 def test_robot_margins_equal_the_hull_distance(name, formulation):
     robot = load_robot(name)
     rng = np.random.default_rng(40)
-    configs = [random_configuration(robot, rng) for _ in range(12)]
+    configs = [random_configuration(robot, rng, phi=0.35) for _ in range(12)]
     poses = np.array([p for p, _ in configs])
     sliders = np.array([s for _, s in configs])
     scale = 0.3 * float(np.max(robot.tension_max))

@@ -8,15 +8,9 @@ from rcdpr_ros.core.kinematics import (cable_geometry, cable_lengths, cold_start
                                        wrap_angle)
 from rcdpr_ros.core.robot import load_robot
 
+from problems import random_configuration
+
 ROBOTS = ('paper_4prpr', 'lab_4prpr')
-
-
-def random_configuration(robot, rng):
-    """A pose well inside the frame and slider coordinates on the rails."""
-    half = robot.frame_half - np.array([robot.platform.width, robot.platform.height])
-    pose = np.array([*rng.uniform(-0.6, 0.6, 2) * half, rng.uniform(-0.3, 0.3)])
-    sliders = rng.uniform(robot.slider_travel_min, robot.slider_travel_max)
-    return pose, sliders
 
 
 def independent_lengths(robot, pose, sliders):

@@ -10,17 +10,13 @@ from scipy.linalg import expm
 from rcdpr_ros.core import lie
 from rcdpr_ros.core.robot import load_robot, resolve_robot_path, robot_from_dict
 
+from problems import random_configuration
+
 ROBOTS = ('paper_4rpr', 'paper_4prpr', 'paper_3rpr_1prpr', 'lab_4prpr')
 
 
 def random_se2(rng):
     return lie.se2(*rng.uniform(-1, 1, 2), rng.uniform(-np.pi, np.pi))
-
-
-def random_configuration(robot, rng):
-    half = robot.frame_half - np.array([robot.platform.width, robot.platform.height])
-    pose = np.array([*rng.uniform(-0.6, 0.6, 2) * half, rng.uniform(-0.3, 0.3)])
-    return pose, rng.uniform(robot.slider_travel_min, robot.slider_travel_max)
 
 
 def test_adjoint_is_a_homomorphism_and_inverts():

@@ -11,11 +11,7 @@ from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import (effective_tension_bounds, paper_case, paper_wrench_matrix, wrench_jacobian,
                                    wrench_matrix)
 
-
-def random_configuration(robot, rng):
-    half = robot.frame_half - np.array([robot.platform.width, robot.platform.height])
-    pose = np.array([*rng.uniform(-0.6, 0.6, 2) * half, rng.uniform(-0.35, 0.35)])
-    return pose, rng.uniform(robot.slider_travel_min, robot.slider_travel_max)
+from problems import random_configuration
 
 
 def first_principles(robot, pose, sliders):
@@ -52,7 +48,7 @@ def test_statics_satisfies_virtual_work(name):
     rng = np.random.default_rng(20)
     eps = 1e-6
     for _ in range(15):
-        pose, sliders = random_configuration(robot, rng)
+        pose, sliders = random_configuration(robot, rng, phi=0.35)
         w = wrench_jacobian(robot, pose, sliders, frame='world').matrix[:, :robot.n_cables]
         dl = np.stack([(cable_lengths(robot, pose + eps * e, sliders) - cable_lengths(robot, pose - eps * e, sliders))
                        / (2 * eps) for e in np.eye(3)], axis=-1)
@@ -63,7 +59,7 @@ def test_statics_columns_from_first_principles_and_frames():
     robot = load_robot('lab_4prpr')
     rng = np.random.default_rng(21)
     for _ in range(10):
-        pose, sliders = random_configuration(robot, rng)
+        pose, sliders = random_configuration(robot, rng, phi=0.35)
         u, _, arms = first_principles(robot, pose, sliders)
         world = wrench_matrix(robot, pose, sliders, frame='world')
         assert np.allclose(world[:2], u.T)
@@ -83,7 +79,7 @@ def test_statics_cable_wrench_is_reciprocal_to_both_revolutes_but_not_to_the_sli
     robot = load_robot('paper_4prpr')
     rng = np.random.default_rng(22)
     for _ in range(10):
-        pose, sliders = random_configuration(robot, rng)
+        pose, sliders = random_configuration(robot, rng, phi=0.35)
         jac = wrench_jacobian(robot, pose, sliders)
         for i in range(4):
             twists = lie.chain_body_jacobian(lie.chain_model(robot, pose, sliders, i))  # l1, theta2, l3, gamma
@@ -97,7 +93,7 @@ def test_slider_equilibrium_rows_match_a_force_balance_of_the_carriage():
     robot = load_robot('lab_4prpr')
     rng = np.random.default_rng(23)
     for _ in range(10):
-        pose, sliders = random_configuration(robot, rng)
+        pose, sliders = random_configuration(robot, rng, phi=0.35)
         jac = wrench_jacobian(robot, pose, sliders)
         assert jac.equality_names == ('active:slider1', 'active:slider2', 'active:slider3', 'active:slider4')
         assert np.allclose(jac.equality_mass, robot.slider_mass)
@@ -136,7 +132,7 @@ def test_effective_tension_bounds_are_exactly_the_slider_limits():
     robot = load_robot('lab_4prpr')
     rng = np.random.default_rng(24)
     for _ in range(20):
-        pose, sliders = random_configuration(robot, rng)
+        pose, sliders = random_configuration(robot, rng, phi=0.35)
         accel = rng.normal(scale=3.0, size=4)
         g = wrench_jacobian(robot, pose, sliders).geometry
         lo, hi = effective_tension_bounds(robot, g, accel)
@@ -178,7 +174,7 @@ def test_paper_and_statics_agree_on_case_2():
     assert paper_case(robot) == 'case2'
     rng = np.random.default_rng(25)
     for _ in range(20):
-        pose, sliders = random_configuration(robot, rng)
+        pose, sliders = random_configuration(robot, rng, phi=0.35)
         for frame in ('platform', 'world'):
             paper = wrench_jacobian(robot, pose, sliders, formulation='paper', frame=frame)
             statics = wrench_jacobian(robot, pose, sliders, formulation='statics', frame=frame)
@@ -194,7 +190,7 @@ def test_paper_columns_are_the_printed_snrws_moved_to_the_platform():
     assert paper_case(robot) == 'case3'
     rng = np.random.default_rng(26)
     for _ in range(10):
-        pose, sliders = random_configuration(robot, rng)
+        pose, sliders = random_configuration(robot, rng, phi=0.35)
         mat = paper_wrench_matrix(robot, pose, sliders)
         assert mat.shape == (3, 8)
         for i in range(4):
@@ -228,7 +224,7 @@ def test_paper_case_4_assembles_chains_by_their_own_status():
     assert paper_case(case4) == 'case4'
     rng = np.random.default_rng(27)
     for _ in range(5):
-        pose, sliders = random_configuration(case4, rng)
+        pose, sliders = random_configuration(case4, rng, phi=0.35)
         m4 = paper_wrench_matrix(case4, pose, sliders)
         m3 = paper_wrench_matrix(case3, pose, sliders)
         m2 = paper_wrench_matrix(case2, pose, sliders)
