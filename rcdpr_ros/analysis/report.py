@@ -9,7 +9,7 @@ as ``docs/reproduction.md``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -192,6 +192,19 @@ def _asymmetry_reason(vals: dict) -> str:
     return '; '.join(parts)
 
 
+def _checked_in_both(key: str, section: str, statement: str, quantity: str, vals: dict,
+                     fmt: Callable[[dict], str], ok: bool, failure: str) -> Claim:
+    """A claim checked the same way in both models: ``fmt`` prints each model's values, the verdict is
+    ``holds`` when ``ok`` and else ``fails`` with ``failure`` as the reason."""
+    return Claim(key=key, section=section, statement=statement, quantity=quantity, paper=fmt(vals['paper']),
+                 statics=fmt(vals['statics']), verdict=HOLDS if ok else FAILS, reason='' if ok else failure,
+                 values=vals)
+
+
+def _images_text(v: dict) -> str:
+    return f'{v["images"]} images ({v["hull_vertices"]} on the hull)'
+
+
 def _verdict(ok_paper: bool, ok_statics: bool) -> str:
     """The verdict of a claim checked in both models: holds in both, in one of them only, or fails."""
     if ok_paper and ok_statics:
@@ -289,12 +302,9 @@ def _fig3_claims() -> list:
     vals = {f: {'images': polys[f, 0.0].n_images, 'hull_vertices': polys[f, 0.0].n_hull_vertices}
             for f in ('paper', 'statics')}
     ok = all(v['images'] == 16 for v in vals.values())
-    claims.append(Claim(
-        key='4.1-vertex-count', section='4.1', statement='4-RPR: the wrench polytope has 16 vertices '
-        '(16 combinations of extreme tensions)', quantity='extreme-combination images at phi = 0',
-        paper=f'{vals["paper"]["images"]} images ({vals["paper"]["hull_vertices"]} on the hull)',
-        statics=f'{vals["statics"]["images"]} images ({vals["statics"]["hull_vertices"]} on the hull)',
-        verdict=HOLDS if ok else FAILS, reason='' if ok else 'image count differs from 2^4', values=vals))
+    claims.append(_checked_in_both(
+        '4.1-vertex-count', '4.1', '4-RPR: the wrench polytope has 16 vertices (16 combinations of extreme tensions)',
+        'extreme-combination images at phi = 0', vals, _images_text, ok, 'image count differs from 2^4'))
 
     # Symmetric along all three axes at phi = 0.
     vals = {}
@@ -303,11 +313,10 @@ def _fig3_claims() -> list:
         err = _mirror_error(p.vertices)
         vals[f] = {'mirror_error': err, 'size': float(np.abs(p.vertices).max())}
     ok = all(max(v['mirror_error']) <= 1e-9 * v['size'] for v in vals.values())
-    claims.append(Claim(
-        key='4.1-symmetry', section='4.1', statement='the polytope at phi = 0 is symmetric along all three axes',
-        quantity='largest distance of a mirrored hull vertex (f_x, f_y, m_z mirror) to the nearest vertex',
-        paper=_mirror_text(vals['paper']), statics=_mirror_text(vals['statics']),
-        verdict=HOLDS if ok else FAILS, reason='' if ok else 'vertex set is not mirror-symmetric', values=vals))
+    claims.append(_checked_in_both(
+        '4.1-symmetry', '4.1', 'the polytope at phi = 0 is symmetric along all three axes',
+        'largest distance of a mirrored hull vertex (f_x, f_y, m_z mirror) to the nearest vertex', vals,
+        _mirror_text, ok, 'vertex set is not mirror-symmetric'))
 
     # 14 external + 2 coincident internal vertices (all at max / all at min, zero wrench).
     vals = {}
@@ -326,25 +335,22 @@ def _fig3_claims() -> list:
         return (f'{v["hull_vertices"]} hull + {v["internal"]} internal ({v["internal_distinct"]} distinct point'
                 f'{", at 0" if v["internal_at_zero"] else ""}; all-min and all-max: '
                 f'{"yes" if v["internal_are_all_min_all_max"] else "no"})')
-    claims.append(Claim(
-        key='4.1-internal-vertices', section='4.1',
-        statement='at phi = 0: 14 external vertices and two coincident internal vertices, where all actuators '
-                  'are at their maximum or all at their minimum (zero wrench)',
-        quantity='hull / internal images at phi = 0 and their actuator combinations',
-        paper=fmt(vals['paper']), statics=fmt(vals['statics']), verdict=HOLDS if ok else FAILS,
-        reason='' if ok else 'counts or combinations differ', values=vals))
+    claims.append(_checked_in_both(
+        '4.1-internal-vertices', '4.1',
+        'at phi = 0: 14 external vertices and two coincident internal vertices, where all actuators '
+        'are at their maximum or all at their minimum (zero wrench)',
+        'hull / internal images at phi = 0 and their actuator combinations', vals, fmt, ok,
+        'counts or combinations differ'))
 
     # Shift along mz.
     vals = {f: {'centroid_mz_minus': float(polys[f, -0.35].centroid()[2]),
                 'centroid_mz_plus': float(polys[f, 0.35].centroid()[2])} for f in ('paper', 'statics')}
     ok = all(v['centroid_mz_minus'] > 0 > v['centroid_mz_plus'] for v in vals.values())
-    claims.append(Claim(
-        key='4.1-mz-shift', section='4.1',
-        statement='the polytope moves along +m_z at phi = -0.35 and along -m_z at phi = +0.35',
-        quantity='m_z of the polytope centre (N m) at phi = -0.35 / +0.35',
-        paper=f'{vals["paper"]["centroid_mz_minus"]:+.4f} / {vals["paper"]["centroid_mz_plus"]:+.4f}',
-        statics=f'{vals["statics"]["centroid_mz_minus"]:+.4f} / {vals["statics"]["centroid_mz_plus"]:+.4f}',
-        verdict=HOLDS if ok else FAILS, reason='' if ok else 'centre does not shift as stated', values=vals))
+    claims.append(_checked_in_both(
+        '4.1-mz-shift', '4.1', 'the polytope moves along +m_z at phi = -0.35 and along -m_z at phi = +0.35',
+        'm_z of the polytope centre (N m) at phi = -0.35 / +0.35', vals,
+        lambda v: f'{v["centroid_mz_minus"]:+.4f} / {v["centroid_mz_plus"]:+.4f}', ok,
+        'centre does not shift as stated'))
 
     # Less moment in the same direction as |phi| grows.
     vals = {}
@@ -356,23 +362,19 @@ def _fig3_claims() -> list:
     def fmt2(v: dict) -> str:
         return (f'min m_z {" > ".join(_f(x, 3) for x in v["min_mz"][::-1])} (phi = -0.4, -0.35, 0); '
                 f'max m_z {" < ".join(_f(x, 3) for x in v["max_mz"][::-1])} (phi = 0.4, 0.35, 0)')
-    claims.append(Claim(
-        key='4.1-moment-direction', section='4.1',
-        statement='the closer phi gets to -0.4 / +0.4, the less the platform can sustain a moment in that same '
-                  'direction', quantity='extreme m_z of the AWS (N m)',
-        paper=fmt2(vals['paper']), statics=fmt2(vals['statics']), verdict=HOLDS if ok else FAILS,
-        reason='' if ok else 'extreme moments are not monotone in phi', values=vals))
+    claims.append(_checked_in_both(
+        '4.1-moment-direction', '4.1',
+        'the closer phi gets to -0.4 / +0.4, the less the platform can sustain a moment in that same direction',
+        'extreme m_z of the AWS (N m)', vals, fmt2, ok, 'extreme moments are not monotone in phi'))
 
     # +-0.4 is the extreme orientation.
     vals = {f: {'closure': closure_intervals(robot, CENTRE, None, f)} for f in ('paper', 'statics')}
     ok = all(len(v['closure']) == 1 and abs(v['closure'][0][0] + 0.4) <= EXTREME_TOL
              and abs(v['closure'][0][1] - 0.4) <= EXTREME_TOL for v in vals.values())
-    claims.append(Claim(
-        key='4.1-extreme-orientation', section='4.1', statement='phi = -0.4 and +0.4 rad are the extreme orientations',
-        quantity='orientation interval with wrench closure at the frame centre (rad)',
-        paper=_fmt_iv(vals['paper']['closure']), statics=_fmt_iv(vals['statics']['closure']),
-        verdict=HOLDS if ok else FAILS, reason='' if ok else f'closure bounds differ from +-0.4 by > {EXTREME_TOL} rad',
-        values=vals))
+    claims.append(_checked_in_both(
+        '4.1-extreme-orientation', '4.1', 'phi = -0.4 and +0.4 rad are the extreme orientations',
+        'orientation interval with wrench closure at the frame centre (rad)', vals,
+        lambda v: _fmt_iv(v['closure']), ok, f'closure bounds differ from +-0.4 by > {EXTREME_TOL} rad'))
 
     # Disappearing / aligned hypercubes of cable 1.
     vals = {}
@@ -390,12 +392,11 @@ def _fig3_claims() -> list:
         fr = v['fraction']
         return (f'cable-1 max / min sub-polytope volume share: {fr["0.0"][0]:.3f} each at 0, '
                 f'{fr["-0.35"][0]:.3f} at -0.35, {fr["0.35"][0]:.3f} at +0.35 (together {sum(fr["0.35"]):.2f})')
-    claims.append(Claim(
-        key='4.1-hypercubes', section='4.1',
-        statement='at the extreme poses the cable-1 hypercubes disappear (phi = -0.35) or are fully aligned '
-                  '(phi = +0.35)', quantity='volume of the cable-1 max / min sub-polytopes over the AWS volume',
-        paper=fmt3(vals['paper']), statics=fmt3(vals['statics']), verdict=HOLDS if ok else FAILS,
-        reason='' if ok else 'sub-polytope volumes do not behave as described', values=vals))
+    claims.append(_checked_in_both(
+        '4.1-hypercubes', '4.1',
+        'at the extreme poses the cable-1 hypercubes disappear (phi = -0.35) or are fully aligned (phi = +0.35)',
+        'volume of the cable-1 max / min sub-polytopes over the AWS volume', vals, fmt3, ok,
+        'sub-polytope volumes do not behave as described'))
 
     # Cuboidal at +-0.4.
     vals = {}
@@ -449,8 +450,7 @@ def _r_cdpr_claims() -> list:
     claims.append(Claim(
         key='4.1-256-vertices', section='4.1', statement='a 4-cable r-CDPR with 8 actuators has 2^8 = 256 vertices',
         quantity='extreme-combination images of paper_4prpr at the centre, phi = 0',
-        paper=f'{vals["paper"]["images"]} images ({vals["paper"]["hull_vertices"]} on the hull)',
-        statics=f'{vals["statics"]["images"]} images ({vals["statics"]["hull_vertices"]} on the hull)',
+        paper=_images_text(vals['paper']), statics=_images_text(vals['statics']),
         verdict=_combination_count_verdict(vals['paper']['images'], vals['paper']['hull_vertices'], 256),
         reason=(f'2^8 = 256 counts the extreme combinations of the 8 actuators: the paper model maps them to 256 '
                 f'images, of which only {vals["paper"]["hull_vertices"]} are vertices of the polytope (the rest lie '
