@@ -423,6 +423,8 @@ class ProcessGroup:
 
     def __init__(self, *, sink: OutputSink | None = _print_sink):
         self.processes: list = []
+        #: processes that exited and were started again by :meth:`restart` (oldest first)
+        self.replaced: list = []
         self._sink = sink
 
     def start(self, name: str, cmd: Sequence[str], env: Mapping[str, str] | None = None,
@@ -433,6 +435,28 @@ class ProcessGroup:
         kwargs.setdefault('sink', self._sink)
         proc = ManagedProcess(name, cmd, env, **kwargs)
         self.processes.append(proc)
+        return proc
+
+    def restart(self, name: str, cmd: Sequence[str], env: Mapping[str, str] | None = None,
+                **kwargs) -> ManagedProcess:
+        """Start ``name`` again after it exited (a fault drill, a crash): the exited process moves to
+        :attr:`replaced` (its exit code stays readable there) and the new one takes its place and order.
+
+        Raises
+        ------
+        ValueError
+            ``name`` is not in the group, or its process is still running (stop it first: this never
+            signals a process).
+        """
+        old = self[name] if any(p.name == name for p in self.processes) else None
+        if old is None:
+            raise ValueError(f'process name {name!r} is not in this group')
+        if old.running:
+            raise ValueError(f'process {name!r} (pid {old.pid}) is still running')
+        kwargs.setdefault('sink', self._sink)
+        proc = ManagedProcess(name, cmd, env, **kwargs)
+        self.processes[self.processes.index(old)] = proc
+        self.replaced.append(old)
         return proc
 
     def __getitem__(self, name: str) -> ManagedProcess:

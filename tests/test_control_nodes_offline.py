@@ -118,8 +118,43 @@ def test_demo_sequence_has_a_reconfiguration_a_lock_and_enough_goals():
     goals = [s for s in steps if s.is_goal]
     assert len(goals) >= 4
     assert any(s.label == 'reconfigure' for s in goals)
-    locks = [s for s in steps if not s.is_goal]
+    locks = [s for s in steps if s.status]
     assert 'locked' in locks[0].status and locks[-1].status == ROBOT.slider_status
+
+
+def test_demo_sequence_kills_the_allocator_after_the_unlock_and_goes_home_after_the_restart():
+    steps = demo.demo_steps(ROBOT)
+    faults = [k for k, s in enumerate(steps) if s.fault]
+    assert [steps[k].fault for k in faults] == ['tension_allocator']
+    k = faults[0]
+    assert steps[k - 1].status == ROBOT.slider_status and not steps[k].is_goal
+    assert steps[k + 1].is_goal and steps[k + 1].pose == (0.0, 0.0, 0.0)
+
+
+def test_platform_motion_measures_drift_rotation_and_speed_from_the_fault_pose():
+    origin = np.array([0.1, -0.2, 0.3])
+    poses = [(0.00, np.array([0.1, -0.2, 0.3])), (0.01, np.array([0.1003, -0.2004, 0.3])),
+             (0.01, np.array([0.1003, -0.2004, 0.3])),          # a repeat delivered in the same burst
+             (0.03, np.array([0.1, -0.2, 0.3 - 0.002]))]
+    drift, rotation, speed = demo._platform_motion(poses, origin)
+    assert drift == pytest.approx(5e-4) and rotation == pytest.approx(2e-3)
+    assert speed == pytest.approx(5e-4 / 0.01)                  # the first step; the last one is 5e-4 m in 0.02 s
+    wrapped = [(0.0, np.array([0.0, 0.0, math.pi - 1e-3])), (0.1, np.array([0.0, 0.0, -math.pi + 1e-3]))]
+    assert demo._platform_motion(wrapped, np.array([0.0, 0.0, math.pi - 1e-3]))[1] == pytest.approx(2e-3)
+    assert all(math.isnan(v) for v in demo._platform_motion(poses[:1], origin))
+
+
+def test_fault_result_holds_only_within_every_limit_and_without_commands():
+    good = demo.FaultResult('fault', 'tension_allocator', exit_code=-9, hold_seconds=3.0, drift=1e-5,
+                            rotation=1e-5, peak_speed=1e-4, recovery_seconds=2.5, outage_seconds=5.5)
+    assert good.held and good.ok and good.as_dict()['held'] and 'held 3.0 s' in good.describe()
+    for change in ({'drift': demo.FAULT_DRIFT_LIMIT * 1.01}, {'rotation': demo.FAULT_DRIFT_LIMIT * 1.01},
+                   {'peak_speed': demo.FAULT_SPEED_LIMIT * 1.01}, {'commands_while_down': 1},
+                   {'drift': math.nan}):
+        bad = demo.FaultResult(**(good.__dict__ | change))
+        assert not bad.held and not bad.ok, change
+    late = demo.FaultResult(**(good.__dict__ | {'recovery_seconds': math.nan}))
+    assert late.held and not late.ok and late.as_dict()['recovery_seconds'] is None
 
 
 def test_status_line_rewrites_on_a_terminal_and_prints_lines_otherwise():

@@ -84,6 +84,22 @@ def test_process_group_stops_everything_it_started():
     assert not a.running and a.stop_signal == 'SIGINT'
 
 
+def test_process_group_restarts_an_exited_process_in_its_place():
+    with launcher.ProcessGroup(sink=None) as group:
+        a = group.start('a', [sys.executable, '-c', 'import time; print("up", flush=True); time.sleep(60)'])
+        b = group.start('b', [sys.executable, '-c', 'import sys; sys.exit(3)'])
+        assert a.wait_for_output('up', 10.0) and b.wait(10.0) == 3
+        with pytest.raises(ValueError, match='still running'):
+            group.restart('a', [sys.executable, '-c', 'pass'])
+        with pytest.raises(ValueError, match='not in this group'):
+            group.restart('c', [sys.executable, '-c', 'pass'])
+        b2 = group.restart('b', [sys.executable, '-c', 'import time; print("again", flush=True); time.sleep(60)'])
+        assert b2.wait_for_output('again', 10.0)
+        assert group.processes == [a, b2] and group['b'] is b2 and group.replaced == [b]
+        assert group.replaced[0].returncode == 3 and group.exited() == []
+    assert not b2.running and b2.stop_signal == 'SIGINT'
+
+
 def test_plan_skips_missing_nodes():
     start, skipped = sim_command.plan(launcher.NODES, available=lambda n: n != 'model_node')
     assert start == ['sim_hardware', 'tension_allocator', 'pose_controller'] and skipped == ['model_node']

@@ -6,13 +6,16 @@ a real network; the rig first, and the others only once it is active and in its 
 in-process conductor node sends goal poses in turn: a translation, a second
 one, an orientation outside the wrench-closure interval of the home sliders (``pose_controller``
 re-plans the sliders), a goal with two sliders locked at run time (``slider_status`` set on every
-node), and a return home with the sliders active again. For each goal it waits until the ground-truth
+node), a fault drill (``tension_allocator`` killed with SIGKILL: the rig holds the platform still in its
+position hold, then the allocator is started again and takes over), and a return home with the sliders
+active again. For each goal it waits until the ground-truth
 pose error stays below the tolerance for the hold time (or the per-goal timeout), shows a live status
 line on stderr, then prints a summary table, checks every recorded actuator command against the
 robot's limits, writes a plot of the run (``out/demo.png`` by default) and stops every process it
 started (SIGINT, then SIGTERM, then SIGKILL, by PID).
 
-Exit code 0 when every goal was reached, no command was out of bounds and every node stopped
+Exit code 0 when every goal was reached, the rig held through the fault (drift <= 2 mm, speed <= 2 cm/s)
+and the restarted allocator commanded again, no command was out of bounds and every node stopped
 cleanly; 1 otherwise; 2 for invalid arguments.
 """
 from __future__ import annotations
@@ -22,7 +25,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
@@ -49,6 +52,8 @@ class Step:
     pose: tuple = ()
     status: tuple = ()
     note: str = ''
+    #: a node to kill (SIGKILL) and start again, the rig holding meanwhile
+    fault: str = ''
 
     @property
     def is_goal(self) -> bool:
@@ -71,7 +76,8 @@ def demo_steps(robot: Robot) -> list:
         locked = ', '.join(n for n, s in zip(robot.slider_names, lock) if s == 'locked')
         steps.append(Step('locked goal', (0.15 * sx, 0.1 * sy, 0.3), note=f'{locked} locked'))
         steps.append(Step('unlock', status=tuple(robot.slider_status)))
-    steps.append(Step('home', (0.0, 0.0, 0.0), note='sliders active again'))
+    steps.append(Step('fault', fault='tension_allocator', note='allocator killed (SIGKILL), the rig holds, restart'))
+    steps.append(Step('home', (0.0, 0.0, 0.0), note='sliders active again, after the restart'))
     return steps
 
 
@@ -101,6 +107,65 @@ class GoalResult:
         def num(v):
             return None if isinstance(v, float) and not math.isfinite(v) else v
         return {k: num(v) if not isinstance(v, tuple) else list(v) for k, v in self.__dict__.items()}
+
+
+#: the rig must hold the platform within this of its pose at the fault (m; rad for phi) ...
+FAULT_DRIFT_LIMIT = 0.002
+#: ... never moving faster than this (m/s) ...
+FAULT_SPEED_LIMIT = 0.02
+#: ... for this long with no node commanding it (s; the rig's 0.5 s watchdog, then its position hold) ...
+FAULT_HOLD_S = 3.0
+#: ... and the restarted node must command again within this (s; process start, DDS discovery, activation).
+FAULT_RECOVERY_TIMEOUT_S = 30.0
+
+
+@dataclass
+class FaultResult:
+    """Outcome of a fault drill: a node killed, the rig holding, the node started again.
+
+    Drift and speed are of the ground-truth platform pose, from the kill to the first command of the
+    restarted node; ``drift`` is the largest distance of the platform's origin from where it was at the
+    kill (m), ``rotation`` the largest orientation change (rad), ``peak_speed`` the largest speed of the
+    origin between two consecutive pose samples (m/s).
+    """
+
+    label: str
+    node: str
+    exit_code: int | None = None
+    hold_seconds: float = float('nan')
+    drift: float = float('nan')
+    rotation: float = float('nan')
+    peak_speed: float = float('nan')
+    commands_while_down: int = 0
+    recovery_seconds: float = float('nan')
+    outage_seconds: float = float('nan')
+    failure: str = ''
+
+    @property
+    def held(self) -> bool:
+        """The platform stayed still while no node commanded the rig."""
+        return (math.isfinite(self.drift) and self.drift <= FAULT_DRIFT_LIMIT and self.rotation <= FAULT_DRIFT_LIMIT
+                and self.peak_speed <= FAULT_SPEED_LIMIT and self.commands_while_down == 0)
+
+    @property
+    def ok(self) -> bool:
+        """Held, and the restarted node commanded again."""
+        return self.held and math.isfinite(self.recovery_seconds) and not self.failure
+
+    def as_dict(self) -> dict:
+        """The fields and verdicts as a dict for JSON (non-finite floats as ``None``)."""
+        d = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in self.__dict__.items()}
+        return d | {'held': self.held, 'ok': self.ok}
+
+    def describe(self) -> str:
+        """One line for people."""
+        if self.failure:
+            return f'fault drill ({self.node}): FAILED: {self.failure}'
+        return (f'fault drill: {self.node} killed (SIGKILL, exit {self.exit_code}); the rig held '
+                f'{self.hold_seconds:.1f} s without commands: drift {1e3 * self.drift:.3f} mm, '
+                f'{1e3 * self.rotation:.3f} mrad, peak speed {1e3 * self.peak_speed:.2f} mm/s '
+                f'({"held" if self.held else "DID NOT HOLD"}); restarted, commanding again after '
+                f'{self.recovery_seconds:.1f} s ({self.outage_seconds:.1f} s after the kill)')
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -261,6 +326,69 @@ def _run_goal(conductor, step: Step, index: int, total: int, args, status: Statu
     return res
 
 
+def _platform_motion(poses: list, origin: np.ndarray) -> tuple:
+    """(largest drift (m), largest rotation (rad), peak speed (m/s)) of ``poses`` ((t, (3,)) samples)
+    from ``origin``; NaNs when there are fewer than two samples."""
+    if len(poses) < 2:
+        return float('nan'), float('nan'), float('nan')
+    t = np.array([p[0] for p in poses])
+    q = np.array([p[1] for p in poses])
+    drift = float(np.max(np.hypot(q[:, 0] - origin[0], q[:, 1] - origin[1])))
+    rotation = float(np.max(np.abs(np.angle(np.exp(1j * (q[:, 2] - origin[2]))))))
+    dt = np.diff(t)
+    step = np.hypot(np.diff(q[:, 0]), np.diff(q[:, 1]))
+    keep = dt > 1e-4                                   # samples delivered in one burst carry no speed
+    speed = float(np.max(step[keep] / dt[keep])) if np.any(keep) else float('nan')
+    return drift, rotation, speed
+
+
+def _run_fault(conductor, step: Step, group, start, status: StatusLine) -> FaultResult:
+    """Kill ``step.fault`` with SIGKILL, watch the rig hold for :data:`FAULT_HOLD_S`, start the node
+    again and wait for its first command."""
+    import signal
+
+    res = FaultResult(label=step.label, node=step.fault)
+    latest = conductor.latest('poses')
+    if latest is None:
+        res.failure = 'no platform pose before the fault'
+        return res
+    proc = group[step.fault]
+    t_kill = time.monotonic()
+    origin = np.asarray(latest[1], dtype=float)
+    proc.send_signal(signal.SIGKILL)
+    res.exit_code = proc.wait(5.0)
+    if res.exit_code is None:
+        res.failure = f'{step.fault} (pid {proc.pid}) did not die on SIGKILL within 5 s'
+        return res
+    while time.monotonic() - t_kill < FAULT_HOLD_S:
+        time.sleep(0.05)
+        drift, _, _ = _platform_motion(conductor.since('poses', t_kill), origin)
+        status.show(f'fault: {step.fault} killed, rig holding: drift {1e3 * drift:6.3f} mm | '
+                    f'{time.monotonic() - t_kill:4.1f} s')
+    t_restart = time.monotonic()
+    res.hold_seconds = t_restart - t_kill
+    # commands stamped after the kill can only come from a second writer (the killed one is gone)
+    res.commands_while_down = len(conductor.since('commands', t_kill + 0.05))
+    start(step.fault, restart=True)
+
+    def commanding() -> bool:
+        return bool(conductor.since('commands', t_restart))
+
+    if conductor.wait_for(lambda: commanding() or not group[step.fault].running, FAULT_RECOVERY_TIMEOUT_S, 0.05) \
+            and commanding():
+        t_back = conductor.since('commands', t_restart)[0][0]
+        res.recovery_seconds, res.outage_seconds = t_back - t_restart, t_back - t_kill
+    else:
+        res.failure = (f'{step.fault} exited {group[step.fault].returncode} after the restart'
+                       if not group[step.fault].running
+                       else f'{step.fault} did not command within {FAULT_RECOVERY_TIMEOUT_S:g} s of its restart')
+        t_back = time.monotonic()
+    res.drift, res.rotation, res.peak_speed = _platform_motion(
+        [p for p in conductor.since('poses', t_kill) if p[0] <= t_back], origin)
+    status.done(res.describe())
+    return res
+
+
 def _steady(conductor, window: float = 1.0, rate: float = 50.0) -> bool:
     """The loop runs: the goal subscriber is matched and commands and poses flowed for ``window`` s."""
     if conductor.goal_pub.get_subscription_count() == 0:
@@ -347,8 +475,12 @@ def _plot(rec, results: list, events: list, path: Path, t_origin: float) -> None
     for ax in axes:
         for t_goal, _ in goals:
             ax.axvline(t_goal - t_origin, color='0.8', lw=0.8, zorder=0)
+        for t_fault, kind, t_back in events:
+            if kind == 'fault':
+                ax.axvspan(t_fault - t_origin, t_back - t_origin, color='#f4cccc', zorder=0)
     axes[0].set_ylabel('pose (dashed: goals)')
-    axes[0].set_title('grey band: sliders locked', fontsize=8, loc='left')
+    axes[0].set_title('grey band: sliders locked; red band: allocator killed, rig holding, until it commands again',
+                      fontsize=8, loc='left')
     axes[0].legend(loc='upper left', bbox_to_anchor=(1.005, 1.0), fontsize=8)
     if rec.tensions:
         t = np.array([p[0] for p in rec.tensions]) - t_origin
@@ -379,8 +511,20 @@ def _plot(rec, results: list, events: list, path: Path, t_origin: float) -> None
     plt.close(fig)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Entry point of ``rcdpr demo``: check the options, run the closed-loop demo, report and plot it."""
+@dataclass
+class DemoRun:
+    """What a run of the demo produced (times are ``time.monotonic()`` seconds)."""
+
+    results: list = field(default_factory=list)       # GoalResult per goal
+    faults: list = field(default_factory=list)        # FaultResult per fault drill
+    events: list = field(default_factory=list)        # (t, 'goal' | 'status' | 'fault', payload)
+    failure: str = ''
+    t_origin: float = 0.0
+    rec: object = None                                # the conductor's Recording
+
+
+def _check_args(args: argparse.Namespace) -> Robot:
+    """Refuse bad options before anything starts (ConfigError naming the option); returns the robot."""
     resolve_robot_path(args.robot)
     check_output_file(args.out)
     for name in ('goal_timeout', 'position_tolerance', 'angle_tolerance', 'hold'):
@@ -391,33 +535,52 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f'--domain-id: must be in 0..{launcher.MAX_DOMAIN_ID}, got {args.domain_id}')
     robot = load_robot(args.robot)
     refuse_spatial(robot, 'rcdpr demo')
-    out = sys.stdout if not args.json else sys.stderr
+    return robot
 
-    def say(text: str) -> None:
-        print(text, file=out, flush=True)
 
-    iso = launcher.isolate_dds(args.domain_id, netns=args.netns, no_netns_reason='disabled by --no-netns')
-    domain, isolated = iso.domain_id, iso.netns
-    env = launcher.localhost_env(domain)
-    say(f'rcdpr demo: {robot.name}, DDS domain {domain}, {iso.describe()}')
-
-    sink = (lambda line: print(line, file=sys.stderr, flush=True)) if args.verbose else None
-    group = launcher.ProcessGroup(sink=sink)
-    conductor = None
-    status = StatusLine()
-    results: list = []
-    events: list = []
-    failure = ''
-    t_origin = time.monotonic()
-    steps = demo_steps(robot)
+def _run_steps(conductor, steps: list, group, start, args, robot: Robot, status: StatusLine, say,
+               run: DemoRun) -> None:
+    """Run the demo steps in order (goals, slider-status changes, fault drills) into ``run``."""
+    current_status = tuple(robot.slider_status)
     n_goals = sum(s.is_goal for s in steps)
+    k = 0
+    for step in steps:
+        if group.exited():
+            run.failure = '; '.join(f'{p.name} exited with code {p.returncode}' for p in group.exited())
+            return
+        if step.fault:
+            t_fault = time.monotonic()
+            fault = _run_fault(conductor, step, group, start, status)
+            run.faults.append(fault)
+            outage = fault.outage_seconds if math.isfinite(fault.outage_seconds) else time.monotonic() - t_fault
+            run.events.append((t_fault, 'fault', t_fault + outage))
+            if fault.failure:
+                run.failure = fault.describe()
+                return
+            continue
+        if not step.is_goal:
+            run.failure = _set_status(conductor, step.status, robot, say)
+            if run.failure:
+                return
+            current_status = step.status
+            run.events.append((time.monotonic(), 'status', step.status))
+            continue
+        k += 1
+        run.events.append((time.monotonic(), 'goal', step.pose))
+        run.results.append(_run_goal(conductor, step, k, n_goals, args, status, robot, current_status))
+
+
+def _run_suite(args, robot: Robot, group, env: dict, domain: int, status: StatusLine, say) -> DemoRun:
+    """Bring the suite up (the rig first, in its hold), run the steps, stop every process."""
+    run = DemoRun(t_origin=time.monotonic())
+    conductor = None
     params_files = launcher.default_params_files()
     try:
         from ..ros.lifecycle import bring_up_first
 
-        def start(name: str):
+        def start(name: str, restart: bool = False):
             cmd = launcher.node_command(name, params_files=params_files, parameters={'robot': args.robot})
-            return group.start(name, cmd, env)
+            return group.restart(name, cmd, env) if restart else group.start(name, cmd, env)
 
         # the rig first, active and in its safe hold; only then the nodes that can command it
         rig_s = bring_up_first(start, NODES, START_TIMEOUT_S)
@@ -429,38 +592,49 @@ def run(args: argparse.Namespace) -> int:
         ready = rig_s is not None and \
             conductor.wait_for(lambda: _steady(conductor) or bool(group.exited()), START_TIMEOUT_S, 0.1)
         if rig_s is None:
-            failure = f'the suite did not start: sim_hardware not active within {START_TIMEOUT_S:g} s'
+            run.failure = f'the suite did not start: sim_hardware not active within {START_TIMEOUT_S:g} s'
         elif not ready or group.exited():
             exited = '; '.join(f'{p.name} exited {p.returncode}' for p in group.exited())
-            failure = 'the suite did not start: ' + (exited or f'no actuator commands within {START_TIMEOUT_S:g} s')
+            run.failure = 'the suite did not start: ' + (exited or f'no actuator commands within {START_TIMEOUT_S:g} s')
         else:
-            say(f'suite up in {time.monotonic() - t_origin:.1f} s; invalid parameter update: '
+            say(f'suite up in {time.monotonic() - run.t_origin:.1f} s; invalid parameter update: '
                 f'{_check_invalid_parameter(conductor)}')
-            t_origin = time.monotonic()
-            current_status = tuple(robot.slider_status)
-            k = 0
-            for step in steps:
-                if group.exited():
-                    failure = '; '.join(f'{p.name} exited with code {p.returncode}' for p in group.exited())
-                    break
-                if not step.is_goal:
-                    failure = _set_status(conductor, step.status, robot, say)
-                    if failure:
-                        break
-                    current_status = step.status
-                    events.append((time.monotonic(), 'status', step.status))
-                    continue
-                k += 1
-                events.append((time.monotonic(), 'goal', step.pose))
-                results.append(_run_goal(conductor, step, k, n_goals, args, status, robot, current_status))
+            run.t_origin = time.monotonic()
+            _run_steps(conductor, demo_steps(robot), group, start, args, robot, status, say, run)
     except KeyboardInterrupt:
-        failure = 'interrupted'
+        run.failure = 'interrupted'
         status.done()
     finally:
-        rec = conductor.snapshot() if conductor is not None else None
+        run.rec = conductor.snapshot() if conductor is not None else None
         if conductor is not None:
             conductor.close()
+    return run
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``rcdpr demo``: check the options, run the closed-loop demo, report and plot it."""
+    robot = _check_args(args)
+    out = sys.stdout if not args.json else sys.stderr
+
+    def say(text: str) -> None:
+        print(text, file=out, flush=True)
+
+    iso = launcher.isolate_dds(args.domain_id, netns=args.netns, no_netns_reason='disabled by --no-netns')
+    env = launcher.localhost_env(iso.domain_id)
+    say(f'rcdpr demo: {robot.name}, DDS domain {iso.domain_id}, {iso.describe()}')
+    sink = (lambda line: print(line, file=sys.stderr, flush=True)) if args.verbose else None
+    group = launcher.ProcessGroup(sink=sink)
+    try:
+        demo = _run_suite(args, robot, group, env, iso.domain_id, StatusLine(), say)
+    finally:
         codes = group.stop_all(5.0, 3.0)
+    return _report(args, robot, iso, group, codes, demo, say)
+
+
+def _report(args, robot: Robot, iso, group, codes: dict, demo: DemoRun, say) -> int:
+    """Plot, print the table (or the JSON object) and the verdict; returns the exit code."""
+    n_goals = sum(s.is_goal for s in demo_steps(robot))
+    rec, results = demo.rec, demo.results
     signals = {p.name: p.stop_signal for p in group.processes}
     unclean = {n: c for n, c in codes.items() if c != 0}
     violations = len(rec.violations) if rec is not None else 0
@@ -469,21 +643,25 @@ def run(args: argparse.Namespace) -> int:
     plotted = False
     if rec is not None and rec.poses:
         try:
-            _plot(rec, results, events, plot_path, t_origin)
+            _plot(rec, results, demo.events, plot_path, demo.t_origin)
             plotted = True
         except Exception as exc:  # noqa: BLE001 - the run's verdict does not depend on the plot
             say(f'plot failed: {exc}')
     reached = sum(r.reached for r in results)
-    ok = not failure and reached == n_goals and len(results) == n_goals and violations == 0 and not unclean
+    ok = (not demo.failure and reached == n_goals and len(results) == n_goals and violations == 0 and not unclean
+          and all(f.ok for f in demo.faults))
     if args.json:
-        print(json.dumps({'robot': robot.name, 'isolation': 'netns' if isolated else 'loopback', 'domain_id': domain,
+        print(json.dumps({'robot': robot.name, 'isolation': iso.mode, 'domain_id': iso.domain_id,
                           'goals': [r.as_dict() for r in results], 'reached': reached, 'goal_count': n_goals,
+                          'faults': [f.as_dict() for f in demo.faults],
                           'commands': n_commands, 'commands_out_of_bounds': violations,
                           'violations': [v for _, v in (rec.violations if rec else [])][:20],
                           'plot': str(plot_path) if plotted else None, 'exit_codes': codes,
-                          'stop_signals': signals, 'failure': failure, 'ok': ok}))
+                          'stop_signals': signals, 'failure': demo.failure, 'ok': ok}))
     else:
         print(_format_table(results, violations, n_commands), flush=True)
+        for f in demo.faults:
+            print(f.describe(), flush=True)
         if rec is not None and rec.violations:
             for _, v in rec.violations[:5]:
                 print(f'  out of bounds: {v}')
@@ -491,11 +669,11 @@ def run(args: argparse.Namespace) -> int:
                                             for n, c in codes.items()), flush=True)
         if plotted:
             print(f'plot: {plot_path}', flush=True)
-        print(f'rcdpr demo: {reached}/{n_goals} goals reached' + (f'; {failure}' if failure else '')
+        print(f'rcdpr demo: {reached}/{n_goals} goals reached' + (f'; {demo.failure}' if demo.failure else '')
               + ('' if ok else ' -> FAILED'), flush=True)
     if not ok and not args.verbose:
         for p in group.processes:
-            if p.returncode != 0 or failure:
+            if p.returncode != 0 or demo.failure:
                 tail = '\n'.join(p.output().splitlines()[-15:])
                 print(f'--- last output of {p.name} ---\n{tail}', file=sys.stderr)
     return 0 if ok else 1
