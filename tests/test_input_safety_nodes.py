@@ -112,6 +112,57 @@ def test_use_sim_time_without_a_clock_is_refused(ros_context):
         node.destroy_node()
 
 
+def test_use_sim_time_at_start_up_without_a_clock_is_reported_until_the_clock_runs(ros_context):
+    """Started with use_sim_time: true (a launch argument) and no /clock, the allocator's time stood at 0:
+    its timers never fired, so it went silent without a diagnostic. Now a steady-clock watch says so on
+    /diagnostics (ERROR) until the clock runs, then OK once."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from rcdpr_ros.ros import qos
+    from rcdpr_ros.ros.tension_allocator import TensionAllocatorNode
+    node = TensionAllocatorNode(context=ros_context,
+                                parameter_overrides=OVERRIDES + [Parameter('use_sim_time', value=True)])
+    plain = TensionAllocatorNode(context=ros_context, parameter_overrides=OVERRIDES)
+    listener = Node('listener', context=ros_context)
+    seen = []
+    listener.create_subscription(DiagnosticArray, '/diagnostics',
+                                 lambda m: seen.extend(st for st in m.status if st.name.endswith(': clock')),
+                                 qos.diagnostics())
+    executor = SingleThreadedExecutor(context=ros_context)
+    for n in (node, plain, listener):
+        executor.add_node(n)
+
+    def spin_until(pred, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not pred():
+            executor.spin_once(timeout_sec=0.05)
+        return pred()
+    try:
+        assert not plain.setup.clock_watch.waiting                  # use_sim_time false: no watch
+        assert spin_until(lambda: any(st.level == b'\x02' for st in seen), 5.0), seen
+        error = next(st for st in seen if st.level == b'\x02')
+        assert error.name == 'tension_allocator: clock' and 'nothing publishes /clock' in error.message
+        assert node.get_clock().now().nanoseconds == 0
+        clock = listener.create_publisher(Clock, '/clock', 10)
+        msg = Clock()
+        msg.clock.sec = 5
+
+        def clock_runs():
+            clock.publish(msg)
+            return any(st.level == b'\x00' for st in seen)
+        assert spin_until(clock_runs, 5.0), seen
+        assert not node.setup.clock_watch.waiting and node.get_clock().now().nanoseconds >= 5_000_000_000
+        count = len(seen)
+        spin_until(lambda: False, 1.5)
+        assert len(seen) == count                                   # said OK once, then stopped
+    finally:
+        executor.shutdown()
+        for n in (node, plain, listener):
+            n.destroy_node()
+
+
 def test_sim_hardware_holds_with_a_second_writer_unless_command_sources_names_both(ros_context):
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray

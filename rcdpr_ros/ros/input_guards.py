@@ -17,7 +17,7 @@ from rcdpr_ros.ros.parameters import ParameterSpec
 
 __all__ = ['plausibility_specs', 'plausibility_limits', 'sample_time', 'PlausibilityReport', 'pose_loop_specs',
            'pose_loop_timing', 'pose_loop_problem', 'slider_target_specs',
-           'command_source_specs', 'WriterWatch', 'refuse_sim_time_without_clock']
+           'command_source_specs', 'WriterWatch', 'refuse_sim_time_without_clock', 'SimTimeWatch']
 
 
 def plausibility_specs() -> list:
@@ -272,3 +272,64 @@ def refuse_sim_time_without_clock(node: Any) -> None:
                     'would stand still and every joint_states sample would look stale; start the clock first'))
         return SetParametersResult(successful=True)
     node.add_on_set_parameters_callback(check)
+
+
+class SimTimeWatch:
+    """Say it when a node started with ``use_sim_time: true`` gets no ``/clock``.
+
+    A start-up override (a launch argument, ``-p use_sim_time:=true``) cannot be refused like a
+    run-time update: the node has that clock from its first line. Without ``/clock`` its time stands at
+    0: its ROS timers never fire (no diagnostics), every joint-state stamp looks stale and it commands
+    nothing. The rig then holds, which is safe, but the silence names no cause. This watch runs on the
+    steady clock, so it fires without ``/clock``: every ``period_s`` it publishes ``'<node>: clock'``
+    ERROR on ``/diagnostics`` (stamped with the system time) and logs it, until the node's time moves;
+    then it says OK once and stops. A node with ``use_sim_time: false`` gets no watch.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    node_name : str
+        Prefix of the status name.
+    hardware_id : str
+        The robot name.
+    period_s : float
+        Check and report period (s, steady clock).
+    """
+
+    def __init__(self, node: Any, node_name: str, hardware_id: str = '', period_s: float = 1.0):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.clock import Clock, ClockType
+
+        from . import qos
+        self.node = node
+        self.status_name = f'{node_name}: clock'
+        self.hardware_id = hardware_id
+        self.waiting = bool(node.get_parameter('use_sim_time').value)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._system = Clock(clock_type=ClockType.SYSTEM_TIME)
+        self._pub = self._timer = None
+        if self.waiting:
+            self._pub = node.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
+            self._timer = node.create_timer(period_s, self.check, clock=self._steady)
+
+    def check(self) -> None:
+        """One check: ERROR while the node's time stands at 0, then OK once and the timer stops."""
+        if not self.waiting:
+            return
+        now_ns = self.node.get_clock().now().nanoseconds
+        clocks = len(self.node.get_publishers_info_by_topic('/clock'))
+        if now_ns == 0:
+            text = ('use_sim_time is true and no /clock has arrived (' + (f'{clocks} publisher(s) of /clock, silent'
+                    if clocks else 'nothing publishes /clock') + '): time stands at 0, every joint_states sample '
+                    'looks stale and the node commands nothing; start the clock or set use_sim_time false')
+            self.node.get_logger().error(text, throttle_duration_sec=5.0, throttle_time_source_type=self._steady)
+            self._publish('ERROR', text, clocks)
+            return
+        self.waiting = False
+        self._publish('OK', f'use_sim_time: /clock running ({now_ns * 1e-9:.3f} s)', clocks)
+        self._timer.cancel()
+
+    def _publish(self, level: str, text: str, clocks: int) -> None:
+        st = conversions.diagnostic_status(self.status_name, level, text, {'use_sim_time': True, 'clock_publishers':
+                                                                           clocks}, hardware_id=self.hardware_id)
+        self._pub.publish(conversions.diagnostic_array([st], stamp=self._system.now().to_msg()))

@@ -9,7 +9,9 @@ r"""The set-up every node that models the robot shares, and the run-time slider 
 3. declare the node's parameter table (its defaults may depend on the robot);
 4. hold the slider status in a :class:`~rcdpr_ros.ros.robot_parameters.PendingRobot` (a change is
    applied by the node's next cycle, never inside the parameter service);
-5. register the node's listener for accepted parameter changes.
+5. register the node's listener for accepted parameter changes;
+6. when the node starts with ``use_sim_time: true``, watch for ``/clock`` on the steady clock and say
+   on ``/diagnostics`` while none arrives (:class:`~rcdpr_ros.ros.input_guards.SimTimeWatch`).
 
 The run-time ``slider_status`` has one home on the graph: the latched topic ``slider_status``
 (:class:`SliderStatusLink`, ``diagnostic_msgs/DiagnosticArray``, reliable, transient local, depth 1;
@@ -34,6 +36,7 @@ from rcdpr_ros.core.errors import ConfigError
 from rcdpr_ros.core.robot import Robot, load_robot
 from rcdpr_ros.ros import conversions, qos
 from rcdpr_ros.ros.callback_guard import CallbackGuard
+from rcdpr_ros.ros.input_guards import SimTimeWatch
 from rcdpr_ros.ros.parameters import DeclaredParameters, ParameterTable, declare_parameters
 from rcdpr_ros.ros.robot_parameters import PendingRobot, robot_spec
 
@@ -64,6 +67,8 @@ class RobotNodeSetup:
         The node's own table.
     model : PendingRobot
         The robot with the slider status in force, and the change pending for the next cycle.
+    clock_watch : SimTimeWatch
+        Reports a missing ``/clock`` when the node started with ``use_sim_time: true``.
     """
 
     base: Robot
@@ -71,6 +76,7 @@ class RobotNodeSetup:
     robot_params: DeclaredParameters
     params: DeclaredParameters
     model: PendingRobot
+    clock_watch: SimTimeWatch
 
 
 def set_up_robot_node(node: Any, node_name: str, specs_for: SpecsFor, *, cross_check: Callable | None = None,
@@ -113,7 +119,9 @@ def set_up_robot_node(node: Any, node_name: str, specs_for: SpecsFor, *, cross_c
             listener(snapshot, changes)
 
     params.add_listener(on_change)
-    return RobotNodeSetup(base=base, guard=guard, robot_params=robot_params, params=params, model=model)
+    clock_watch = SimTimeWatch(node, node_name, base.name)
+    return RobotNodeSetup(base=base, guard=guard, robot_params=robot_params, params=params, model=model,
+                          clock_watch=clock_watch)
 
 
 # ---------------------------------------------------------------------------------------------------
