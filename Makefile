@@ -34,14 +34,36 @@ $(CSTAMP): requirements-ubuntu2404.txt
 	$(CPY) -m pip install --disable-pip-version-check -q -r requirements-ubuntu2404.txt
 	@touch $(CSTAMP)
 
-# Every test on the pinned venv, then all but the DDS end-to-end tests on Ubuntu 24.04's numpy/scipy.
-test: test-main test-ubuntu2404
+# pytest-xdist workers for the offline tests (CPU bound); the DDS tests always run one at a time.
+JOBS ?= 2
+# pytest exits 5 when a selection (PYTEST_ARGS) holds no test of a phase: that phase passed.
+NONE_OK := rc=$$?; [ $$rc -eq 5 ] && rc=0; exit $$rc
+UBUNTU_LOG := $(CVENV)/last-run.log
+
+# Every test on the pinned venv, and all but the DDS end-to-end tests on Ubuntu 24.04's numpy/scipy:
+#   1. the offline tests of the pinned venv, on JOBS cores;
+#   2. the DDS tests (one at a time: they are timing sensitive) and, meanwhile, at nice 19 so that it
+#      only takes the CPU the DDS tests leave idle, the offline tests on Ubuntu 24.04's numpy/scipy
+#      (their log is printed after the DDS tests). The lint test runs once (it reads the sources, not numpy).
+# make test-main / make test-ubuntu2404 run one venv's share alone.
+test: $(STAMP) $(CSTAMP)
+	@echo '== offline tests (pinned venv, $(JOBS) workers)'
+	@$(VPY) -m pytest -m "not ros" -n $(JOBS) $(PYTEST_ARGS); $(NONE_OK)
+	@echo '== DDS end-to-end tests (pinned venv); the Ubuntu 24.04 numpy/scipy run goes on at nice 19'
+	@PYTHONPATH=$(CURDIR) nice -n 19 $(CPY) -m pytest -q -m "not ros" -n $(JOBS) -p no:cacheprovider \
+	    --ignore=tests/test_lint.py $(PYTEST_ARGS) > $(UBUNTU_LOG) 2>&1 & ubuntu=$$!; \
+	$(VPY) -m pytest -m ros $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 5 ] && rc=0; \
+	wait $$ubuntu; urc=$$?; [ $$urc -eq 5 ] && urc=0; \
+	echo '== offline tests on Ubuntu 24.04 numpy/scipy ($(UBUNTU_LOG))'; cat $(UBUNTU_LOG); \
+	[ $$rc -eq 0 ] && [ $$urc -eq 0 ]
 
 test-main: $(STAMP)
-	$(VPY) -m pytest $(PYTEST_ARGS)
+	@$(VPY) -m pytest -m "not ros" -n $(JOBS) $(PYTEST_ARGS); $(NONE_OK)
+	@$(VPY) -m pytest -m ros $(PYTEST_ARGS); $(NONE_OK)
 
 test-ubuntu2404: $(CSTAMP) $(STAMP)
-	PYTHONPATH=$(CURDIR) $(CPY) -m pytest -q -m "not ros" -p no:cacheprovider $(PYTEST_ARGS)
+	@PYTHONPATH=$(CURDIR) $(CPY) -m pytest -q -m "not ros" -n $(JOBS) -p no:cacheprovider --ignore=tests/test_lint.py \
+	    $(PYTEST_ARGS); $(NONE_OK)
 
 demo: $(STAMP)
 	$(VENV)/bin/rcdpr demo
