@@ -442,6 +442,17 @@ def _format_table(results: list, violations: int, commands: int) -> str:
     return '\n'.join(lines)
 
 
+def _plot_channels(ax, samples: list, prefix: str, t_origin: float) -> None:
+    """One line per channel of ``samples`` ((t, (n,)) records), labelled ``<prefix>1..n``."""
+    if not samples:
+        return
+    t = np.array([p[0] for p in samples]) - t_origin
+    v = np.array([p[1] for p in samples])
+    for i in range(v.shape[1]):
+        ax.plot(t, v[:, i], lw=1, label=f'{prefix}{i + 1}')
+    ax.legend(loc='upper left', bbox_to_anchor=(1.005, 1.0), fontsize=8)
+
+
 def _plot(rec, results: list, events: list, path: Path, t_origin: float) -> None:
     import matplotlib
     matplotlib.use('Agg')
@@ -482,19 +493,9 @@ def _plot(rec, results: list, events: list, path: Path, t_origin: float) -> None
     axes[0].set_title('grey band: sliders locked; red band: allocator killed, rig holding, until it commands again',
                       fontsize=8, loc='left')
     axes[0].legend(loc='upper left', bbox_to_anchor=(1.005, 1.0), fontsize=8)
-    if rec.tensions:
-        t = np.array([p[0] for p in rec.tensions]) - t_origin
-        v = np.array([p[1] for p in rec.tensions])
-        for i in range(v.shape[1]):
-            axes[1].plot(t, v[:, i], lw=1, label=f'cable{i + 1}')
-        axes[1].legend(loc='upper left', bbox_to_anchor=(1.005, 1.0), fontsize=8)
+    _plot_channels(axes[1], rec.tensions, 'cable', t_origin)
     axes[1].set_ylabel('tension (N)')
-    if rec.sliders:
-        t = np.array([p[0] for p in rec.sliders]) - t_origin
-        v = np.array([p[1] for p in rec.sliders])
-        for i in range(v.shape[1]):
-            axes[2].plot(t, v[:, i], lw=1, label=f'slider{i + 1}')
-        axes[2].legend(loc='upper left', bbox_to_anchor=(1.005, 1.0), fontsize=8)
+    _plot_channels(axes[2], rec.sliders, 'slider', t_origin)
     axes[2].set_ylabel('slider (m)')
     if rec.margins:
         t = np.array([p[0] for p in rec.margins]) - t_origin
