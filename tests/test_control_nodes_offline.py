@@ -148,7 +148,7 @@ def test_fault_result_holds_only_within_every_limit_and_without_commands():
     good = demo.FaultResult('fault', 'tension_allocator', exit_code=-9, hold_seconds=3.0, drift=1e-5,
                             rotation=1e-5, peak_speed=1e-4, recovery_seconds=2.5, outage_seconds=5.5)
     assert good.held and good.ok and good.as_dict()['held'] and 'held 3.0 s' in good.describe()
-    for change in ({'drift': demo.FAULT_DRIFT_LIMIT * 1.01}, {'rotation': demo.FAULT_DRIFT_LIMIT * 1.01},
+    for change in ({'drift': demo.FAULT_DRIFT_LIMIT * 1.01}, {'rotation': demo.FAULT_ROTATION_LIMIT * 1.01},
                    {'peak_speed': demo.FAULT_SPEED_LIMIT * 1.01}, {'commands_while_down': 1},
                    {'drift': math.nan}):
         bad = demo.FaultResult(**(good.__dict__ | change))

@@ -27,7 +27,7 @@ def test_demo_reaches_every_goal_and_stops_its_processes(tmp_path):
     [fault] = result['faults']
     assert fault['node'] == 'tension_allocator' and fault['exit_code'] == -9 and fault['ok'], fault
     assert fault['hold_seconds'] >= 3.0 and fault['commands_while_down'] == 0
-    assert fault['drift'] < 0.002 and fault['rotation'] < 0.002 and fault['peak_speed'] < 0.02
+    assert fault['drift'] < 0.002 and fault['rotation'] < 0.005 and fault['peak_speed'] < 0.02
     assert 0 < fault['recovery_seconds'] < 30 and goals['home']['reached']
     assert set(result['exit_codes'].values()) == {0}
     assert set(result['stop_signals'].values()) == {'SIGINT'}

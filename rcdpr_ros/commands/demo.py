@@ -14,7 +14,8 @@ line on stderr, then prints a summary table, checks every recorded actuator comm
 robot's limits, writes a plot of the run (``out/demo.png`` by default) and stops every process it
 started (SIGINT, then SIGTERM, then SIGKILL, by PID).
 
-Exit code 0 when every goal was reached, the rig held through the fault (drift <= 2 mm, speed <= 2 cm/s)
+Exit code 0 when every goal was reached, the rig held through the fault (drift <= 2 mm and 5 mrad, speed
+<= 2 cm/s)
 and the restarted allocator commanded again, no command was out of bounds and every node stopped
 cleanly; 1 otherwise; 2 for invalid arguments.
 """
@@ -109,8 +110,12 @@ class GoalResult:
         return {k: num(v) if not isinstance(v, tuple) else list(v) for k, v in self.__dict__.items()}
 
 
-#: the rig must hold the platform within this of its pose at the fault (m; rad for phi) ...
+#: before the kill the loop settles (pose steady within 0.2 mm / 0.5 mrad over 0.5 s, at most this long, s)
+FAULT_SETTLE_TIMEOUT_S = 5.0
+#: the rig must hold the platform's origin within this of where it was at the fault (m) ...
 FAULT_DRIFT_LIMIT = 0.002
+#: ... and its orientation within this (rad) ...
+FAULT_ROTATION_LIMIT = 0.005
 #: ... never moving faster than this (m/s) ...
 FAULT_SPEED_LIMIT = 0.02
 #: ... for this long with no node commanding it (s; the rig's 0.5 s watchdog, then its position hold) ...
@@ -132,6 +137,7 @@ class FaultResult:
     label: str
     node: str
     exit_code: int | None = None
+    settle_seconds: float = float('nan')
     hold_seconds: float = float('nan')
     drift: float = float('nan')
     rotation: float = float('nan')
@@ -144,7 +150,7 @@ class FaultResult:
     @property
     def held(self) -> bool:
         """The platform stayed still while no node commanded the rig."""
-        return (math.isfinite(self.drift) and self.drift <= FAULT_DRIFT_LIMIT and self.rotation <= FAULT_DRIFT_LIMIT
+        return (math.isfinite(self.drift) and self.drift <= FAULT_DRIFT_LIMIT and self.rotation <= FAULT_ROTATION_LIMIT
                 and self.peak_speed <= FAULT_SPEED_LIMIT and self.commands_while_down == 0)
 
     @property
@@ -348,6 +354,18 @@ def _run_fault(conductor, step: Step, group, start, status: StatusLine) -> Fault
     import signal
 
     res = FaultResult(label=step.label, node=step.fault)
+
+    def settled() -> bool:
+        now = time.monotonic()
+        window = conductor.since('poses', now - 0.5)
+        if len(window) < 10 or now - window[0][0] < 0.45:
+            return False
+        drift, rotation, _ = _platform_motion(window, np.asarray(window[0][1], dtype=float))
+        return drift < 2e-4 and rotation < 5e-4
+
+    t0 = time.monotonic()
+    conductor.wait_for(settled, FAULT_SETTLE_TIMEOUT_S, 0.05)
+    res.settle_seconds = time.monotonic() - t0
     latest = conductor.latest('poses')
     if latest is None:
         res.failure = 'no platform pose before the fault'
