@@ -324,11 +324,10 @@ class AllocationProblem:
                 if acc.shape[0] < need:
                     raise InputError(f'slider_accel: expected one value per slider (at least {need}), '
                                      f'got shape {acc.shape}')
-            # slider j's status from its equilibrium row ('active:<name>' / 'passive:<name>'); a slider
-            # without a row is locked
+            # slider j's status from its equilibrium row (equality_status); a slider without a row is locked
             status = ['locked'] * acc.shape[0]
-            for j, name in zip(rows, jacobian.equality_names):
-                status[int(j)] = str(name).split(':', 1)[0]
+            for j, row_status in zip(rows, jacobian.equality_status):
+                status[int(j)] = row_status
             check_drivable_slider_accel(acc, jacobian.formulation, status)
             if rows:
                 rhs = jacobian.equality_rhs(acc)

@@ -131,7 +131,8 @@ def spatial_wrench_jacobian(robot: SpatialRobot, pose: Any, sliders: Any = None,
     upper = np.concatenate([robot.tension_max, robot.slider_force_max[list(act)]])
     return WrenchJacobian(formulation='statics', frame=frame, rows=ROWS6, columns=robot.actuator_names,
                           matrix=mat, equality_matrix=eq,
-                          equality_names=tuple(names), equality_sliders=np.array(sl, dtype=int),
+                          equality_names=tuple(names), equality_status=tuple(robot.slider_status[j] for j in sl),
+                          equality_sliders=np.array(sl, dtype=int),
                           equality_mass=np.array(mass, dtype=float), lower=lower, upper=upper, geometry=g)
 
 

@@ -312,7 +312,9 @@ class WrenchJacobian:
         Slider-equilibrium rows (statics; none for the paper model): ``equality_matrix @ x =
         equality_mass * a`` with ``a`` the desired slider accelerations of ``equality_sliders``.
     equality_names : tuple
-        ``'active:<slider>'`` or ``'passive:<slider>'`` per row.
+        ``'active:<slider>'`` or ``'passive:<slider>'`` per row (for display).
+    equality_status : tuple
+        ``'active'`` or ``'passive'`` per row: the status of the row's slider.
     equality_sliders : ndarray of int, (r,)
         Slider index (into ``robot.slider_names``) of each row.
     equality_mass : ndarray, (r,)
@@ -330,6 +332,7 @@ class WrenchJacobian:
     matrix: np.ndarray
     equality_matrix: np.ndarray
     equality_names: tuple
+    equality_status: tuple
     equality_sliders: np.ndarray
     equality_mass: np.ndarray
     lower: np.ndarray
@@ -390,6 +393,7 @@ def wrench_jacobian(robot: Robot, pose: Any, sliders: Any = None, formulation: s
     upper = np.concatenate([robot.tension_max, robot.slider_force_max[list(act)]])
     return WrenchJacobian(formulation=formulation, frame=frame, rows=ROWS, columns=robot.actuator_names,
                           matrix=mat, equality_matrix=eq, equality_names=tuple(names),
+                          equality_status=tuple(robot.slider_status[j] for j in sl),
                           equality_sliders=np.array(sl, dtype=int), equality_mass=np.array(mass, dtype=float),
                           lower=lower, upper=upper, geometry=g)
 
@@ -421,7 +425,7 @@ class WrenchKernel:
         ``matrix`` above ``equality_matrix`` (C-contiguous): the QP constraint matrix.
     lower, upper : ndarray, (m,)
         Actuator bounds (N), constant for the robot (read-only).
-    equality_names, equality_sliders, equality_mass, columns
+    equality_names, equality_status, equality_sliders, equality_mass, columns
         As :class:`WrenchJacobian`.
     lengths : list of float, (n,)
         Cable lengths of the last update (m).
@@ -475,6 +479,7 @@ class WrenchKernel:
         self.matrix = self.stacked[:3]
         self.equality_matrix = self.stacked[3:]
         self.equality_names = tuple(names)
+        self.equality_status = tuple(robot.slider_status[j] for j in sl)
         self.equality_sliders = np.array(sl, dtype=int)
         self.equality_mass = np.array(mass, dtype=float)
         self.columns = robot.actuator_names
@@ -578,6 +583,7 @@ class WrenchKernel:
         g = cable_geometry(self.robot, np.array(self.pose, dtype=float), np.array(self.sliders, dtype=float))
         return WrenchJacobian(formulation='statics', frame=self.frame, rows=ROWS, columns=self.columns,
                               matrix=self.matrix.copy(), equality_matrix=self.equality_matrix.copy(),
-                              equality_names=self.equality_names, equality_sliders=self.equality_sliders.copy(),
+                              equality_names=self.equality_names, equality_status=self.equality_status,
+                              equality_sliders=self.equality_sliders.copy(),
                               equality_mass=self.equality_mass.copy(), lower=self.lower.copy(),
                               upper=self.upper.copy(), geometry=g)
