@@ -6,12 +6,16 @@ paper_4rpr (4 cables, sliders locked, 4 actuators), paper_4prpr and lab_4prpr (4
 sliders, 8 actuators) and an 8-cable robot (paper_4prpr plus four fixed-anchor cables, 12 actuators),
 each along a smooth path of 2000 poses with feasible wrenches. Timed in the same run, per call:
 
-* ``hot``             (project) ``WrenchKernel.update`` + ``TensionAllocator.solve_fast``;
+* ``hot``             (project) ``WrenchKernel.update`` + ``TensionAllocator.solve_kernel`` (what
+  ``AllocationLoop``, the allocator node's cycle, runs);
 * ``kernel``          (project) ``WrenchKernel.update`` alone (the wrench matrix and slider rows);
+* ``kernel+solve_fast`` (baseline) the kernel + ``solve_fast`` on its arrays (the previous hot path);
 * ``reference``       (baseline) ``wrench_jacobian`` + ``solve_fast`` (the reference path);
 * ``wrench_jacobian`` (baseline) the reference Jacobian alone;
 * ``daqp.solve``      (limit) one direct ``daqp.solve`` of the same QP on pre-built arrays (no
   geometry, no wrapper): what a hand-written loop around the solver could at best reach;
+* ``daqp.Model``      (limit) the two calls of the persistent DAQP model that ``solve_kernel`` makes
+  (``update(A, bupper, blower)`` + ``solve()``) on pre-built arrays: the floor of any wrapper around it;
 * ``hot_cold``        (project) the first ``hot`` call after ``TensionAllocator.reset()`` (cold start).
 
 Goals (planar robots, 4-8 cables): ``hot`` p50 <= 10 us and p99 <= 25 us, ``hot`` within 2.5x of
@@ -38,7 +42,8 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
-from rcdpr_ros.core.allocation import DAQP_PRIMAL_TOL, TensionAllocator  # noqa: E402
+from rcdpr_ros.core.allocation import TensionAllocator  # noqa: E402
+from rcdpr_ros.core.qp_backends import DAQP_PRIMAL_TOL  # noqa: E402
 from rcdpr_ros.core.robot import load_robot  # noqa: E402
 from rcdpr_ros.core.wrench import WrenchKernel, effective_tension_bounds, wrench_jacobian  # noqa: E402
 
@@ -96,9 +101,15 @@ def bench_case(name: str, robot, calls: int) -> tuple:
     def hot(i):
         i %= N
         kernel.update(plist[i])
-        xs_hot[i], st = alloc.solve_fast(kernel.matrix, wrenches[i], kernel.lower, kernel.upper, n,
-                                         kernel.equality_matrix, rhs)
+        xs_hot[i], st = alloc.solve_kernel(kernel, wrenches[i], rhs)
         status[st] = status.get(st, 0) + 1
+
+    prev_alloc = TensionAllocator()
+
+    def previous(i):
+        i %= N
+        kernel.update(plist[i])
+        prev_alloc.solve_fast(kernel.matrix, wrenches[i], kernel.lower, kernel.upper, n, kernel.equality_matrix, rhs)
 
     ref_alloc = TensionAllocator()
 
@@ -115,12 +126,25 @@ def bench_case(name: str, robot, calls: int) -> tuple:
         i %= N
         xs_daqp[i] = daqp.solve(*qps[i], primal_tol=DAQP_PRIMAL_TOL)[0]
 
+    model = daqp.Model()
+    settings = model.settings
+    settings['primal_tol'] = DAQP_PRIMAL_TOL
+    model.settings = settings
+    model.setup(*qps[0])
+
+    def persistent(i):
+        _, _, A, bu, bl, _ = qps[i % N]
+        model.update(A=A, bupper=bu, blower=bl)
+        model.solve()
+
     rows = []
     t_hot = C.time_calls(hot, calls)
+    t_prev = C.time_calls(previous, calls)
     t_kernel = C.time_calls(lambda i: kernel.update(plist[i % N]), calls)
     t_ref = C.time_calls(reference, max(calls // 4, 200))
     t_jac = C.time_calls(lambda i: wrench_jacobian(robot, poses[i % N], None, frame='world'), max(calls // 4, 200))
     t_daqp = C.time_calls(direct, calls)
+    t_model = C.time_calls(persistent, calls)
     cold_alloc = TensionAllocator()
     cold_kernel = WrenchKernel(robot, 'world')
 
@@ -128,8 +152,7 @@ def bench_case(name: str, robot, calls: int) -> tuple:
         cold_alloc.reset()
         i %= N
         cold_kernel.update(plist[i])
-        cold_alloc.solve_fast(cold_kernel.matrix, wrenches[i], cold_kernel.lower, cold_kernel.upper, n,
-                              cold_kernel.equality_matrix, rhs)
+        cold_alloc.solve_kernel(cold_kernel, wrenches[i], rhs)
 
     t_cold = C.time_calls(cold, max(calls // 10, 100), warmup=5)
     done = [i for i in range(N) if xs_hot[i] is not None and xs_daqp[i] is not None]
@@ -142,10 +165,12 @@ def bench_case(name: str, robot, calls: int) -> tuple:
                               **extra))
     rows.append(C.latency_row(name, 'kernel', 'project', t_kernel, **extra))
     rows.append(C.latency_row(name, 'hot_cold', 'project', t_cold, **extra))
+    rows.append(C.latency_row(name, 'kernel+solve_fast', 'baseline', t_prev, **extra))
     rows.append(C.latency_row(name, 'reference', 'baseline', t_ref, **extra))
     rows.append(C.latency_row(name, 'wrench_jacobian', 'baseline', t_jac, **extra))
     rows.append(C.latency_row(name, 'daqp.solve', 'limit', t_daqp, **extra))
-    C.add_ratios(rows, 'hot', ['reference', 'daqp.solve'])
+    rows.append(C.latency_row(name, 'daqp.Model', 'limit', t_model, **extra))
+    C.add_ratios(rows, 'hot', ['kernel+solve_fast', 'reference', 'daqp.solve', 'daqp.Model'])
     C.add_ratios(rows, 'kernel', ['wrench_jacobian'])
     return rows
 

@@ -182,12 +182,12 @@ def test_a_broken_allocator_falls_back_to_the_last_safe_command_then_the_safe_ho
     loop = _loop()
     good = loop.command([2.0, 0.0, 0.0], now=0.0)
     assert good.status == STATUS_OPTIMAL
-    monkeypatch.setattr(loop.allocator, 'solve_fast', lambda *a, **k: (np.full(8, np.nan), STATUS_OPTIMAL))
+    monkeypatch.setattr(loop.allocator, 'solve_kernel', lambda *a, **k: (np.full(8, np.nan), STATUS_OPTIMAL))
     out = loop.command([2.0, 0.0, 0.0], now=0.01)
     assert out.status == AL.STATUS_LAST_SAFE
     np.testing.assert_array_equal(out.command, good.command)
     loop.last_safe = None
-    monkeypatch.setattr(loop.allocator, 'solve_fast', lambda *a, **k: (np.full(8, 1e6), STATUS_OPTIMAL))
+    monkeypatch.setattr(loop.allocator, 'solve_kernel', lambda *a, **k: (np.full(8, 1e6), STATUS_OPTIMAL))
     out = loop.command([2.0, 0.0, 0.0], now=0.02)
     assert out.status == AL.STATUS_HOLD and 'outside the bounds' in out.message
     np.testing.assert_allclose(out.command[:4], ROBOT.tension_min + 0.1 * (ROBOT.tension_max - ROBOT.tension_min))
@@ -195,7 +195,7 @@ def test_a_broken_allocator_falls_back_to_the_last_safe_command_then_the_safe_ho
 
     def boom(*a, **k):
         raise InputError('sabotaged')
-    monkeypatch.setattr(loop.allocator, 'solve_fast', boom)
+    monkeypatch.setattr(loop.allocator, 'solve_kernel', boom)
     out = loop.command([2.0, 0.0, 0.0], now=0.03)
     assert out.status == AL.STATUS_HOLD and 'sabotaged' in out.message
 
@@ -359,7 +359,7 @@ def test_any_exception_of_the_allocator_ends_in_the_guard(monkeypatch):
 
     def crash(*a, **k):
         raise RuntimeError('driver library crashed')
-    monkeypatch.setattr(loop.allocator, 'solve_fast', crash)
+    monkeypatch.setattr(loop.allocator, 'solve_kernel', crash)
     out = loop.command([2.0, 0.0, 0.0], now=0.01)
     assert out.status == AL.STATUS_LAST_SAFE and 'driver library crashed' in out.message
     np.testing.assert_array_equal(out.command, good.command)

@@ -30,7 +30,8 @@ Failure semantics (the contract)
 --------------------------------
 * Invalid input (NaN/inf, wrong shapes, ``lower > upper``, bad settings) raises
   :class:`~rcdpr_ros.core.errors.InputError` / :class:`~rcdpr_ros.core.errors.ConfigError` naming the
-  field: at :class:`AllocationProblem` construction, or in :meth:`TensionAllocator.solve_fast`.
+  field: at :class:`AllocationProblem` construction, or in :meth:`TensionAllocator.solve_fast` /
+  :meth:`TensionAllocator.solve_kernel`.
   :meth:`TensionAllocator.solve_safe` never raises those: it returns ``status='invalid_input'`` with the
   previous command held (empty arrays when there is none of the right size).
 * Numerical trouble never raises. The returned ``x`` is always finite and inside its (rate-limited)
@@ -66,6 +67,7 @@ checks a solver name (the node's parameter validator uses it).
 from __future__ import annotations
 
 import math
+import struct
 import time
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -77,7 +79,7 @@ from .errors import ConfigError, InputError, RcdprError
 from .qp_backends import (BACKENDS, DAQP_INFEASIBLE, FAILED, FALLBACKS, INFEASIBLE, OK, SOLVERS, QpBuffers,
                           backend, bounded_least_squares, check_solver, daqp_fresh, daqp_persistent, daqp_warm,
                           least_squares_with_equalities, quadprog_solve, reduced_solve, solver_problem)
-from .wrench import check_drivable_slider_accel, wrench_jacobian
+from .wrench import WrenchKernel, check_drivable_slider_accel, wrench_jacobian
 
 __all__ = ['STATUS_OPTIMAL', 'STATUS_INFEASIBLE', 'STATUS_INVALID', 'SOLVERS', 'solver_problem', 'AllocationSettings',
            'AllocationProblem', 'allocation_problem', 'Residual', 'AllocationResult', 'TensionAllocator', 'allocate',
@@ -478,8 +480,9 @@ class TensionAllocator:
     -----
     :meth:`solve` takes a validated :class:`AllocationProblem` and returns a full
     :class:`AllocationResult`; :meth:`solve_fast` is the lean hot path (arrays in, ``(x, status)`` out);
-    :meth:`solve_safe` never raises for invalid input. All three share the workspaces and ``x_prev``.
-    Not thread-safe.
+    :meth:`solve_kernel` is the control cycle's path (the QP of a
+    :class:`~rcdpr_ros.core.wrench.WrenchKernel`, set up once); :meth:`solve_safe` never raises for
+    invalid input. All of them share the workspaces and ``x_prev``. Not thread-safe.
     """
 
     def __init__(self, solver: str = 'daqp', settings: AllocationSettings | None = None):
@@ -502,6 +505,7 @@ class TensionAllocator:
         self.last_solver: str | None = None
         self.last_message: str = ''
         self._daqp_flag: int | None = None
+        self._kernel_hot: _KernelHot | None = None     # solve_kernel's set-up (None: set up again)
 
     # -- state --------------------------------------------------------------------------------------
     @property
@@ -524,6 +528,7 @@ class TensionAllocator:
         """Forget the previous command and drop every solver workspace (next solve is cold)."""
         self._workspaces.clear()
         self._ws = None
+        self._kernel_hot = None
 
     def _workspace(self, d: int, r: int, m: int, n: int) -> QpBuffers:
         ws = self._ws
@@ -563,6 +568,7 @@ class TensionAllocator:
             ``'optimal'`` or ``'infeasible_least_violation'``; solver name, iterations and fallback
             notes are in ``last_solver``, ``last_iterations`` and ``last_message``.
         """
+        self._kernel_hot = None     # the persistent model gets another matrix: solve_kernel sets up again
         try:
             d, m = matrix.shape
             r = 0 if equality_matrix is None else equality_matrix.shape[0]
@@ -594,6 +600,114 @@ class TensionAllocator:
         ws.x_prev = x
         self.last_status = status
         return x.copy(), status
+
+    def solve_kernel(self, kernel: WrenchKernel, wrench: Any, equality_rhs: Any = None) -> tuple:
+        """The control cycle's allocation: the QP of a wrench kernel's last update, ``(x, status)``.
+
+        Gives the answer of ``solve_fast(kernel.matrix, wrench, kernel.lower, kernel.upper, kernel.n,
+        kernel.equality_matrix, equality_rhs)`` (tested to round-off, statuses and fallbacks included)
+        without its per-call work. The kernel's bounds are checked once, when the allocator first sees
+        the kernel (they are constant for its robot); then every call writes the wrench and the slider
+        rows' targets into the bound vectors of the persistent DAQP model with one ``pack_into``, hands
+        the model the kernel's stacked matrix itself (no copy) and clips the answer on Python floats. A
+        DAQP answer that is not a clean optimum takes the fallback chain of :meth:`solve_fast` on the same
+        data. The answers are those of :meth:`solve_fast` bit for bit (tested).
+
+        This lean path serves the default settings (solver ``'daqp'``, no ``rate_weight``, no
+        ``max_step``); with other settings every call is :meth:`solve_fast`.
+
+        Parameters
+        ----------
+        kernel : WrenchKernel
+            Updated at the configuration to allocate for (its frame is the wrench's frame).
+        wrench : sequence of 3 floats
+            Desired platform wrench (N, N, N m).
+        equality_rhs : sequence of r floats, optional
+            Targets of the slider rows, ``equality_mass * a`` (zeros by default).
+
+        Returns
+        -------
+        x : ndarray, (m,)
+            New array, finite and within the bounds.
+        status : str
+            ``'optimal'`` or ``'infeasible_least_violation'``.
+
+        Raises
+        ------
+        InputError
+            ``kernel`` is not a :class:`~rcdpr_ros.core.wrench.WrenchKernel` (or was never updated), or
+            ``wrench`` / ``equality_rhs`` is malformed or not finite (naming the field).
+        """
+        hot = self._kernel_hot
+        if hot is None or hot.kernel is not kernel or self._ws is not hot.ws:
+            return self._kernel_set_up(kernel, wrench, equality_rhs)
+        ws = hot.ws
+        model = ws.daqp_model
+        try:
+            w = wrench.tolist() if type(wrench) is np.ndarray else list(wrench)
+            if equality_rhs is None:
+                e = hot.zeros
+            else:
+                e = equality_rhs.tolist() if type(equality_rhs) is np.ndarray else list(equality_rhs)
+            b = w + e
+            total = sum(b)
+            ok = model is not None and len(w) == 3 and len(e) == hot.r and total - total == 0.0
+        except TypeError:
+            ok = False
+        if not ok:      # a dropped model, or input to check in full (InputError naming the field)
+            return self._kernel_set_up(kernel, wrench, equality_rhs)
+        hot.pack(ws.buf, hot.offset, *hot.hi, *b, *hot.lo, *b)     # ws.bu = [hi; b], ws.bl = [lo; b]
+        ws.x_prev_used = ws.x_prev
+        flag = None
+        try:
+            # the matrix every time, even when the kernel was not updated: DAQP then refactors as it does
+            # for solve_fast, so both give the same bits (reusing its factorisation moves the answer by
+            # round-off, and an ill-posed least-violation answer by much more)
+            model.update(A=kernel.stacked, bupper=ws.bu, blower=ws.bl)
+            x, _, flag, info = model.solve()
+        except Exception:  # noqa: BLE001 - numerical trouble goes to the fallbacks, as in daqp_persistent
+            ws.daqp_model = None
+        else:
+            if flag == 1 or flag == 2:      # DAQP_OK
+                # clip into [lo, hi] (lo <= hi: min(max(v, l), h)) on floats: for 4-12 entries cheaper than
+                # the two ufuncs, a NaN check and a copy; a NaN passes both tests and fails the sum's
+                xl = [lo if v < lo else (hi if v > hi else v) for v, lo, hi in zip(x.tolist(), hot.lo, hot.hi)]
+                s = sum(xl)
+                if s - s == 0.0:
+                    ws.x_prev = np.array(xl)
+                    self.last_iterations = info['iterations']
+                    self.last_solver = 'daqp'
+                    self.last_message = ''
+                    self.last_status = STATUS_OPTIMAL
+                    return np.array(xl), STATUS_OPTIMAL
+                ws.daqp_model, flag = None, None       # NaN or inf
+            elif flag != DAQP_INFEASIBLE:
+                ws.daqp_model = None
+        # the fallback chain of solve_fast, on the same data
+        self._daqp_flag = flag
+        changed = ws.load(kernel.matrix, np.array(w), kernel.lower, kernel.upper, kernel.equality_matrix,
+                          np.array(e, dtype=float), ws.x_prev)
+        x, status = self._solve_general(ws, changed)
+        ws.x_prev = x
+        self.last_status = status
+        return x.copy(), status
+
+    def _kernel_set_up(self, kernel: WrenchKernel, wrench: Any, equality_rhs: Any) -> tuple:
+        """First call of :meth:`solve_kernel` for a kernel (or after another path used the model): checks
+        the input in full, solves by :meth:`solve_fast` and keeps what the lean path needs."""
+        if not isinstance(kernel, WrenchKernel):
+            raise InputError(f'kernel: expected a WrenchKernel, got {type(kernel).__name__}')
+        if kernel.pose is None:
+            raise InputError('kernel: no configuration yet (call WrenchKernel.update first)')
+        r = kernel.equality_matrix.shape[0]
+        w = as_matrix(wrench, 'wrench', (3,))
+        e = np.zeros(r) if equality_rhs is None else as_matrix(equality_rhs, 'equality_rhs', (r,))
+        x, status = self.solve_fast(kernel.matrix, w, kernel.lower, kernel.upper, kernel.n, kernel.equality_matrix, e)
+        ws = self._ws
+        if self._solver == 'daqp' and ws.max_step is None and ws.rate_weight == 0.0 \
+                and ws.daqp_model is not None and ws.bounds_consistent:
+            self._kernel_hot = _KernelHot(kernel, ws)
+        return x, status
 
     def _solve_arrays_checked(self, problem: AllocationProblem) -> tuple:
         result = self.solve(problem)
@@ -745,6 +859,7 @@ class TensionAllocator:
         """
         if not isinstance(problem, AllocationProblem):
             raise InputError(f'problem: expected AllocationProblem, got {type(problem).__name__}')
+        self._kernel_hot = None
         t0 = time.perf_counter()
         d, m = problem.matrix.shape
         ws = self._ws
@@ -837,6 +952,24 @@ class TensionAllocator:
                                 achieved_wrench=empty, residual=Residual(float('nan'), float('nan')),
                                 active_lower=(), active_upper=(), status=STATUS_INVALID, solver='none',
                                 solve_time=elapsed, iterations=None, message=message)
+
+
+class _KernelHot:
+    """What :meth:`TensionAllocator.solve_kernel` keeps between calls for one kernel and workspace.
+
+    ``pack`` writes ``[hi; b; lo; b]`` (the bound vectors ``ws.bu`` and ``ws.bl``, adjacent in
+    ``ws.buf``) from Python floats.
+    """
+
+    __slots__ = ('kernel', 'ws', 'hi', 'lo', 'zeros', 'r', 'pack', 'offset')
+
+    def __init__(self, kernel: WrenchKernel, ws: QpBuffers):
+        self.kernel, self.ws = kernel, ws
+        self.hi, self.lo = ws.hi.tolist(), ws.lo.tolist()
+        self.r = ws.r
+        self.zeros = [0.0] * ws.r
+        self.pack = struct.Struct(f'={2 * (ws.m + ws.p)}d').pack_into
+        self.offset = ws.bu.__array_interface__['data'][0] - ws.buf.__array_interface__['data'][0]
 
 
 def allocate(problem: AllocationProblem, solver: str = 'daqp',

@@ -9,8 +9,10 @@ Pieces
   ``a_des = clip(kp (s_t - s) + kd (v_t - v), +-a_max)``, the desired acceleration that goes into the
   slider-equilibrium rows of the allocation.
 * :func:`hold_command` (the safe hold) and :func:`command_in_layout` (the layouts a driver expects).
-* :class:`AllocationLoop`: slider targets and the hold law, the persistent DAQP allocator
-  (:class:`~rcdpr_ros.core.allocation.TensionAllocator`) and **the** output guard of the suite
+* :class:`AllocationLoop`: slider targets and the hold law, the wrench Jacobian of each new
+  configuration (:class:`~rcdpr_ros.core.wrench.WrenchKernel` for the ``statics`` formulation), the
+  persistent DAQP allocator (:class:`~rcdpr_ros.core.allocation.TensionAllocator`, its
+  ``solve_kernel`` path for world-frame commands) and **the** output guard of the suite
   (:meth:`AllocationLoop.guard`): every command finite and inside the actuator bounds, else the last
   safe command, else the safe hold.
 """
@@ -29,7 +31,7 @@ from .errors import ConfigError, InputError
 from .estimation import ConfigurationEstimate, ConfigurationEstimator
 from .robot import ACTIVE, Robot
 from .sim import HOLD_FRACTION
-from .wrench import FORMULATIONS, WrenchJacobian, rotate_wrench_rows, wrench_jacobian
+from .wrench import FORMULATIONS, WrenchJacobian, WrenchKernel, rotate_wrench_rows, wrench_jacobian
 
 __all__ = ['SliderHoldGains', 'slider_hold_acceleration', 'hold_command', 'command_in_layout',
            'AllocationOutput', 'AllocationLoop', 'COMMAND_FRAMES', 'STATUS_HOLD', 'STATUS_LAST_SAFE']
@@ -184,6 +186,12 @@ class AllocationLoop:
     wrench Jacobian of the new configuration is computed there, outside the command path), then
     :meth:`command` with every wrench command.
 
+    With the ``statics`` formulation the Jacobian lives in a :class:`~rcdpr_ros.core.wrench.WrenchKernel`
+    (world frame) and a world-frame command is allocated by
+    :meth:`~rcdpr_ros.core.allocation.TensionAllocator.solve_kernel` on its buffers (the answers of
+    ``wrench_jacobian`` + ``solve_fast`` to round-off, tested); platform-frame commands and the
+    ``paper`` formulation use ``solve_fast`` on the rotated or reference matrix.
+
     Slider holding: every active slider has a target, its measured position when it became active (or
     at the first state), or the value set by :meth:`set_slider_targets`. A hold reference moves from
     the previous target to the new one at ``hold.max_speed``; the desired acceleration
@@ -241,6 +249,21 @@ class AllocationLoop:
         self._jacobian: WrenchJacobian | None = None
         self._platform_matrix: np.ndarray | None = None
         self.last_safe: np.ndarray | None = None
+        self._use_robot(robot)
+
+    def _use_robot(self, robot: Robot) -> None:
+        """The robot-dependent constants of the command path: the kernel, the actuator bounds and their
+        guard bands, the slider rows' masses (for their right-hand side on floats)."""
+        self._kernel = WrenchKernel(robot, 'world') if self.formulation == 'statics' else None
+        act = list(robot.active_sliders)
+        self._lower = np.concatenate([robot.tension_min, robot.slider_force_min[act]])
+        self._upper = np.concatenate([robot.tension_max, robot.slider_force_max[act]])
+        band = 1e-9 * (1.0 + np.maximum(np.abs(self._lower), np.abs(self._upper)))
+        self._low_band, self._high_band = self._lower - band, self._upper + band
+        k = self._kernel
+        self._rhs_rows = () if k is None else tuple(zip(k.equality_sliders.tolist(), k.equality_mass.tolist()))
+        self._jacobian = None
+        self._platform_matrix = None
 
     # ----- configuration -------------------------------------------------------------------------
     @property
@@ -267,6 +290,7 @@ class AllocationLoop:
         """
         old = self.robot.slider_status
         self.robot = robot
+        self._use_robot(robot)
         self.estimator.set_robot(robot)
         est = self.estimator.last
         for j, (was, now) in enumerate(zip(old, robot.slider_status)):
@@ -341,16 +365,32 @@ class AllocationLoop:
         return est
 
     def _build_jacobian(self, est: ConfigurationEstimate) -> None:
-        jac = wrench_jacobian(self.robot, est.pose, est.sliders, formulation=self.formulation, frame='world')
-        band = 1e-9 * (1.0 + np.maximum(np.abs(jac.lower), np.abs(jac.upper)))
-        self._low_band, self._high_band = jac.lower - band, jac.upper + band
-        self._platform_matrix = rotate_wrench_rows(jac.matrix, est.pose[2], 'platform')
-        self._jacobian = jac
+        if self._kernel is not None:
+            self._kernel.update(est.pose, est.sliders)
+            self._jacobian = None           # built on demand (the jacobian property, the safe hold)
+        else:
+            self._jacobian = wrench_jacobian(self.robot, est.pose, est.sliders, formulation=self.formulation,
+                                             frame='world')
+        self._phi = float(est.pose[2])
+        self._platform_matrix = None        # rotated on demand (platform-frame commands)
+
+    @property
+    def _configured(self) -> bool:
+        """Whether a configuration (and so a Jacobian) is in force."""
+        return self._kernel.pose is not None if self._kernel is not None else self._jacobian is not None
 
     @property
     def jacobian(self) -> WrenchJacobian | None:
         """World-frame wrench Jacobian of the latest configuration."""
+        if self._jacobian is None and self._kernel is not None and self._kernel.pose is not None:
+            self._jacobian = self._kernel.jacobian()
         return self._jacobian
+
+    def _world_matrices(self) -> tuple:
+        """``(J, E)`` of the latest configuration, world frame."""
+        if self._kernel is not None:
+            return self._kernel.matrix, self._kernel.equality_matrix
+        return self._jacobian.matrix, self._jacobian.equality_matrix
 
     # ----- commands ------------------------------------------------------------------------------
     def slider_accelerations(self, now: float) -> np.ndarray:
@@ -413,28 +453,31 @@ class AllocationLoop:
             raise InputError(f"frame: {frame!r} is not one of 'world', 'platform' or '' (world)")
         frame = frame or 'world'
         w = as_vector(wrench, 'wrench', 3)
-        jac = self._jacobian
-        if jac is None:
+        if not self._configured:
             raise InputError('no configuration yet: waiting for joint_states')
-        matrix = jac.matrix if frame == 'world' else self._platform_matrix
+        matrix, _ = self._world_matrices()
+        if frame == 'platform':
+            if self._platform_matrix is None:
+                self._platform_matrix = rotate_wrench_rows(matrix, self._phi, 'platform')
+            matrix = self._platform_matrix
         t0 = time.perf_counter()
         try:
             acc = self.slider_accelerations(now)
-            rhs = jac.equality_rhs(acc)
             t0 = time.perf_counter()
-            x, status, solver, message = self._allocate(matrix, w, rhs, jac)
+            x, status, solver, message = self._allocate(matrix, w, acc, frame)
         except Exception as exc:  # noqa: BLE001 - never let a failed solve through: the guard decides
             acc = np.zeros(self.robot.n_sliders)
             x, status, solver, message = None, STATUS_INFEASIBLE, 'none', f'allocation failed: {exc}'
         solve_time = time.perf_counter() - t0
         x, status, message = self.guard(x, status, message)
-        out = AllocationOutput(command=x, names=jac.columns, achieved=matrix @ x, requested=w, frame=frame,
-                               status=status, solver=solver, solve_time=solve_time, slider_accel=acc,
+        out = AllocationOutput(command=x, names=self.robot.actuator_names, achieved=matrix @ x, requested=w,
+                               frame=frame, status=status, solver=solver, solve_time=solve_time, slider_accel=acc,
                                n_cables=self.robot.n_cables, message=message)
         return out
 
-    def _allocate(self, matrix: np.ndarray, w: np.ndarray, rhs: np.ndarray, jac: WrenchJacobian) -> tuple:
-        """``(x, status, solver, message)`` of the allocator for ``w`` (N, N, N m in the frame of ``matrix``).
+    def _allocate(self, matrix: np.ndarray, w: np.ndarray, acc: np.ndarray, frame: str) -> tuple:
+        """``(x, status, solver, message)`` of the allocator for ``w`` (N, N, N m in the frame of ``matrix``)
+        with the slider rows fed by the accelerations ``acc`` (k,) (m/s^2).
 
         A wrench far beyond anything the cables can produce gets the least violation of its direction:
         it is scaled to :attr:`WRENCH_LIMIT_FACTOR` times the capacity first (huge magnitudes only slow
@@ -446,10 +489,22 @@ class AllocationLoop:
         solve_w = w / excess if excess > 1.0 else w
         if excess > 1.0:
             message = f'wrench {excess:.3g} times beyond the limit of the rig, direction kept'
-        x, status = self.allocator.solve_fast(matrix, solve_w, jac.lower, jac.upper, self.robot.n_cables,
-                                              jac.equality_matrix, rhs)
-        solver = self.allocator.last_solver or self.allocator.solver
-        return x, status, solver, '; '.join(m for m in (message, self.allocator.last_message) if m)
+        kernel, alloc = self._kernel, self.allocator
+        if kernel is not None:
+            a = acc.tolist()        # equality_mass * a of each slider row, as WrenchKernel.equality_rhs
+            rhs = [mass * a[j] for j, mass in self._rhs_rows]
+            if frame == 'world':
+                x, status = alloc.solve_kernel(kernel, solve_w, rhs)
+            else:
+                x, status = alloc.solve_fast(matrix, solve_w, self._lower, self._upper, self.robot.n_cables,
+                                             kernel.equality_matrix, np.array(rhs, dtype=float))
+        else:
+            jac = self._jacobian
+            x, status = alloc.solve_fast(matrix, solve_w, self._lower, self._upper, self.robot.n_cables,
+                                         jac.equality_matrix, jac.equality_rhs(acc))
+        solver = alloc.last_solver or alloc.solver
+        last = alloc.last_message
+        return x, status, solver, (message + '; ' + last if message and last else message or last)
 
     def guard(self, x: np.ndarray | None, status: str, message: str = '') -> tuple:
         """The output guard of the suite: what may go to the actuators, ``(command, status, message)``.
@@ -465,10 +520,9 @@ class AllocationLoop:
         InputError
             No configuration yet (no bounds to check against).
         """
-        jac = self._jacobian
-        if jac is None:
+        if not self._configured:
             raise InputError('no configuration yet: waiting for joint_states')
-        lo, hi = jac.lower, jac.upper
+        lo, hi = self._lower, self._upper
         if x is not None and x.shape == lo.shape:
             # (NaN fails every comparison, so this also rejects non-finite entries)
             if bool(((x >= self._low_band) & (x <= self._high_band)).all()):
@@ -482,5 +536,5 @@ class AllocationLoop:
             message = (message + '; ' if message else '') + 'allocator answer of the wrong size'
         if self.last_safe is not None and self.last_safe.shape == lo.shape:
             return self.last_safe.copy(), STATUS_LAST_SAFE, message
-        x = np.minimum(np.maximum(hold_command(self.robot, jac.geometry, self.hold_tension), lo), hi)
+        x = np.minimum(np.maximum(hold_command(self.robot, self.jacobian.geometry, self.hold_tension), lo), hi)
         return x, STATUS_HOLD, message

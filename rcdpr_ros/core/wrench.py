@@ -398,15 +398,102 @@ def wrench_jacobian(robot: Robot, pose: Any, sliders: Any = None, formulation: s
                           lower=lower, upper=upper, geometry=g)
 
 
+def _float_literal(value: float) -> str:
+    """Exact source text of a float (``repr`` round-trips), parenthesised for negative values."""
+    return f'({float(value)!r})'
+
+
+def _kernel_source(robot: Robot, platform: bool) -> tuple:
+    r"""Source of :class:`WrenchKernel`'s update function for one robot, and the struct format it writes.
+
+    The function ``fill(pose, s, kernel)`` runs the formulas of :func:`cable_geometry` and
+    :func:`wrench_matrix` (same operations in the same order) for one configuration, with every
+    robot constant (attachments, rail origins and directions) written into the code as an exact float
+    literal and every loop unrolled: no indexing, no list, one local per value. It writes the
+    stacked matrix ``[W; E]`` with one ``pack_into`` (``PACK`` in its namespace) whose format
+    (returned) covers the entries that change with the pose and the constant ones of the slider
+    columns; the zeros in between are pad bytes. It also sets ``kernel.lengths`` and
+    ``kernel.rail_projection``. Non-finite or missing values raise ``ValueError``/``TypeError``
+    (the caller names the field); a (near) zero-length cable calls ``ZERO_LENGTH(i)``.
+    """
+    n = robot.n_cables
+    act = robot.active_sliders
+    m = n + len(act)
+    k = robot.n_sliders
+    slider_of = {i: j for j, i in enumerate(robot.slider_chains)}
+    col_of = {j: n + a for a, j in enumerate(act)}
+    lit = _float_literal
+    names = [f's{j}' for j in range(k)]
+    lines = ['def fill(pose, s, kernel):', '    x, y, phi = pose']
+    if k == 0:
+        lines.append('    if len(s):\n        raise ValueError("no sliders")')
+    else:
+        lines.append(f'    {", ".join(names)}, = s')
+    lines += [f'    total = x + y + phi{"".join(" + " + v for v in names)}',
+              '    if total - total != 0.0:     # NaN or inf somewhere',
+              '        raise ValueError("non-finite")',
+              '    c = cos(phi)', '    sn = sin(phi)']
+    cells = {}
+    for i in range(n):
+        bx, by = lit(robot.attachments[0, i]), lit(robot.attachments[1, i])
+        ox, oy = lit(robot.rail_origins[0, i]), lit(robot.rail_origins[1, i])
+        dx, dy = lit(robot.rail_directions[0, i]), lit(robot.rail_directions[1, i])
+        if i in slider_of:
+            sj = names[slider_of[i]]
+            ax, ay = f'({ox} + {dx} * {sj})', f'({oy} + {dy} * {sj})'
+        else:
+            ax, ay = ox, oy
+        lines += [f'    rx = c * {bx} - sn * {by}', f'    ry = sn * {bx} + c * {by}',
+                  f'    vx = {ax} - x - rx', f'    vy = {ay} - y - ry',
+                  f'    l{i} = sqrt(vx * vx + vy * vy)',
+                  f'    if l{i} < {MIN_LENGTH!r}:', f'        ZERO_LENGTH({i})',
+                  f'    ux = vx / l{i}', f'    uy = vy / l{i}',
+                  f'    p{i} = ux * {dx} + uy * {dy}',
+                  f'    m{i} = rx * uy - ry * ux']
+        if platform:        # force rows in {O}: rotate by R(phi)^T
+            lines += [f'    fx{i} = c * ux + sn * uy', f'    fy{i} = c * uy - sn * ux']
+        else:
+            lines += [f'    fx{i} = ux', f'    fy{i} = uy']
+        cells[i], cells[m + i], cells[2 * m + i] = f'fx{i}', f'fy{i}', f'm{i}'
+    row = 3
+    for j, (i, status) in enumerate(zip(robot.slider_chains, robot.slider_status)):
+        if status == LOCKED:
+            continue
+        if status == ACTIVE:
+            cells[row * m + col_of[j]] = '1.0'
+            cells[row * m + i] = f'-p{i}'
+        else:
+            cells[row * m + i] = f'p{i}'
+        row += 1
+    fmt, args, pad = '=', [], 0
+    for index in range(row * m):
+        if index in cells:
+            if pad:
+                fmt += f'{8 * pad}x'
+                pad = 0
+            fmt += 'd'
+            args.append(cells[index])
+        else:
+            pad += 1
+    if pad:
+        fmt += f'{8 * pad}x'
+    lines += [f'    PACK(BUFFER, 0, {", ".join(args)})',
+              f'    kernel.lengths = [{", ".join(f"l{i}" for i in range(n))}]',
+              f'    kernel.rail_projection = [{", ".join(f"p{i}" for i in range(n))}]']
+    return '\n'.join(lines) + '\n', fmt
+
+
 class WrenchKernel:
     r"""Single-pose statics wrench Jacobian into preallocated buffers: the control-loop hot path.
 
     :func:`wrench_jacobian` is the reference: it validates, broadcasts over batches and returns a fresh
     :class:`WrenchJacobian`. A control loop asks for one configuration of one robot at every cycle, and
-    for 4-8 cables a numpy call costs more than the arithmetic it does (about 40 calls of 0.3-1 us each),
-    so this kernel runs the same formulas on Python floats (one ``math.cos``/``math.sin`` per pose, one
-    ``math.sqrt`` per cable) and writes every entry with a single buffer assignment. Tests compare it
-    with :func:`wrench_jacobian` to round-off for every bundled robot, frame and slider status.
+    for 4-8 cables a numpy call costs more than the arithmetic it does (about 40 calls of 0.3-1 us each).
+    This kernel runs the same formulas on Python floats in code specialised to the robot at
+    construction (:func:`_kernel_source`: the robot's constants as exact literals, loops unrolled, one
+    ``math.cos``/``math.sin`` per pose and one ``math.sqrt`` per cable) and writes the stacked matrix
+    with one ``struct.pack_into``; a generic loop over per-cable tuples took 1.6-2x its time. Tests
+    compare it with :func:`wrench_jacobian` to round-off for every bundled robot, frame and slider status.
 
     Parameters
     ----------
@@ -443,45 +530,15 @@ class WrenchKernel:
         self.frame = _check_choice(frame, FRAMES, 'frame')
         n = robot.n_cables
         act = robot.active_sliders
-        m = n + len(act)
-        self.n, self.m = n, m
-        self._bx = [float(v) for v in robot.attachments[0]]
-        self._by = [float(v) for v in robot.attachments[1]]
-        self._ox = [float(v) for v in robot.rail_origins[0]]
-        self._oy = [float(v) for v in robot.rail_origins[1]]
-        self._dx = [float(v) for v in robot.rail_directions[0]]
-        self._dy = [float(v) for v in robot.rail_directions[1]]
-        self._chains = tuple(robot.slider_chains)
-        self._home = [float(v) for v in robot.slider_home]
-        col_of = {j: n + a for a, j in enumerate(act)}
-        template = [0.0] * (3 * m)
-        eq_sign, eq_index, names, sl, mass = [], [], [], [], []
-        for j, (i, status) in enumerate(zip(robot.slider_chains, robot.slider_status)):
-            if status == LOCKED:
-                continue
-            row = [0.0] * m
-            if status == ACTIVE:
-                row[col_of[j]] = 1.0
-                eq_sign.append(-1.0)
-                mass.append(float(robot.slider_mass[j]))
-            else:
-                eq_sign.append(1.0)
-                mass.append(0.0)
-            eq_index.append(((3 + len(names)) * m + i, i))
-            template.extend(row)
-            names.append(f'{status}:{robot.slider_names[j]}')
-            sl.append(j)
-        self._template = template
-        self._eq = tuple((idx, i, sg) for (idx, i), sg in zip(eq_index, eq_sign))
-        r = len(names)
-        self.stacked = np.zeros((3 + r, m))
-        self._flat = self.stacked.reshape(-1)
-        self.matrix = self.stacked[:3]
-        self.equality_matrix = self.stacked[3:]
+        self.n, self.m = n, n + len(act)
+        _, names, sl, mass = slider_equality_rows(robot, np.zeros(n))
         self.equality_names = tuple(names)
         self.equality_status = tuple(robot.slider_status[j] for j in sl)
         self.equality_sliders = np.array(sl, dtype=int)
         self.equality_mass = np.array(mass, dtype=float)
+        self.stacked = np.zeros((3 + len(names), self.m))
+        self.matrix = self.stacked[:3]
+        self.equality_matrix = self.stacked[3:]
         self.columns = robot.actuator_names
         self.lower = np.concatenate([robot.tension_min, robot.slider_force_min[list(act)]])
         self.upper = np.concatenate([robot.tension_max, robot.slider_force_max[list(act)]])
@@ -489,11 +546,19 @@ class WrenchKernel:
         self.upper.setflags(write=False)
         self.lengths = [0.0] * n
         self.rail_projection = [0.0] * n
-        self._platform = self.frame == 'platform'
-        self._cables = tuple(zip(self._bx, self._by, self._dx, self._dy))
-        self._pack = struct.Struct(f'{self.stacked.size}d').pack_into   # one C call fills the buffer
+        self._home = [float(v) for v in robot.slider_home]
+        source, fmt = _kernel_source(robot, self.frame == 'platform')
+        namespace = {'cos': math.cos, 'sin': math.sin, 'sqrt': math.sqrt, 'BUFFER': self.stacked.reshape(-1),
+                     'PACK': struct.Struct(fmt).pack_into, 'ZERO_LENGTH': self._zero_length}
+        exec(compile(source, f'<WrenchKernel {robot.name}>', 'exec'), namespace)  # noqa: S102 - our own source
+        self._fill = namespace['fill']
+        self.source = source
         self.pose: Any = None         # the last update's inputs (as given, arrays as lists)
         self.sliders: Any = None
+
+    def _zero_length(self, i: int) -> None:
+        raise GeometryError(f'cable {self.robot.cable_names[i]}: zero length at this pose (exit point '
+                            f'on the attachment); its direction is undefined')
 
     def update(self, pose: Any, sliders: Any = None) -> np.ndarray:
         """Recompute every buffer at one configuration; returns :attr:`stacked` (no copy).
@@ -508,64 +573,33 @@ class WrenchKernel:
         Raises
         ------
         InputError
-            Wrong number of values or a non-finite one (naming ``pose`` or ``sliders``).
+            Wrong number of values or a non-finite one (naming ``pose`` or ``sliders``); the buffers
+            keep the previous configuration.
         GeometryError
             A cable of (near) zero length, as :func:`~rcdpr_ros.core.kinematics.cable_geometry`.
         """
         if type(pose) is np.ndarray:
             pose = pose.tolist()
         s = self._home if sliders is None else (sliders.tolist() if type(sliders) is np.ndarray else sliders)
-        chains = self._chains
         try:
-            x, y, phi = pose
-            total = x + y + phi
-            if len(s) != len(chains):
-                raise InputError(f'sliders: expected {len(chains)} values, got {len(s)}')
-            ax, ay, dx, dy = self._ox[:], self._oy[:], self._dx, self._dy
-            for j, i in enumerate(chains):
-                sj = s[j]
-                total += sj
-                ax[i] += dx[i] * sj
-                ay[i] += dy[i] * sj
-            c, sn = math.cos(phi), math.sin(phi)
+            self._fill(pose, s, self)
         except (TypeError, ValueError) as exc:
-            raise InputError(f'pose/sliders: expected (x, y, phi) and {len(chains)} slider values, '
-                             f'got {pose!r}, {sliders!r}') from exc
-        if total - total != 0.0:     # NaN or inf somewhere
-            bad = 'pose' if (x + y + phi) - (x + y + phi) != 0.0 else 'sliders'
-            raise InputError(f'{bad}: contains a non-finite value ({pose!r}, {sliders!r})')
-        m = self.m
-        m2 = 2 * m
-        out = self._template[:]
-        lengths, proj = self.lengths, self.rail_projection
-        sqrt = math.sqrt
-        platform = self._platform
-        for i, (bxi, byi, dxi, dyi) in enumerate(self._cables):
-            rx = c * bxi - sn * byi
-            ry = sn * bxi + c * byi
-            vx = ax[i] - x - rx
-            vy = ay[i] - y - ry
-            li = sqrt(vx * vx + vy * vy)
-            if li < MIN_LENGTH:
-                raise GeometryError(f'cable {self.robot.cable_names[i]}: zero length at this pose (exit point '
-                                    f'on the attachment); its direction is undefined')
-            ux = vx / li
-            uy = vy / li
-            lengths[i] = li
-            proj[i] = ux * dxi + uy * dyi
-            out[m2 + i] = rx * uy - ry * ux
-            if platform:        # force rows in {O}: rotate by R(phi)^T
-                out[i] = c * ux + sn * uy
-                out[m + i] = c * uy - sn * ux
-            else:
-                out[i] = ux
-                out[m + i] = uy
-        for idx, i, sign in self._eq:
-            out[idx] = sign * proj[i]
-        self._pack(self._flat, 0, *out)
+            raise self._input_error(pose, s) from exc
         self.pose = pose
         self.sliders = s
         return self.stacked
+
+    def _input_error(self, pose: Any, sliders: Any) -> InputError:
+        """The error of a configuration the specialised code refused, naming the field."""
+        def finite(values: Any, size: int) -> bool:
+            try:
+                return len(values) == size and all(math.isfinite(float(v)) for v in values)
+            except (TypeError, ValueError):
+                return False
+        k = self.robot.n_sliders
+        if not finite(pose, 3):
+            return InputError(f'pose: expected (x, y, phi), three finite values (m, m, rad), got {pose!r}')
+        return InputError(f'sliders: expected {k} finite slider coordinates (m), got {sliders!r}')
 
     def equality_rhs(self, slider_accel: Any = None) -> np.ndarray:
         """Right-hand side ``equality_mass * a`` of the slider rows (see :meth:`WrenchJacobian.equality_rhs`)."""
