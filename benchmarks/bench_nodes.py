@@ -15,9 +15,13 @@ In one run, with the nodes as separate processes and an in-process probe:
   skipped by its ``max_rate_hz`` flood guard) and the latency from sending a sample to receiving its
   estimate (matched by stamp).
 
-Reports p50 / p99 / max (ms) and the ratio of each p99 to the echo's p99. Goals: allocator p99 <= 2 ms
-and no dropped command at 1 kHz. Bounded (about 30 s); DDS stays on 127.0.0.1 (private network
-namespace when run as root, else the loopback profile). ``--json`` prints one JSON object.
+Reports p50 / p99 / max (ms), the ratio of each p99 to the echo's p99 and of each node's CPU share
+(user + system time of its process over the loaded phase, 1.0 = one core) to the echo's. Goals:
+allocator p99 <= 2 ms and no dropped command at 1 kHz; allocator CPU <= 1.2x and p99 <= 1.1x the
+echo's of the same run (issue 13, item 6). The echo receives one message and publishes one per
+request; the allocator receives one and publishes two (``actuator_commands`` and ``achieved_wrench``).
+Bounded (about 30 s); DDS stays on 127.0.0.1 (private network namespace when run as root, else the
+loopback profile). ``--json`` prints one JSON object.
 """
 from __future__ import annotations
 
@@ -32,6 +36,8 @@ import time
 import numpy as np
 
 GOAL_P99_MS = 2.0
+GOAL_CPU_OVER_ECHO = 1.2
+GOAL_P99_OVER_ECHO = 1.1
 W0 = np.array([2.0, -1.0, 0.05])
 STEP_N = 0.01
 RESIDUES = 1000
@@ -337,11 +343,17 @@ def run(seconds: float, command_depth: int | None = None) -> dict:
             for p in group.processes:
                 if p.returncode != 0:
                     print(f'--- {p.name} exited {p.returncode}\n{p.output()[-2000:]}', file=sys.stderr)
-    base = result['echo']['p99']
+    base, base_cpu = result['echo']['p99'], result['echo']['node_cpu_share']
     for key in ('allocator', 'model_node'):
         result[key]['p99_over_echo_p99'] = result[key]['p99'] / base if base > 0 else math.nan
+        result[key]['cpu_over_echo_cpu'] = result[key]['node_cpu_share'] / base_cpu if base_cpu > 0 else math.nan
     a = result['allocator']
     result['goal'] = {'allocator_p99_ms': GOAL_P99_MS, 'met': bool(a['p99'] <= GOAL_P99_MS and a['dropped'] == 0)}
+    result['goals'] = [
+        {'name': 'allocator CPU / echo CPU', 'value': a['cpu_over_echo_cpu'], 'goal': GOAL_CPU_OVER_ECHO,
+         'met': bool(a['cpu_over_echo_cpu'] <= GOAL_CPU_OVER_ECHO)},
+        {'name': 'allocator p99 / echo p99', 'value': a['p99_over_echo_p99'], 'goal': GOAL_P99_OVER_ECHO,
+         'met': bool(a['p99_over_echo_p99'] <= GOAL_P99_OVER_ECHO)}]
     result['exit_codes'] = codes
     result['load_average'] = os.getloadavg()[0]
     result['wall_s'] = round(time.monotonic() - t0, 1)
@@ -365,7 +377,11 @@ def table(r: dict) -> str:
     lines.append(f'p99 / echo p99: allocator {r["allocator"]["p99_over_echo_p99"]:.2f}, '
                  f'model_node {m["p99_over_echo_p99"]:.2f}; CPU of the node process while loaded: '
                  f'echo {r["echo"]["node_cpu_share"]:.0%}, allocator '
-                 f'{r["allocator"]["node_cpu_share"]:.0%}, model_node {m["node_cpu_share"]:.0%}')
+                 f'{r["allocator"]["node_cpu_share"]:.0%} ({r["allocator"]["cpu_over_echo_cpu"]:.2f}x the echo), '
+                 f'model_node {m["node_cpu_share"]:.0%} ({m["cpu_over_echo_cpu"]:.2f}x)')
+    for goal in r['goals']:
+        lines.append(f'goal: {goal["name"]} <= {goal["goal"]:g}: {goal["value"]:.2f} '
+                     f'{"met" if goal["met"] else "NOT met"}')
     g = r['goal']
     lines.append(f'goal: allocator p99 <= {g["allocator_p99_ms"]:g} ms and no drop at 1 kHz: '
                  f'{"met" if g["met"] else "NOT met"} ({r["isolation"]}, wrench_command depth '

@@ -179,6 +179,17 @@ class AllocationOutput:
         return float(np.linalg.norm(self.achieved - self.requested))
 
 
+def _finite_wrench(wrench: Any) -> np.ndarray:
+    """A wrench command as a float array (3,): a finite float64 array of that shape is taken as it is
+    (the command path's case, one sum checks it), anything else goes through :func:`as_vector`."""
+    if type(wrench) is np.ndarray and wrench.shape == (3,) and wrench.dtype == np.float64:
+        fx, fy, mz = wrench.tolist()
+        total = fx + fy + mz
+        if total - total == 0.0:        # NaN and inf fail
+            return wrench.copy()
+    return as_vector(wrench, 'wrench', 3)
+
+
 class AllocationLoop:
     r"""The per-command work of ``tension_allocator``, independent of ROS.
 
@@ -260,6 +271,11 @@ class AllocationLoop:
         self._upper = np.concatenate([robot.tension_max, robot.slider_force_max[act]])
         band = 1e-9 * (1.0 + np.maximum(np.abs(self._lower), np.abs(self._upper)))
         self._low_band, self._high_band = self._lower - band, self._upper + band
+        # the same as floats, for the guard's per-command check
+        self._guard_rows = (self._low_band.tolist(), self._high_band.tolist(), self._lower.tolist(),
+                            self._upper.tolist())
+        self._active = tuple(robot.active_sliders)
+        self._travel = (robot.slider_travel_min.tolist(), robot.slider_travel_max.tolist())
         k = self._kernel
         self._rhs_rows = () if k is None else tuple(zip(k.equality_sliders.tolist(), k.equality_mass.tolist()))
         self._jacobian = None
@@ -396,37 +412,42 @@ class AllocationLoop:
     def slider_accelerations(self, now: float) -> np.ndarray:
         """Advance the hold references to ``now`` (s) and return ``a_des`` per slider (k,) (m/s^2).
 
-        Scalar arithmetic per active slider (a handful): cheaper than numpy calls in the command path.
+        Scalar arithmetic per active slider (a handful) on Python floats (the arrays read once with
+        ``tolist``, the references written back per slider): cheaper than numpy calls in the command path.
         """
-        r, est, h = self.robot, self.estimator.last, self.hold
-        acc = np.zeros(r.n_sliders)
+        est, h = self.estimator.last, self.hold
+        k = self.robot.n_sliders
         dt = 0.0 if self._last_time is None else min(max(now - self._last_time, 0.0), 0.1)
         self._last_time = now
         if est is None:
-            return acc
+            return np.zeros(k)
+        acc = [0.0] * k
         kp, kd, amax, vmax = h.kp, h.kd, h.max_accel, h.max_speed
-        targets, refs, tvs, ttimes = self.targets, self.reference, self.target_velocities, self.target_times
-        s_meas, v_meas = est.sliders, est.slider_velocities
-        for j in r.active_sliders:
-            t, ref, vt = float(targets[j]), float(refs[j]), float(tvs[j])
+        refs_out, vref_out = self.reference, self.reference_velocity
+        targets, refs, tvs = self.targets.tolist(), refs_out.tolist(), self.target_velocities.tolist()
+        ttimes, (tmin, tmax) = self.target_times.tolist(), self._travel
+        s_meas, v_meas = est.sliders.tolist(), est.slider_velocities.tolist()
+        for j in self._active:     # (conditional expressions: builtin min/max calls cost more here)
+            t, ref, vt = targets[j], refs[j], tvs[j]
             if t != t:   # NaN: no target yet
                 continue
             if vt != 0.0:
-                age = min(max(now - float(ttimes[j]), 0.0), self.TARGET_EXTRAPOLATION_S)
-                t = min(max(t + vt * age, float(r.slider_travel_min[j])), float(r.slider_travel_max[j]))
+                age = min(max(now - ttimes[j], 0.0), self.TARGET_EXTRAPOLATION_S)
+                t = min(max(t + vt * age, tmin[j]), tmax[j])
             if ref != ref:
                 ref = t
-            step = max(vmax, abs(vt)) * dt
+            speed = -vt if vt < 0.0 else vt
+            step = (vmax if vmax >= speed else speed) * dt
             d = t - ref
-            if abs(d) <= step + 1e-12:
-                ref, vref = t, max(-vmax, min(vmax, vt))
+            if (-d if d < 0.0 else d) <= step + 1e-12:
+                ref, vref = t, (-vmax if vt < -vmax else (vmax if vt > vmax else vt))
             else:
                 ref, vref = ref + math.copysign(step, d), math.copysign(vmax, d)
-            refs[j] = ref
-            self.reference_velocity[j] = vref
-            a = kp * (ref - float(s_meas[j])) + kd * (vref - float(v_meas[j]))
-            acc[j] = max(-amax, min(amax, a))
-        return acc
+            refs_out[j] = ref
+            vref_out[j] = vref
+            a = kp * (ref - s_meas[j]) + kd * (vref - v_meas[j])
+            acc[j] = -amax if a < -amax else (amax if a > amax else a)
+        return np.array(acc)
 
     def command(self, wrench: Any, frame: str = 'world', now: float = 0.0) -> AllocationOutput:
         """Allocate one wrench command; the answer always passes :meth:`guard`.
@@ -452,7 +473,7 @@ class AllocationLoop:
         if frame not in COMMAND_FRAMES:
             raise InputError(f"frame: {frame!r} is not one of 'world', 'platform' or '' (world)")
         frame = frame or 'world'
-        w = as_vector(wrench, 'wrench', 3)
+        w = _finite_wrench(wrench)
         if not self._configured:
             raise InputError('no configuration yet: waiting for joint_states')
         matrix, _ = self._world_matrices()
@@ -524,10 +545,19 @@ class AllocationLoop:
             raise InputError('no configuration yet: waiting for joint_states')
         lo, hi = self._lower, self._upper
         if x is not None and x.shape == lo.shape:
-            # (NaN fails every comparison, so this also rejects non-finite entries)
-            if bool(((x >= self._low_band) & (x <= self._high_band)).all()):
-                np.maximum(x, lo, out=x)
-                np.minimum(x, hi, out=x)
+            # inside the bands, on floats (4-12 entries: cheaper than four ufuncs); NaN fails every
+            # comparison, so this also rejects non-finite entries
+            inside, outside_bounds = True, False
+            for v, low_band, high_band, low, high in zip(x.tolist(), *self._guard_rows):
+                if not low_band <= v <= high_band:
+                    inside = False
+                    break
+                if v < low or v > high:
+                    outside_bounds = True
+            if inside:
+                if outside_bounds:        # within the band: onto the bound
+                    np.maximum(x, lo, out=x)
+                    np.minimum(x, hi, out=x)
                 self.last_safe = x
                 return x, status, message
             what = 'not finite' if not np.all(np.isfinite(x)) else 'outside the bounds'

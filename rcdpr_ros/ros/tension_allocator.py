@@ -78,6 +78,9 @@ NODE_NAME = 'tension_allocator'
 SOLVE_TIME_WINDOW = 20000
 LAYOUTS = ('actuator_names', 'all_sliders')
 STAMP_POLICIES = ('reject', 'report')
+#: Statistics counter of each output status.
+STATUS_COUNTERS = {STATUS_OPTIMAL: 'optimal', STATUS_INFEASIBLE: 'infeasible', STATUS_LAST_SAFE: 'last_safe',
+                   STATUS_HOLD: 'safe_hold'}
 
 
 def parameter_specs(robot) -> list:
@@ -390,7 +393,8 @@ class TensionAllocatorNode(ManagedNode):
         self._apply_pending()
         self._refresh_state()
         now = time.monotonic()
-        timeout = self.params.snapshot.state_timeout_s
+        p = self.params.snapshot
+        timeout = p.state_timeout_s
         if self.loop.estimate is None or now - self.last_state_time > timeout:
             self.stats.count('stale')
             if not self.stale:
@@ -412,7 +416,10 @@ class TensionAllocatorNode(ManagedNode):
             return
         out = self.loop.command(wrench, frame, now)   # guarded: finite, in bounds, else last safe, else hold
         status = out.status
-        layout, out_values = command_in_layout(self.loop.robot, out.command, self.params.snapshot.command_layout)
+        if p.command_layout == 'actuator_names':      # the loop's own order (out.names)
+            layout, out_values = out.names, out.command
+        else:
+            layout, out_values = command_in_layout(self.loop.robot, out.command, p.command_layout)
         if self._writer is None or self._writer.names != layout:
             self._writer = conversions.ActuatorCommandWriter(layout)
         self.command_pub.publish(self._writer(out_values))
@@ -421,9 +428,7 @@ class TensionAllocatorNode(ManagedNode):
         if sent > 0.0:   # age of the wrench request at the time its command goes out (ROS time)
             self.stats.ages.append(self.get_clock().now().nanoseconds * 1e-9 - sent)
         self.stats.count('commands')
-        key = {STATUS_OPTIMAL: 'optimal', STATUS_INFEASIBLE: 'infeasible', STATUS_LAST_SAFE: 'last_safe',
-               STATUS_HOLD: 'safe_hold'}.get(status, 'infeasible')
-        self.stats.count(key)
+        self.stats.count(STATUS_COUNTERS.get(status, 'infeasible'))
         self.stats.solve_times.append(out.solve_time)
         if out.message and status != STATUS_OPTIMAL:
             self.last_fallback = out.message
