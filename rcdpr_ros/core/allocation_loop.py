@@ -9,8 +9,10 @@ Pieces
   ``a_des = clip(kp (s_t - s) + kd (v_t - v), +-a_max)``, the desired acceleration that goes into the
   slider-equilibrium rows of the allocation.
 * :func:`hold_command` (the safe hold) and :func:`command_in_layout` (the layouts a driver expects).
-* :class:`AllocationLoop`: slider targets and the hold law, the persistent DAQP allocator
-  (:class:`~rcdpr_ros.core.allocation.TensionAllocator`) and **the** output guard of the suite
+* :class:`AllocationLoop`: slider targets and the hold law, the wrench Jacobian of each new
+  configuration (:class:`~rcdpr_ros.core.wrench.WrenchKernel` for the ``statics`` formulation), the
+  persistent DAQP allocator (:class:`~rcdpr_ros.core.allocation.TensionAllocator`, its
+  ``solve_kernel`` path for world-frame commands) and **the** output guard of the suite
   (:meth:`AllocationLoop.guard`): every command finite and inside the actuator bounds, else the last
   safe command, else the safe hold.
 """
@@ -29,7 +31,7 @@ from .errors import ConfigError, InputError
 from .estimation import ConfigurationEstimate, ConfigurationEstimator
 from .robot import ACTIVE, Robot
 from .sim import HOLD_FRACTION
-from .wrench import FORMULATIONS, WrenchJacobian, rotate_wrench_rows, wrench_jacobian
+from .wrench import FORMULATIONS, WrenchJacobian, WrenchKernel, rotate_wrench_rows, wrench_jacobian
 
 __all__ = ['SliderHoldGains', 'slider_hold_acceleration', 'hold_command', 'command_in_layout',
            'AllocationOutput', 'AllocationLoop', 'COMMAND_FRAMES', 'STATUS_HOLD', 'STATUS_LAST_SAFE']
@@ -177,12 +179,29 @@ class AllocationOutput:
         return float(np.linalg.norm(self.achieved - self.requested))
 
 
+def _finite_wrench(wrench: Any) -> np.ndarray:
+    """A wrench command as a float array (3,): a finite float64 array of that shape is taken as it is
+    (the command path's case, one sum checks it), anything else goes through :func:`as_vector`."""
+    if type(wrench) is np.ndarray and wrench.shape == (3,) and wrench.dtype == np.float64:
+        fx, fy, mz = wrench.tolist()
+        total = fx + fy + mz
+        if total - total == 0.0:        # NaN and inf fail
+            return wrench.copy()
+    return as_vector(wrench, 'wrench', 3)
+
+
 class AllocationLoop:
     r"""The per-command work of ``tension_allocator``, independent of ROS.
 
     Call :meth:`update_state` with every joint-state sample (forward kinematics, warm-started; the
     wrench Jacobian of the new configuration is computed there, outside the command path), then
     :meth:`command` with every wrench command.
+
+    With the ``statics`` formulation the Jacobian lives in a :class:`~rcdpr_ros.core.wrench.WrenchKernel`
+    (world frame) and a world-frame command is allocated by
+    :meth:`~rcdpr_ros.core.allocation.TensionAllocator.solve_kernel` on its buffers (the answers of
+    ``wrench_jacobian`` + ``solve_fast`` to round-off, tested); platform-frame commands and the
+    ``paper`` formulation use ``solve_fast`` on the rotated or reference matrix.
 
     Slider holding: every active slider has a target, its measured position when it became active (or
     at the first state), or the value set by :meth:`set_slider_targets`. A hold reference moves from
@@ -241,6 +260,26 @@ class AllocationLoop:
         self._jacobian: WrenchJacobian | None = None
         self._platform_matrix: np.ndarray | None = None
         self.last_safe: np.ndarray | None = None
+        self._use_robot(robot)
+
+    def _use_robot(self, robot: Robot) -> None:
+        """The robot-dependent constants of the command path: the kernel, the actuator bounds and their
+        guard bands, the slider rows' masses (for their right-hand side on floats)."""
+        self._kernel = WrenchKernel(robot, 'world') if self.formulation == 'statics' else None
+        act = list(robot.active_sliders)
+        self._lower = np.concatenate([robot.tension_min, robot.slider_force_min[act]])
+        self._upper = np.concatenate([robot.tension_max, robot.slider_force_max[act]])
+        band = 1e-9 * (1.0 + np.maximum(np.abs(self._lower), np.abs(self._upper)))
+        self._low_band, self._high_band = self._lower - band, self._upper + band
+        # the same as floats, for the guard's per-command check
+        self._guard_rows = (self._low_band.tolist(), self._high_band.tolist(), self._lower.tolist(),
+                            self._upper.tolist())
+        self._active = tuple(robot.active_sliders)
+        self._travel = (robot.slider_travel_min.tolist(), robot.slider_travel_max.tolist())
+        k = self._kernel
+        self._rhs_rows = () if k is None else tuple(zip(k.equality_sliders.tolist(), k.equality_mass.tolist()))
+        self._jacobian = None
+        self._platform_matrix = None
 
     # ----- configuration -------------------------------------------------------------------------
     @property
@@ -267,6 +306,7 @@ class AllocationLoop:
         """
         old = self.robot.slider_status
         self.robot = robot
+        self._use_robot(robot)
         self.estimator.set_robot(robot)
         est = self.estimator.last
         for j, (was, now) in enumerate(zip(old, robot.slider_status)):
@@ -341,52 +381,73 @@ class AllocationLoop:
         return est
 
     def _build_jacobian(self, est: ConfigurationEstimate) -> None:
-        jac = wrench_jacobian(self.robot, est.pose, est.sliders, formulation=self.formulation, frame='world')
-        band = 1e-9 * (1.0 + np.maximum(np.abs(jac.lower), np.abs(jac.upper)))
-        self._low_band, self._high_band = jac.lower - band, jac.upper + band
-        self._platform_matrix = rotate_wrench_rows(jac.matrix, est.pose[2], 'platform')
-        self._jacobian = jac
+        if self._kernel is not None:
+            self._kernel.update(est.pose, est.sliders)
+            self._jacobian = None           # built on demand (the jacobian property, the safe hold)
+        else:
+            self._jacobian = wrench_jacobian(self.robot, est.pose, est.sliders, formulation=self.formulation,
+                                             frame='world')
+        self._phi = float(est.pose[2])
+        self._platform_matrix = None        # rotated on demand (platform-frame commands)
+
+    @property
+    def _configured(self) -> bool:
+        """Whether a configuration (and so a Jacobian) is in force."""
+        return self._kernel.pose is not None if self._kernel is not None else self._jacobian is not None
 
     @property
     def jacobian(self) -> WrenchJacobian | None:
         """World-frame wrench Jacobian of the latest configuration."""
+        if self._jacobian is None and self._kernel is not None and self._kernel.pose is not None:
+            self._jacobian = self._kernel.jacobian()
         return self._jacobian
+
+    def _world_matrices(self) -> tuple:
+        """``(J, E)`` of the latest configuration, world frame."""
+        if self._kernel is not None:
+            return self._kernel.matrix, self._kernel.equality_matrix
+        return self._jacobian.matrix, self._jacobian.equality_matrix
 
     # ----- commands ------------------------------------------------------------------------------
     def slider_accelerations(self, now: float) -> np.ndarray:
         """Advance the hold references to ``now`` (s) and return ``a_des`` per slider (k,) (m/s^2).
 
-        Scalar arithmetic per active slider (a handful): cheaper than numpy calls in the command path.
+        Scalar arithmetic per active slider (a handful) on Python floats (the arrays read once with
+        ``tolist``, the references written back per slider): cheaper than numpy calls in the command path.
         """
-        r, est, h = self.robot, self.estimator.last, self.hold
-        acc = np.zeros(r.n_sliders)
+        est, h = self.estimator.last, self.hold
+        k = self.robot.n_sliders
         dt = 0.0 if self._last_time is None else min(max(now - self._last_time, 0.0), 0.1)
         self._last_time = now
         if est is None:
-            return acc
+            return np.zeros(k)
+        acc = [0.0] * k
         kp, kd, amax, vmax = h.kp, h.kd, h.max_accel, h.max_speed
-        targets, refs, tvs, ttimes = self.targets, self.reference, self.target_velocities, self.target_times
-        s_meas, v_meas = est.sliders, est.slider_velocities
-        for j in r.active_sliders:
-            t, ref, vt = float(targets[j]), float(refs[j]), float(tvs[j])
+        refs_out, vref_out = self.reference, self.reference_velocity
+        targets, refs, tvs = self.targets.tolist(), refs_out.tolist(), self.target_velocities.tolist()
+        ttimes, (tmin, tmax) = self.target_times.tolist(), self._travel
+        s_meas, v_meas = est.sliders.tolist(), est.slider_velocities.tolist()
+        for j in self._active:     # (conditional expressions: builtin min/max calls cost more here)
+            t, ref, vt = targets[j], refs[j], tvs[j]
             if t != t:   # NaN: no target yet
                 continue
             if vt != 0.0:
-                age = min(max(now - float(ttimes[j]), 0.0), self.TARGET_EXTRAPOLATION_S)
-                t = min(max(t + vt * age, float(r.slider_travel_min[j])), float(r.slider_travel_max[j]))
+                age = min(max(now - ttimes[j], 0.0), self.TARGET_EXTRAPOLATION_S)
+                t = min(max(t + vt * age, tmin[j]), tmax[j])
             if ref != ref:
                 ref = t
-            step = max(vmax, abs(vt)) * dt
+            speed = -vt if vt < 0.0 else vt
+            step = (vmax if vmax >= speed else speed) * dt
             d = t - ref
-            if abs(d) <= step + 1e-12:
-                ref, vref = t, max(-vmax, min(vmax, vt))
+            if (-d if d < 0.0 else d) <= step + 1e-12:
+                ref, vref = t, (-vmax if vt < -vmax else (vmax if vt > vmax else vt))
             else:
                 ref, vref = ref + math.copysign(step, d), math.copysign(vmax, d)
-            refs[j] = ref
-            self.reference_velocity[j] = vref
-            a = kp * (ref - float(s_meas[j])) + kd * (vref - float(v_meas[j]))
-            acc[j] = max(-amax, min(amax, a))
-        return acc
+            refs_out[j] = ref
+            vref_out[j] = vref
+            a = kp * (ref - s_meas[j]) + kd * (vref - v_meas[j])
+            acc[j] = -amax if a < -amax else (amax if a > amax else a)
+        return np.array(acc)
 
     def command(self, wrench: Any, frame: str = 'world', now: float = 0.0) -> AllocationOutput:
         """Allocate one wrench command; the answer always passes :meth:`guard`.
@@ -412,29 +473,32 @@ class AllocationLoop:
         if frame not in COMMAND_FRAMES:
             raise InputError(f"frame: {frame!r} is not one of 'world', 'platform' or '' (world)")
         frame = frame or 'world'
-        w = as_vector(wrench, 'wrench', 3)
-        jac = self._jacobian
-        if jac is None:
+        w = _finite_wrench(wrench)
+        if not self._configured:
             raise InputError('no configuration yet: waiting for joint_states')
-        matrix = jac.matrix if frame == 'world' else self._platform_matrix
+        matrix, _ = self._world_matrices()
+        if frame == 'platform':
+            if self._platform_matrix is None:
+                self._platform_matrix = rotate_wrench_rows(matrix, self._phi, 'platform')
+            matrix = self._platform_matrix
         t0 = time.perf_counter()
         try:
             acc = self.slider_accelerations(now)
-            rhs = jac.equality_rhs(acc)
             t0 = time.perf_counter()
-            x, status, solver, message = self._allocate(matrix, w, rhs, jac)
+            x, status, solver, message = self._allocate(matrix, w, acc, frame)
         except Exception as exc:  # noqa: BLE001 - never let a failed solve through: the guard decides
             acc = np.zeros(self.robot.n_sliders)
             x, status, solver, message = None, STATUS_INFEASIBLE, 'none', f'allocation failed: {exc}'
         solve_time = time.perf_counter() - t0
         x, status, message = self.guard(x, status, message)
-        out = AllocationOutput(command=x, names=jac.columns, achieved=matrix @ x, requested=w, frame=frame,
-                               status=status, solver=solver, solve_time=solve_time, slider_accel=acc,
+        out = AllocationOutput(command=x, names=self.robot.actuator_names, achieved=matrix @ x, requested=w,
+                               frame=frame, status=status, solver=solver, solve_time=solve_time, slider_accel=acc,
                                n_cables=self.robot.n_cables, message=message)
         return out
 
-    def _allocate(self, matrix: np.ndarray, w: np.ndarray, rhs: np.ndarray, jac: WrenchJacobian) -> tuple:
-        """``(x, status, solver, message)`` of the allocator for ``w`` (N, N, N m in the frame of ``matrix``).
+    def _allocate(self, matrix: np.ndarray, w: np.ndarray, acc: np.ndarray, frame: str) -> tuple:
+        """``(x, status, solver, message)`` of the allocator for ``w`` (N, N, N m in the frame of ``matrix``)
+        with the slider rows fed by the accelerations ``acc`` (k,) (m/s^2).
 
         A wrench far beyond anything the cables can produce gets the least violation of its direction:
         it is scaled to :attr:`WRENCH_LIMIT_FACTOR` times the capacity first (huge magnitudes only slow
@@ -446,10 +510,22 @@ class AllocationLoop:
         solve_w = w / excess if excess > 1.0 else w
         if excess > 1.0:
             message = f'wrench {excess:.3g} times beyond the limit of the rig, direction kept'
-        x, status = self.allocator.solve_fast(matrix, solve_w, jac.lower, jac.upper, self.robot.n_cables,
-                                              jac.equality_matrix, rhs)
-        solver = self.allocator.last_solver or self.allocator.solver
-        return x, status, solver, '; '.join(m for m in (message, self.allocator.last_message) if m)
+        kernel, alloc = self._kernel, self.allocator
+        if kernel is not None:
+            a = acc.tolist()        # equality_mass * a of each slider row, as WrenchKernel.equality_rhs
+            rhs = [mass * a[j] for j, mass in self._rhs_rows]
+            if frame == 'world':
+                x, status = alloc.solve_kernel(kernel, solve_w, rhs)
+            else:
+                x, status = alloc.solve_fast(matrix, solve_w, self._lower, self._upper, self.robot.n_cables,
+                                             kernel.equality_matrix, np.array(rhs, dtype=float))
+        else:
+            jac = self._jacobian
+            x, status = alloc.solve_fast(matrix, solve_w, self._lower, self._upper, self.robot.n_cables,
+                                         jac.equality_matrix, jac.equality_rhs(acc))
+        solver = alloc.last_solver or alloc.solver
+        last = alloc.last_message
+        return x, status, solver, (message + '; ' + last if message and last else message or last)
 
     def guard(self, x: np.ndarray | None, status: str, message: str = '') -> tuple:
         """The output guard of the suite: what may go to the actuators, ``(command, status, message)``.
@@ -465,15 +541,23 @@ class AllocationLoop:
         InputError
             No configuration yet (no bounds to check against).
         """
-        jac = self._jacobian
-        if jac is None:
+        if not self._configured:
             raise InputError('no configuration yet: waiting for joint_states')
-        lo, hi = jac.lower, jac.upper
+        lo, hi = self._lower, self._upper
         if x is not None and x.shape == lo.shape:
-            # (NaN fails every comparison, so this also rejects non-finite entries)
-            if bool(((x >= self._low_band) & (x <= self._high_band)).all()):
-                np.maximum(x, lo, out=x)
-                np.minimum(x, hi, out=x)
+            # inside the bands, on floats (4-12 entries: cheaper than four ufuncs); NaN fails every
+            # comparison, so this also rejects non-finite entries
+            inside, outside_bounds = True, False
+            for v, low_band, high_band, low, high in zip(x.tolist(), *self._guard_rows):
+                if not low_band <= v <= high_band:
+                    inside = False
+                    break
+                if v < low or v > high:
+                    outside_bounds = True
+            if inside:
+                if outside_bounds:        # within the band: onto the bound
+                    np.maximum(x, lo, out=x)
+                    np.minimum(x, hi, out=x)
                 self.last_safe = x
                 return x, status, message
             what = 'not finite' if not np.all(np.isfinite(x)) else 'outside the bounds'
@@ -482,5 +566,5 @@ class AllocationLoop:
             message = (message + '; ' if message else '') + 'allocator answer of the wrong size'
         if self.last_safe is not None and self.last_safe.shape == lo.shape:
             return self.last_safe.copy(), STATUS_LAST_SAFE, message
-        x = np.minimum(np.maximum(hold_command(self.robot, jac.geometry, self.hold_tension), lo), hi)
+        x = np.minimum(np.maximum(hold_command(self.robot, self.jacobian.geometry, self.hold_tension), lo), hi)
         return x, STATUS_HOLD, message
