@@ -35,6 +35,9 @@ import time
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _common as C  # noqa: E402
+
 GOAL_P99_MS = 2.0
 GOAL_CPU_OVER_ECHO = 1.2
 GOAL_P99_OVER_ECHO = 1.1
@@ -93,11 +96,10 @@ def cpu_seconds(pid: int) -> float:
 
 
 def stats(latencies_s: list) -> dict:
-    """p50 / p99 / max of latencies (s) in ms: the one percentile routine of this benchmark."""
+    """p50 / p99 / max of latencies (s) in ms (``_common.percentiles``); NaNs when nothing came back."""
     if not latencies_s:
         return {'p50': math.nan, 'p99': math.nan, 'max': math.nan}
-    ms = np.asarray(latencies_s) * 1e3
-    return {'p50': float(np.percentile(ms, 50)), 'p99': float(np.percentile(ms, 99)), 'max': float(ms.max())}
+    return C.percentiles(latencies_s, unit='ms')
 
 
 def stamp_ns(stamp) -> int:
