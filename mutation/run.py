@@ -70,14 +70,30 @@ TESTS = {
     'wrench': ['test_wrench.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py', 'test_kinematics.py'],
     'aws': ['test_aws.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py'],
     'kinematics': ['test_kinematics.py', 'test_mutation_gaps_kinematics.py', 'test_core_oracles.py', 'test_wrench.py'],
-    'allocation': ['test_allocation.py', 'test_mutation_gaps_allocation.py'],
+    'allocation': ['test_allocation.py', 'test_mutation_gaps_allocation.py', 'test_allocation_robot.py'],
+    # allocation.py's backends since the restructure; the fakes of daqp/quadprog live in the gap tests
+    'qp_backends': ['test_mutation_gaps_allocation.py', 'test_allocation.py', 'test_allocation_robot.py'],
+    # control.py became estimation, pose_control and allocation_loop
+    'estimation': ['test_mutation_gaps_control.py', 'test_control.py'],
+    'pose_control': ['test_mutation_gaps_control.py', 'test_control.py', 'test_input_safety.py'],
+    'allocation_loop': ['test_mutation_gaps_control.py', 'test_control.py', 'test_input_safety.py'],
+    # the shared argument checks: direct tests first, then the typed-error tests of every module
+    'argcheck': ['test_mutation_gaps_argcheck.py', 'test_bad_input_core.py', 'test_allocation.py'],
+    'limits': ['test_input_safety.py'],
+    'plausibility': ['test_input_safety.py'],
     'lie': ['test_lie.py', 'test_wrench.py'],
     'robot': ['test_robot.py', 'test_kinematics.py'],
     'errors': ['test_mutation_gaps_kinematics.py', 'test_bad_input_core.py'],
-    'sim': ['test_sim_physics.py'],
+    'sim': ['test_sim_physics.py', 'test_sim_saturation.py'],
     'workspace': ['test_workspace.py'],
     'reconfiguration': ['test_reconfiguration.py'],
-    'control': ['test_control.py'],
+    'se3': ['test_spatial.py', 'test_wirex.py'],
+    'spatial': ['test_spatial.py', 'test_wirex.py'],
+    'spatial_statics': ['test_spatial.py', 'test_spatial_sim.py'],
+    'spatial_sim': ['test_spatial_sim.py'],
+    # only reached through the spatial CLI (plan, workspace, limits)
+    'spatial_workspace': ['test_spatial_cli.py'],
+    'wirex': ['test_wirex.py', 'test_spatial_cli.py'],
 }
 
 #: cosmic-ray core operators used. Left out: replacements that only make a type error on float code

@@ -169,3 +169,82 @@ def test_pivot_angle_on_a_slanted_rail_is_measured_from_the_rail():
     d, inward = np.array([0.6, -0.8]), -g.directions[:, 0]          # rail, exit point -> attachment
     assert np.cos(joints.theta2[0]) == pytest.approx(float(d @ inward), abs=1e-12)
     assert np.sin(joints.theta2[0]) == pytest.approx(float(d[0] * inward[1] - d[1] * inward[0]), abs=1e-12)
+
+
+# ------------------------------------------------------------------------------------------------
+# the FK cold start against an independent orientation scan, away from the origin
+# ------------------------------------------------------------------------------------------------
+
+def _scan_residuals(robot, lengths, sliders, samples=144):
+    """Least-squares position (numpy lstsq, not the normal equations) and length residual on the
+    orientation grid of ``cold_start_poses``, computed here from the exit points and attachments."""
+    from rcdpr_ros.core.kinematics import exit_points
+    a = exit_points(robot, sliders)
+    phis = np.linspace(-np.pi, np.pi, samples, endpoint=False)
+    out = []
+    for phi in phis:
+        c, s = np.cos(phi), np.sin(phi)
+        e = a - np.array([[c, -s], [s, c]]) @ robot.attachments
+        mat = 2.0 * (e[:, 1:] - e[:, :1]).T
+        rhs = np.sum(e[:, 1:] ** 2, axis=0) - np.sum(e[:, 0] ** 2) - lengths[1:] ** 2 + lengths[0] ** 2
+        p = np.linalg.lstsq(mat, rhs, rcond=None)[0]
+        out.append((p, np.max(np.abs(np.hypot(*(e - p[:, None])) - lengths))))
+    return phis, out
+
+
+@pytest.mark.parametrize('name, pose, fractions', [
+    ('lab_4prpr', [0.23, -0.11, -np.pi + 77 * 2 * np.pi / 144], None),
+    ('paper_4prpr', [-0.075, 0.0, -0.3], [0.9375, 0.40625, 0.0625, 0.375]),
+])
+def test_cold_start_poses_are_the_local_minima_of_an_independent_scan(name, pose, fractions):
+    robot = load_robot(name)
+    sliders = robot.home_sliders() if fractions is None else \
+        robot.slider_travel_min + np.array(fractions) * (robot.slider_travel_max - robot.slider_travel_min)
+    lengths = cable_lengths(robot, pose, sliders)
+    phis, scan = _scan_residuals(robot, lengths, sliders)
+    res = np.array([r for _, r in scan])
+    n = len(res)
+    minima = [k for k in range(n) if res[k] <= res[k - 1] and res[k] <= res[(k + 1) % n]]
+    expected = sorted(minima, key=lambda k: res[k])[:3]
+    from rcdpr_ros.core.kinematics import cold_start_poses
+    starts = cold_start_poses(robot, lengths, sliders)
+    assert starts.shape == (len(expected), 3)
+    np.testing.assert_allclose(starts[:, 2], phis[expected], atol=1e-12)
+    np.testing.assert_allclose(starts[:, :2], np.array([scan[k][0] for k in expected]), atol=1e-9)
+
+
+def test_cold_start_on_a_grid_orientation_is_the_exact_pose_away_from_the_origin():
+    # phi on the scan grid: the linear position solve is exact there, so the best start is the pose
+    from rcdpr_ros.core.kinematics import cold_start_poses
+    robot = load_robot(ROBOT)
+    pose = np.array([0.23, -0.11, -np.pi + 77 * 2 * np.pi / 144])
+    starts = cold_start_poses(robot, cable_lengths(robot, pose))
+    np.testing.assert_allclose(starts[0], pose, atol=1e-9)
+
+
+def test_fk_cold_start_keeps_the_start_with_the_lowest_residual():
+    # noisy lengths: every cold start converges to the least-squares pose, with residuals that
+    # differ in the last digits; the result is the start with the lowest one (not the last)
+    from rcdpr_ros.core.kinematics import cold_start_poses
+    robot = load_robot('paper_4prpr')
+    pose = np.array([-0.075, 0.0, -0.3])
+    sliders = robot.slider_travel_min + np.array([0.9375, 0.40625, 0.0625, 0.375]) * \
+        (robot.slider_travel_max - robot.slider_travel_min)
+    lengths = cable_lengths(robot, pose, sliders) + np.array([2e-4, -1e-4, 1e-4, -2e-4])
+    starts = cold_start_poses(robot, lengths, sliders)
+    assert len(starts) == 3
+    each = [forward_kinematics(robot, lengths, sliders, initial_pose=s0, residual_limit=1.0) for s0 in starts]
+    best = min(each, key=lambda r: r.residual)
+    assert len({r.residual for r in each}) > 1 and best is not each[-1]
+    cold = forward_kinematics(robot, lengths, sliders, residual_limit=1.0)
+    assert cold.residual == best.residual and cold.iterations == best.iterations
+    np.testing.assert_array_equal(cold.pose, best.pose)
+
+
+def test_fk_gives_up_when_the_damping_passes_1e8():
+    # lengths of 1e200 m: every trial step overflows the cost, so each one is rejected and the
+    # damping grows tenfold from 1e-6; the 15th rejection takes it past 1e8 and ends the search
+    robot = load_robot(ROBOT)
+    with np.errstate(over='ignore', invalid='ignore'), pytest.raises(KinematicsError) as err:
+        forward_kinematics(robot, np.full(4, 1e200), initial_pose=[0.3, -0.2, 0.1], max_iterations=50)
+    assert err.value.iterations == 15
