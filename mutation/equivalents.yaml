@@ -138,3 +138,41 @@
     the n < 3 guard of cold_start_poses is unreachable - the loader refuses a robot with fewer chains
     than DOF + 1 = 3 (test_a_two_cable_robot_never_reaches_the_cold_start_it_cannot_constrain), and an
     empty result of any shape makes forward_kinematics fall back to the frame centre.
+- module: aws
+  operator: NumberReplacer
+  line: triple_start = tuple(comb(c, 3) for c in range(m + 1))
+  reason: >-
+    one more table entry at the end - _facets reads triple_start[k] and triple_start[k + 1] for
+    k < m only, so entry m + 1 is never read.
+- module: aws
+  operator: AddNot
+  line: 'if batch <= _SMALL_BATCH:'
+  reason: >-
+    _facets_small and _facets compute the same facet data (the gather-based and the blocked colex
+    layout of the same determinants); which one a batch size takes is a speed choice (tested: batched
+    margins equal single-pose margins across chunk and batch sizes).
+- module: aws
+  operator: AddNot
+  line: 'if 8 * cand.size > batch:  # many candidates (e.g. the zero wrench on a vertex): full reductions'
+  reason: >-
+    both branches take the same maxima over the same candidate columns (reduce all columns then
+    select, or select then reduce); the choice is a speed one.
+- module: aws
+  operator: NumberReplacer
+  line: rank = int(np.linalg.matrix_rank(centred, tol=tol)) if len(pts) > 1 else 0
+  reason: >-
+    the rank of a single distinct image is only compared with 3 (rank < 3: degenerate), so 0 and -1
+    take the same branch; +1 is also < 3.
+- module: aws
+  operator: NumberReplacer
+  line: key = np.round(np.column_stack([normals, offsets / scale]) * 1e8).astype(np.int64)
+  reason: >-
+    quantum of the coplanarity key that merges qhull triangles into facets: coplanar triangles agree
+    to round-off (~1e-15), far inside either quantum (1e-8 or 1/(1e8 + 1)), and distinct facets of
+    an AWS differ by far more; the key is never on a rounding edge for a real facet.
+- module: aws
+  operator: ReplaceComparisonOperator_LtE_Eq
+  line: shared = np.ndim(lower) <= 1 and np.ndim(upper) <= 1   # one bound row for every pose of the batch
+  reason: >-
+    scalar (0-D) bounds then take the per-configuration path, which broadcasts them to every
+    configuration: same margins (and errors), only slower.

@@ -146,3 +146,70 @@ def test_finite_generators_whose_sum_overflows_are_not_called_non_finite():
     with np.errstate(all='ignore'):
         margin = capacity_margin(w, -np.ones(3), np.ones(3))
     assert margin.shape == ()
+
+
+# ------------------------------------------------------------------------------------------------
+# shapes of the bounds and generators that take their own path
+# ------------------------------------------------------------------------------------------------
+
+def test_per_pose_upper_bounds_with_one_shared_lower_row_match_a_pose_by_pose_loop():
+    rng = np.random.default_rng(11)
+    w = rng.normal(size=(5, 3, 5))
+    lower = np.full(5, 0.2)
+    upper = rng.uniform(1.0, 3.0, size=(5, 5))                # one upper row per pose
+    req = RequiredWrenchSet(np.array([0.1, -0.1, 0.02]), np.array([0.05, 0.05, 0.01]))
+    got = capacity_margin(w, lower, upper, req)
+    each = np.array([capacity_margin(w[p], lower, upper[p], req) for p in range(5)])
+    assert len(set(np.round(each, 9))) == 5                   # the rows really differ
+    np.testing.assert_allclose(got, each, rtol=1e-12, atol=1e-12)
+    got_lo = capacity_margin(w, -upper, -lower, req)          # and the mirror: per-pose lower rows
+    np.testing.assert_allclose(got_lo, [capacity_margin(w[p], -upper[p], -lower, req) for p in range(5)],
+                               rtol=1e-12, atol=1e-12)
+
+
+def test_one_six_row_matrix_is_a_spatial_wrench_set():
+    from rcdpr_ros.core.spatial_statics import capacity_margin6
+    rng = np.random.default_rng(5)
+    w = rng.normal(size=(6, 8))
+    lo, hi = np.zeros(8), np.full(8, 2.0)
+    want = capacity_margin6(w, lo, hi)
+    assert np.isfinite(want)
+    assert capacity_margin(w, lo, hi) == want
+    np.testing.assert_array_equal(capacity_margin(w[None], lo, hi), [want])
+
+
+def test_zonotope_halfspaces_of_one_generator_or_one_inverted_bound_are_empty():
+    from rcdpr_ros.core.aws import zonotope_halfspaces
+    g = np.array([[1.0, 0.0, 0.3, 0.2], [0.0, 1.0, -0.2, 0.4], [0.1, -0.1, 1.0, 0.3]])
+    lo, hi = np.zeros(4), np.ones(4)
+    a, b = zonotope_halfspaces(g, lo, hi)
+    assert a.shape[1] == 3 and a.shape[0] == b.shape[0] >= 6
+    for bad in (0, 3):                                        # one entry inverted, the others fine
+        h = hi.copy()
+        h[bad] = -1.0
+        a, b = zonotope_halfspaces(g, lo, h)
+        assert a.shape == (0, 3) and b.shape == (0,)
+    a, b = zonotope_halfspaces(g[:, :1], lo[:1], hi[:1])      # one generator: a segment, no facets
+    assert a.shape == (0, 3) and b.shape == (0,)
+
+
+def test_a_flat_polytope_has_zero_volume_and_a_scalar_generator_is_refused():
+    g = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [0.0, 0.0, 0.0]])     # every image in the z = 0 plane
+    p = polytope(g, np.zeros(3), np.ones(3))
+    assert p.degenerate and not p.empty and p.volume == 0.0 and len(p.images) == 8
+    one = polytope(np.zeros((3, 2)), np.zeros(2), np.ones(2))             # a single point
+    assert one.degenerate and one.volume == 0.0 and len(one.vertices) == 1
+    with pytest.raises(InputError, match=r'^generators: expected shape \(\.\.\., 3, 0\), got \(\)$'):
+        polytope(5.0, [0.0], [1.0])
+
+
+def test_closure_intervals_take_the_given_sliders_and_refuse_a_batch_of_them():
+    from rcdpr_ros.core.aws import closure_intervals
+    robot = load_robot('paper_4prpr')
+    home = robot.home_sliders()
+    position = [0.05, -0.03]
+    assert closure_intervals(robot, position, home, samples=181) == closure_intervals(robot, position, samples=181)
+    moved = home + 0.3 * (robot.slider_travel_min - home)
+    assert closure_intervals(robot, position, moved, samples=181) != closure_intervals(robot, position, samples=181)
+    with pytest.raises(InputError, match=r'sliders: expected one coordinate per slider \(4,\), got shape \(2, 4\)'):
+        closure_intervals(robot, position, np.stack([home, home]))
