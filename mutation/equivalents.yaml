@@ -176,3 +176,15 @@
   reason: >-
     scalar (0-D) bounds then take the per-configuration path, which broadcasts them to every
     configuration: same margins (and errors), only slower.
+- module: allocation
+  operator: NumberReplacer
+  line: columns = tuple(f'x{i}' for i in range(held.shape[0]))
+  reason: >-
+    held is 1-D (the previous command, shape (m,), or zeros(0)), so shape[-1] is shape[0]; shape[1]
+    raises and is killed.
+- module: allocation
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if code == OK and i:'
+  reason: >-
+    the result codes are OK = 0, INFEASIBLE = 1 and FAILED = 2, so "code <= OK" holds exactly when
+    "code == OK" does.

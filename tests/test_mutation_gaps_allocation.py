@@ -337,3 +337,91 @@ def test_fixed_entries_are_substituted_when_every_full_qp_solver_fails(fake_mode
     assert (res.status, res.solver) == ('optimal', 'daqp_reduced')
     assert 'fixed entries substituted' in res.message
     np.testing.assert_allclose(res.x, expected, atol=1e-9)
+
+
+# ------------------------------------------------------------------------------------------------
+# more answers of a solver that the allocator must not pass on, and paths it must not take
+# ------------------------------------------------------------------------------------------------
+
+def test_an_answer_above_an_upper_bound_in_one_entry_is_rejected(monkeypatch):
+    x_opt = reference_optimum()
+    null = np.linalg.svd(J)[2][-1]
+    k = int(np.argmax(np.abs(null[3:]))) + 3                # a free entry (0 < x_k < 1)
+    bad = x_opt + (1.2 - x_opt[k]) / null[k] * null         # x_k = 1.2, the wrench still met exactly
+    assert bad[k] == pytest.approx(1.2) and np.allclose(J @ bad, [3.5, 0.3])
+    quadprog_answers(monkeypatch, bad)
+    res = TensionAllocator('quadprog', settings=SETTINGS).solve(problem())
+    assert res.status == 'optimal' and res.solver == 'daqp'
+    assert 'quadprog: answer rejected' in res.message
+    np.testing.assert_allclose(res.x, reference_optimum(), atol=1e-9)
+
+
+def test_an_answer_of_the_wrong_length_is_rejected(monkeypatch):
+    quadprog_answers(monkeypatch, reference_optimum()[:5])
+    res = TensionAllocator('quadprog', settings=SETTINGS).solve(problem())
+    assert res.status == 'optimal' and res.solver == 'daqp' and 'quadprog: answer rejected' in res.message
+    np.testing.assert_allclose(res.x, reference_optimum(), atol=1e-9)
+
+
+def test_a_hot_answer_within_the_scaled_tolerance_is_kept_on_the_hot_path(fake_model):
+    # residual 2.2e-9 N: above the absolute tolerance 1e-9, below 1e-9 * |b|_inf = 3.5e-9: accepted as is
+    shift = np.array([0.0, 0.0, 0.0, 2e-9, 0.0, 0.0])
+    fake_model.x_override = lambda x: x - shift
+    res = TensionAllocator(settings=SETTINGS).solve(problem())
+    assert (res.status, res.solver, res.message) == ('optimal', 'daqp', '')
+    assert 1e-9 < res.residual.wrench < 3.5e-9
+
+
+def test_a_wrench_beyond_reach_but_not_absurd_is_met_as_closely_as_the_bounds_allow():
+    # 3 kN off each edge of the AWS polygon (reach ~7 N): far outside, yet below the 1e3 * reach at
+    # which a wrench is scaled down to its direction. The achieved wrench is the point of the AWS
+    # nearest to the request (bounded least squares, scipy's BVLS), on the edge, not at a vertex.
+    from scipy.optimize import lsq_linear
+    for j in (0, 3, 5):
+        g = J[:, j]
+        n = np.array([g[1], -g[0]]) / np.linalg.norm(g)
+        up = (J.T @ n) > 0
+        mid = J[:, up].sum(axis=1) - (g if up[j] else 0.0) + 0.5 * g      # middle of the edge along g
+        w = mid + 3000.0 * n
+        nearest = J @ lsq_linear(J, w, bounds=(0.0, 1.0), method='bvls', tol=1e-12).x
+        np.testing.assert_allclose(nearest, mid, atol=1e-9)
+        res = allocate(problem(tuple(w)), settings=SETTINGS)
+        assert res.status == 'infeasible_least_violation'
+        np.testing.assert_allclose(J @ res.x, nearest, atol=1e-8)
+
+
+def test_a_zero_width_bound_solved_by_the_chosen_solver_stays_its_answer():
+    # the reduced problem is the way out only when the full QP fails
+    lo, hi = np.zeros(6), np.ones(6)
+    lo[4] = hi[4] = 0.5
+    res = TensionAllocator('quadprog', settings=SETTINGS).solve(
+        AllocationProblem(matrix=J, wrench=[3.5, 0.3], lower=lo, upper=hi, n_cables=6))
+    assert (res.status, res.solver) == ('optimal', 'quadprog') and 'fixed entries' not in res.message
+    assert res.x[4] == 0.5
+
+
+def test_a_partly_non_finite_least_violation_answer_is_not_sent(monkeypatch):
+    alloc = TensionAllocator(settings=SETTINGS)
+    first = alloc.solve(problem())
+
+    def one_nan(self, ws, b):
+        x = np.full(ws.m, 0.5)
+        x[2] = np.nan
+        return x, 'infeasible_least_violation', 'fake', None, ''
+
+    monkeypatch.setattr(TensionAllocator, '_least_violation', one_nan)
+    res = alloc.solve(problem((50.0, 0.3)))                      # infeasible: least violation
+    assert res.solver == 'hold' and 'non-finite answer' in res.message
+    assert np.all(np.isfinite(res.x))
+    np.testing.assert_allclose(res.x, first.x, atol=1e-12)
+
+
+def test_an_invalid_request_reports_a_sane_solve_time():
+    alloc = TensionAllocator(settings=SETTINGS)
+    for kwargs in ({'matrix': J, 'wrench': [np.nan, 0.3], 'lower': np.zeros(6), 'upper': np.ones(6),
+                    'n_cables': 6},
+                   {'matrix': J, 'wrench': [3.5, 0.3], 'lower': np.zeros(6), 'upper': np.ones(6), 'n_cables': 6,
+                    'no_such_field': 1}):
+        res = alloc.solve_safe(**kwargs)
+        assert res.status == 'invalid_input'
+        assert 0.0 <= res.solve_time < 5.0
