@@ -188,3 +188,9 @@
   reason: >-
     the result codes are OK = 0, INFEASIBLE = 1 and FAILED = 2, so "code <= OK" holds exactly when
     "code == OK" does.
+- module: '*'
+  operator: NumberReplacer
+  line: i = int(np.argmin(np.min(lengths.reshape(-1, robot.n_cables), axis=0)))
+  reason: >-
+    numpy's reshape reads any negative size as the one unknown dimension (numpy 1.26 and 2.x alike),
+    so reshape(-2, n) is reshape(-1, n); reshape(0, n) raises and is killed.

@@ -186,31 +186,40 @@ def _scan_residuals(robot, lengths, sliders, samples=144):
         c, s = np.cos(phi), np.sin(phi)
         e = a - np.array([[c, -s], [s, c]]) @ robot.attachments
         mat = 2.0 * (e[:, 1:] - e[:, :1]).T
+        if np.linalg.cond(mat) > 1e6:            # exit points in line at this orientation: no position
+            continue
         rhs = np.sum(e[:, 1:] ** 2, axis=0) - np.sum(e[:, 0] ** 2) - lengths[1:] ** 2 + lengths[0] ** 2
         p = np.linalg.lstsq(mat, rhs, rcond=None)[0]
-        out.append((p, np.max(np.abs(np.hypot(*(e - p[:, None])) - lengths))))
-    return phis, out
+        out.append((phi, p, np.max(np.abs(np.hypot(*(e - p[:, None])) - lengths))))
+    return out
 
 
-@pytest.mark.parametrize('name, pose, fractions', [
-    ('lab_4prpr', [0.23, -0.11, -np.pi + 77 * 2 * np.pi / 144], None),
-    ('paper_4prpr', [-0.075, 0.0, -0.3], [0.9375, 0.40625, 0.0625, 0.375]),
+def _travel(fractions):
+    return lambda robot: robot.slider_travel_min + np.array(fractions) * (robot.slider_travel_max -
+                                                                          robot.slider_travel_min)
+
+
+@pytest.mark.parametrize('name, pose, sliders_of', [
+    ('lab_4prpr', [0.23, -0.11, -np.pi + 77 * 2 * np.pi / 144], lambda robot: robot.home_sliders()),
+    ('paper_4prpr', [-0.075, 0.0, -0.3], _travel([0.9375, 0.40625, 0.0625, 0.375])),
+    # at phi = 0 the exit points of cables 1 and 2 coincide, and those of 3 and 4: the four lie on one
+    # line, the position is undetermined there and that orientation is skipped
+    ('lab_4prpr', [0.35, -0.05, 0.02], lambda robot: np.array([0.2, -0.2, 0.3, 0.7])),
 ])
-def test_cold_start_poses_are_the_local_minima_of_an_independent_scan(name, pose, fractions):
+def test_cold_start_poses_are_the_local_minima_of_an_independent_scan(name, pose, sliders_of):
     robot = load_robot(name)
-    sliders = robot.home_sliders() if fractions is None else \
-        robot.slider_travel_min + np.array(fractions) * (robot.slider_travel_max - robot.slider_travel_min)
+    sliders = sliders_of(robot)
     lengths = cable_lengths(robot, pose, sliders)
-    phis, scan = _scan_residuals(robot, lengths, sliders)
-    res = np.array([r for _, r in scan])
+    scan = _scan_residuals(robot, lengths, sliders)
+    res = np.array([r for _, _, r in scan])
     n = len(res)
     minima = [k for k in range(n) if res[k] <= res[k - 1] and res[k] <= res[(k + 1) % n]]
-    expected = sorted(minima, key=lambda k: res[k])[:3]
+    expected = [scan[k] for k in sorted(minima, key=lambda k: res[k])[:3]]
     from rcdpr_ros.core.kinematics import cold_start_poses
     starts = cold_start_poses(robot, lengths, sliders)
     assert starts.shape == (len(expected), 3)
-    np.testing.assert_allclose(starts[:, 2], phis[expected], atol=1e-12)
-    np.testing.assert_allclose(starts[:, :2], np.array([scan[k][0] for k in expected]), atol=1e-9)
+    np.testing.assert_allclose(starts[:, 2], [phi for phi, _, _ in expected], atol=1e-12)
+    np.testing.assert_allclose(starts[:, :2], np.array([p for _, p, _ in expected]), atol=1e-9)
 
 
 def test_cold_start_on_a_grid_orientation_is_the_exact_pose_away_from_the_origin():
