@@ -172,7 +172,7 @@
     an AWS differ by far more; the key is never on a rounding edge for a real facet.
 - module: aws
   operator: ReplaceComparisonOperator_LtE_Eq
-  line: shared = np.ndim(lower) <= 1 and np.ndim(upper) <= 1   # one bound row for every pose of the batch
+  line: 'shared = np.ndim(lower) <= 1 and np.ndim(upper) <= 1   # one bound row for every pose of the batch'
   reason: >-
     scalar (0-D) bounds then take the per-configuration path, which broadcasts them to every
     configuration: same margins (and errors), only slower.
@@ -194,3 +194,10 @@
   reason: >-
     numpy's reshape reads any negative size as the one unknown dimension (numpy 1.26 and 2.x alike),
     so reshape(-2, n) is reshape(-1, n); reshape(0, n) raises and is killed.
+- module: aws
+  operator: NumberReplacer
+  line: 'if m < 2 or np.any(lo > hi):'
+  definition: zonotope_halfspaces
+  reason: >-
+    for m = 1 the general path finds no pair of generators, so no facet normal, and returns the same
+    empty (0, 3), (0,) half-spaces as the early return (tested: one generator gives no facets).

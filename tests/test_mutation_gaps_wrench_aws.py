@@ -191,6 +191,12 @@ def test_zonotope_halfspaces_of_one_generator_or_one_inverted_bound_are_empty():
         assert a.shape == (0, 3) and b.shape == (0,)
     a, b = zonotope_halfspaces(g[:, :1], lo[:1], hi[:1])      # one generator: a segment, no facets
     assert a.shape == (0, 3) and b.shape == (0,)
+    a, b = zonotope_halfspaces(g[:, :2], lo[:2], hi[:2])      # two: a flat parallelogram, its plane both ways
+    n = np.cross(g[:, 0], g[:, 1])
+    n /= np.linalg.norm(n)
+    np.testing.assert_allclose(np.abs(a @ n), [1.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(a[0], -a[1], atol=1e-12)
+    np.testing.assert_allclose(b, [0.0, 0.0], atol=1e-12)
 
 
 def test_a_flat_polytope_has_zero_volume_and_a_scalar_generator_is_refused():
