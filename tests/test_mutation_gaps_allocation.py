@@ -344,11 +344,14 @@ def test_fixed_entries_are_substituted_when_every_full_qp_solver_fails(fake_mode
 # ------------------------------------------------------------------------------------------------
 
 def test_an_answer_above_an_upper_bound_in_one_entry_is_rejected(monkeypatch):
+    # x_0 = 1.02 (upper bound 1), the free entries 3 and 5 make up for it so that J x = w still holds
+    # and every other entry stays inside its bounds: only the upper-bound check can refuse it
     x_opt = reference_optimum()
-    null = np.linalg.svd(J)[2][-1]
-    k = int(np.argmax(np.abs(null[3:]))) + 3                # a free entry (0 < x_k < 1)
-    bad = x_opt + (1.2 - x_opt[k]) / null[k] * null         # x_k = 1.2, the wrench still met exactly
-    assert bad[k] == pytest.approx(1.2) and np.allclose(J @ bad, [3.5, 0.3])
+    bad = x_opt.copy()
+    bad[0] += 0.02
+    bad[[3, 5]] += np.linalg.solve(J[:, [3, 5]], -0.02 * J[:, 0])
+    assert np.allclose(J @ bad, [3.5, 0.3], atol=1e-14) and bad[0] == pytest.approx(1.02)
+    assert np.all(bad[1:] >= 0.0) and np.all(bad[1:] <= 1.0)
     quadprog_answers(monkeypatch, bad)
     res = TensionAllocator('quadprog', settings=SETTINGS).solve(problem())
     assert res.status == 'optimal' and res.solver == 'daqp'
