@@ -428,3 +428,16 @@ def test_an_invalid_request_reports_a_sane_solve_time():
         res = alloc.solve_safe(**kwargs)
         assert res.status == 'invalid_input'
         assert 0.0 <= res.solve_time < 5.0
+
+
+def test_a_stage_two_answer_that_gives_up_wrench_is_not_taken(fake_model):
+    # an infeasible request: stage 1 finds the nearest achievable wrench, stage 2 must keep it. The
+    # warm DAQP model answers half of its solution with a success flag; that loses wrench against
+    # stage 1, so the next stage-2 solver (a fresh DAQP) gives the answer
+    from scipy.optimize import lsq_linear
+    fake_model.x_override = lambda x: 0.5 * x
+    w = np.array([50.0, 0.3])
+    res = TensionAllocator(settings=SETTINGS).solve(problem(tuple(w)))
+    nearest = J @ lsq_linear(J, w, bounds=(0.0, 1.0), method='bvls', tol=1e-12).x
+    assert res.status == 'infeasible_least_violation' and res.solver.startswith('two_stage:')
+    np.testing.assert_allclose(J @ res.x, nearest, atol=1e-8)
