@@ -136,7 +136,7 @@
   definition: cold_start_poses
   reason: >-
     the n < 3 guard of cold_start_poses is unreachable - the loader refuses a robot with fewer chains
-    than DOF + 1 = 3 (test_a_two_cable_robot_never_reaches_the_cold_start_it_cannot_constrain), and an
+    than DOF + 1 = 4 (test_a_two_cable_robot_never_reaches_the_cold_start_it_cannot_constrain), and an
     empty result of any shape makes forward_kinematics fall back to the frame centre.
 - module: aws
   operator: NumberReplacer

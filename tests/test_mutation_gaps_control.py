@@ -1,0 +1,111 @@
+"""Configuration estimation (``core.estimation``) on the edges no other test binds: the twist against
+finite differences of the cable lengths (slider motion included), the slider travel tolerance on each
+side and in one slider only, partly bad lengths, the warm Gauss-Newton path against the damped
+fallback, and a bad warm start. Poses are away from the origin."""
+import numpy as np
+import pytest
+
+from rcdpr_ros.core import estimation as E
+from rcdpr_ros.core.errors import ConfigError, InputError
+from rcdpr_ros.core.kinematics import cable_lengths
+from rcdpr_ros.core.robot import load_robot
+
+ROBOT = load_robot('lab_4prpr')
+HOME = ROBOT.home_sliders()
+
+
+def _fd_length_rates(robot, pose, sliders, twist, slider_rates, h=1e-6):
+    """Cable length rates by central differences of the inverse kinematics along the motion."""
+    up = cable_lengths(robot, pose + h * twist, sliders + h * slider_rates)
+    down = cable_lengths(robot, pose - h * twist, sliders - h * slider_rates)
+    return (up - down) / (2 * h)
+
+
+def test_twist_from_joint_rates_matches_finite_differences_with_sliders_moving():
+    rng = np.random.default_rng(21)
+    pose = np.array([0.21, -0.13, 0.12])
+    sliders = HOME + np.array([-0.3, 0.25, 0.2, -0.15])
+    for _ in range(3):
+        twist = rng.normal(scale=[0.2, 0.2, 0.5])
+        sdot = rng.normal(scale=0.1, size=4)
+        ldot = _fd_length_rates(ROBOT, pose, sliders, twist, sdot)
+        np.testing.assert_allclose(E.twist_from_joint_rates(ROBOT, pose, sliders, ldot, sdot), twist, atol=1e-7)
+
+
+def test_the_estimator_twist_on_the_warm_path_equals_the_direct_one():
+    est = E.ConfigurationEstimator(ROBOT)
+    pose = np.array([0.21, -0.13, 0.12])
+    sliders = HOME + np.array([-0.3, 0.25, 0.2, -0.15])
+    est.update(sliders, cable_lengths(ROBOT, pose, sliders))
+    pose2 = pose + [2e-4, -1e-4, 3e-4]
+    twist, sdot = np.array([0.1, -0.05, 0.3]), np.array([0.02, -0.01, 0.03, 0.0])
+    ldot = _fd_length_rates(ROBOT, pose2, sliders, twist, sdot)
+    e = est.update(sliders, cable_lengths(ROBOT, pose2, sliders), slider_velocities=sdot, length_rates=ldot)
+    assert e.iterations <= E.ConfigurationEstimator.FAST_ITERATIONS
+    np.testing.assert_allclose(e.pose, pose2, atol=1e-9)
+    np.testing.assert_allclose(e.twist, twist, atol=1e-7)
+    np.testing.assert_array_equal(e.slider_velocities, sdot)
+    np.testing.assert_allclose(e.twist, E.twist_from_joint_rates(ROBOT, e.pose, sliders, ldot, sdot), atol=1e-12)
+    bare = est.update(sliders, cable_lengths(ROBOT, pose2, sliders))
+    np.testing.assert_array_equal(bare.twist, np.zeros(3))
+    np.testing.assert_array_equal(bare.slider_velocities, np.zeros(4))
+
+
+@pytest.mark.parametrize('side', ['max', 'min'])
+@pytest.mark.parametrize('j', [0, 2])
+def test_the_slider_travel_tolerance_binds_on_each_side_in_one_slider(side, j):
+    tol = E.ConfigurationEstimator.TRAVEL_TOLERANCE
+    edge = ROBOT.slider_travel_max[j] if side == 'max' else ROBOT.slider_travel_min[j]
+    out = 1.0 if side == 'max' else -1.0
+    pose = np.array([0.1, 0.05, 0.05])
+    s_in = HOME.copy()
+    s_in[j] = edge + out * 0.9 * tol
+    est = E.ConfigurationEstimator(ROBOT)
+    e = est.update(s_in, cable_lengths(ROBOT, pose, s_in))
+    np.testing.assert_allclose(e.pose, pose, atol=1e-9)
+    s_out = HOME.copy()
+    s_out[j] = edge + out * 1.1 * tol
+    with pytest.raises(InputError, match=rf'^sliders\[{j}\] \({ROBOT.slider_names[j]}\): .* outside its travel'):
+        est.update(s_out, cable_lengths(ROBOT, pose, s_in))
+    np.testing.assert_array_equal(est.last.sliders, s_in)
+
+
+def test_one_non_positive_length_is_refused():
+    est = E.ConfigurationEstimator(ROBOT)
+    lengths = cable_lengths(ROBOT, [0.1, 0.05, 0.05], HOME)
+    for bad in (0.0, -0.2):
+        one = lengths.copy()
+        one[1] = bad
+        with pytest.raises(InputError, match=r'^lengths: must be > 0'):
+            est.update(HOME, one)
+    assert est.last is None
+
+
+def test_a_warm_start_far_off_is_recovered_by_the_damped_or_cold_solver():
+    est = E.ConfigurationEstimator(ROBOT, initial_pose=[0.3, 0.2, 3.0])      # the platform turned by 170 degrees
+    pose = np.array([-0.25, 0.15, -0.2])
+    e = est.update(HOME, cable_lengths(ROBOT, pose, HOME))
+    np.testing.assert_allclose(e.pose, pose, atol=1e-8)
+    assert e.iterations > E.ConfigurationEstimator.FAST_ITERATIONS     # not the plain Gauss-Newton steps
+    # a jump of the rig (e.g. after a fault): the last estimate is a bad start; the answer is still right
+    jump = np.array([0.3, -0.3, 0.4])
+    e2 = est.update(HOME, cable_lengths(ROBOT, jump, HOME))
+    np.testing.assert_allclose(e2.pose, jump, atol=1e-8)
+
+
+def test_a_residual_limit_refuses_the_warm_answer_of_inconsistent_lengths():
+    from rcdpr_ros.core.errors import KinematicsError
+    pose = np.array([0.1, -0.1, 0.05])
+    lengths = cable_lengths(ROBOT, pose, HOME) + np.array([1e-4, -1e-4, 1e-4, -1e-4])
+    loose = E.ConfigurationEstimator(ROBOT, residual_limit=1e-3, initial_pose=pose)
+    e = loose.update(HOME, lengths)
+    assert 1e-6 < e.residual < 1e-3
+    strict = E.ConfigurationEstimator(ROBOT, residual_limit=1e-6, initial_pose=pose)
+    with pytest.raises(KinematicsError):
+        strict.update(HOME, lengths)
+
+
+@pytest.mark.parametrize('tolerance', [0.0, -1e-9, float('nan'), float('inf')])
+def test_the_estimator_tolerance_must_be_finite_and_positive(tolerance):
+    with pytest.raises(ConfigError, match=r'^tolerance: must be finite and > 0'):
+        E.ConfigurationEstimator(ROBOT, tolerance=tolerance)
