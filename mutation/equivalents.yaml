@@ -201,3 +201,10 @@
   reason: >-
     for m = 1 the general path finds no pair of generators, so no facet normal, and returns the same
     empty (0, 3), (0,) half-spaces as the early return (tested: one generator gives no facets).
+- module: qp_backends
+  operator: ReplaceComparisonOperator_Lt_LtE
+  line: 'if flag < 0:'
+  definition: daqp_persistent
+  reason: >-
+    daqp's Model.setup returns 1 on success and a negative code on failure (its exit flags), never 0,
+    so "flag <= 0" and "flag < 0" refuse the same setups.

@@ -441,3 +441,33 @@ def test_a_stage_two_answer_that_gives_up_wrench_is_not_taken(fake_model):
     nearest = J @ lsq_linear(J, w, bounds=(0.0, 1.0), method='bvls', tol=1e-12).x
     assert res.status == 'infeasible_least_violation' and res.solver.startswith('two_stage:')
     np.testing.assert_allclose(J @ res.x, nearest, atol=1e-8)
+
+
+@pytest.mark.parametrize('index', [2, 'all'])
+def test_solve_fast_refuses_one_non_finite_lower_bound_after_a_good_cycle(index):
+    alloc = TensionAllocator()
+    x, status = alloc.solve_fast(J, np.array([3.5, 0.3]), np.zeros(6), np.ones(6), 6)
+    assert status == 'optimal'
+    lower = np.zeros(6)
+    if index == 'all':
+        lower[:] = -np.inf
+    else:
+        lower[index] = -np.inf
+    with pytest.raises(InputError, match='lower'):
+        alloc.solve_fast(J, np.array([3.5, 0.3]), lower, np.ones(6), 6)
+    np.testing.assert_array_equal(alloc.x_prev, x)
+
+
+def test_coming_back_to_a_problem_shape_drops_its_rate_term():
+    # the rate term pulls toward the previous command of the same shape; after a problem of another
+    # shape there is none, so the answer is the rate-free optimum (that of a fresh allocator)
+    settings = AllocationSettings(tension_reference=SETTINGS.tension_reference, rate_weight=5.0)
+    alloc = TensionAllocator(settings=settings)
+    alloc.solve(problem((3.5, 0.3)))
+    moved = alloc.solve(problem((2.5, -0.2)))                                # rate term active
+    fresh = TensionAllocator(settings=settings).solve(problem((2.5, -0.2)))
+    assert np.abs(moved.x - fresh.x).max() > 1e-3
+    alloc.solve(AllocationProblem(matrix=J[:1], wrench=[3.0], lower=np.zeros(6), upper=np.ones(6), n_cables=6))
+    back = alloc.solve(problem((2.5, -0.2)))
+    assert back.status == 'optimal'
+    np.testing.assert_allclose(back.x, fresh.x, atol=1e-9)

@@ -161,3 +161,9 @@ def test_batched_bounds_broadcasts_rows_and_names_both_shapes():
         batched_bounds([0.0, 1.0], [1.0, 2.0, 3.0], (4,), 3)
     with pytest.raises(InputError, match=r'shapes \(3,\), \(2,\)'):
         batched_bounds([0.0, 1.0, 2.0], [1.0, 2.0], (4,), 3)
+
+
+def test_the_settings_of_as_matrix_are_keyword_only_after_the_shape():
+    np.testing.assert_array_equal(as_matrix(value=[[1.0]], name='m', shape=(1, 1)), [[1.0]])
+    with pytest.raises(TypeError):
+        as_matrix([[1.0]], 'm', (1, 1), _Custom)              # error= must be named
