@@ -288,18 +288,20 @@ def test_one_inverted_bound_is_refused(index):
         alloc.solve_fast(J, np.array([3.5, 0.3]), fields['lower'], np.ones(6), 6)
 
 
+@pytest.mark.parametrize('which', ['upper', 'lower'])
 @pytest.mark.parametrize('index', [2, 'all'])
-def test_solve_fast_refuses_one_non_finite_bound_after_a_good_cycle(index):
+def test_solve_fast_refuses_one_non_finite_bound_after_a_good_cycle(index, which):
     alloc = TensionAllocator()
     x, status = alloc.solve_fast(J, np.array([3.5, 0.3]), np.zeros(6), np.ones(6), 6)
     assert status == 'optimal'
-    upper = np.ones(6)
+    bounds = {'lower': np.zeros(6), 'upper': np.ones(6)}
+    bad = np.nan if which == 'upper' else -np.inf
     if index == 'all':
-        upper[:] = np.nan
+        bounds[which][:] = bad
     else:
-        upper[index] = np.nan
-    with pytest.raises(InputError, match='upper'):
-        alloc.solve_fast(J, np.array([3.5, 0.3]), np.zeros(6), upper, 6)
+        bounds[which][index] = bad
+    with pytest.raises(InputError, match=which):
+        alloc.solve_fast(J, np.array([3.5, 0.3]), bounds['lower'], bounds['upper'], 6)
     np.testing.assert_array_equal(alloc.x_prev, x)      # the refused cycle changed nothing
 
 
@@ -441,21 +443,6 @@ def test_a_stage_two_answer_that_gives_up_wrench_is_not_taken(fake_model):
     nearest = J @ lsq_linear(J, w, bounds=(0.0, 1.0), method='bvls', tol=1e-12).x
     assert res.status == 'infeasible_least_violation' and res.solver.startswith('two_stage:')
     np.testing.assert_allclose(J @ res.x, nearest, atol=1e-8)
-
-
-@pytest.mark.parametrize('index', [2, 'all'])
-def test_solve_fast_refuses_one_non_finite_lower_bound_after_a_good_cycle(index):
-    alloc = TensionAllocator()
-    x, status = alloc.solve_fast(J, np.array([3.5, 0.3]), np.zeros(6), np.ones(6), 6)
-    assert status == 'optimal'
-    lower = np.zeros(6)
-    if index == 'all':
-        lower[:] = -np.inf
-    else:
-        lower[index] = -np.inf
-    with pytest.raises(InputError, match='lower'):
-        alloc.solve_fast(J, np.array([3.5, 0.3]), lower, np.ones(6), 6)
-    np.testing.assert_array_equal(alloc.x_prev, x)
 
 
 def test_coming_back_to_a_problem_shape_drops_its_rate_term():

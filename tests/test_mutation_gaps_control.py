@@ -100,6 +100,7 @@ def test_a_residual_limit_refuses_the_warm_answer_of_inconsistent_lengths():
     loose = E.ConfigurationEstimator(ROBOT, residual_limit=1e-3, initial_pose=pose)
     e = loose.update(HOME, lengths)
     assert 1e-6 < e.residual < 1e-3
+    assert e.iterations <= E.ConfigurationEstimator.FAST_ITERATIONS      # the warm Gauss-Newton answer
     strict = E.ConfigurationEstimator(ROBOT, residual_limit=1e-6, initial_pose=pose)
     with pytest.raises(KinematicsError):
         strict.update(HOME, lengths)
