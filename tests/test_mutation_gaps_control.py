@@ -110,3 +110,48 @@ def test_a_residual_limit_refuses_the_warm_answer_of_inconsistent_lengths():
 def test_the_estimator_tolerance_must_be_finite_and_positive(tolerance):
     with pytest.raises(ConfigError, match=r'^tolerance: must be finite and > 0'):
         E.ConfigurationEstimator(ROBOT, tolerance=tolerance)
+
+
+# ------------------------------------------------------------------------------------------------
+# allocation loop: moving slider targets, a slider activated again, the output guard
+# ------------------------------------------------------------------------------------------------
+
+def _loop(robot=ROBOT):
+    from rcdpr_ros.core import allocation_loop as AL
+    from rcdpr_ros.core.allocation import AllocationSettings
+    loop = AL.AllocationLoop(robot, settings=AllocationSettings(tension_reference=15.0))
+    loop.update_state(HOME, cable_lengths(robot, np.array([0.1, 0.05, 0.05]), HOME), np.zeros(robot.n_sliders))
+    return loop
+
+
+@pytest.mark.parametrize('age, expected_age', [(0.02, 0.02), (0.08, 0.05)])
+def test_a_moving_slider_target_is_extrapolated_for_at_most_50_ms(age, expected_age):
+    # target = the slider's position, moving at -0.1 m/s since t = 1 s: the hold reference follows the
+    # extrapolated target t + v * min(age, 0.05 s) (within one reference step, so it lands on it)
+    loop = _loop()
+    assert loop.TARGET_EXTRAPOLATION_S == 0.05
+    assert loop.set_slider_targets(['slider1'], [HOME[0]], [-0.1], now=1.0) == []
+    loop.slider_accelerations(1.0)
+    loop.slider_accelerations(1.0 + age)
+    assert loop.reference[0] == pytest.approx(HOME[0] - 0.1 * expected_age, abs=1e-12)
+
+
+def test_a_slider_activated_again_holds_still():
+    loop = _loop()
+    loop.set_slider_targets(['slider1'], [0.5], [0.2], now=0.0)
+    loop.set_robot(ROBOT.with_slider_status(['locked', 'active', 'active', 'active']))
+    loop.set_robot(ROBOT)
+    assert loop.target_velocities[0] == 0.0 and loop.reference_velocity[0] == 0.0
+    assert loop.targets[0] == pytest.approx(HOME[0])
+
+
+def test_the_guard_refuses_an_answer_below_one_lower_bound():
+    from rcdpr_ros.core import allocation_loop as AL
+    loop = _loop()
+    good = loop.command([2.0, 0.0, 0.0], now=0.0)
+    lo = loop.jacobian.lower
+    bad = good.command.copy()
+    bad[1] = lo[1] - 1.0
+    out, status, message = loop.guard(bad, 'optimal')
+    assert status == AL.STATUS_LAST_SAFE and 'outside the bounds' in message
+    np.testing.assert_array_equal(out, good.command)
