@@ -218,3 +218,16 @@
   operator: ReplaceComparisonOperator_Eq_LtE
   line: 'if robot.n_cables == 3:'
   reason: n_cables >= 4 for every robot the loader accepts, so "<= 3" is false like "== 3".
+- module: pose_control
+  operator: ReplaceComparisonOperator_Gt_NotEq
+  line: 'if np.any(gains.ki > 0) and scale >= 1.0:'
+  reason: >-
+    PoseGains refuses a negative ki (nonnegative, ConfigError), so an entry of ki is != 0 exactly
+    when it is > 0.
+- module: allocation_loop
+  operator: ReplaceComparisonOperator_NotEq_Gt
+  line: 'if t != t:   # NaN: no target yet'
+  reason: >-
+    unreachable with a NaN target - the loop returns before this when there is no estimate, and the
+    first estimate gives every active slider without a target its measured position (tested: a slider
+    activated before any estimate holds where it is measured), so t is never NaN here.

@@ -155,3 +155,64 @@ def test_the_guard_refuses_an_answer_below_one_lower_bound():
     out, status, message = loop.guard(bad, 'optimal')
     assert status == AL.STATUS_LAST_SAFE and 'outside the bounds' in message
     np.testing.assert_array_equal(out, good.command)
+
+
+# ------------------------------------------------------------------------------------------------
+# pose control: the minimum-jerk reference by hand values, the settings ranges at their edges
+# ------------------------------------------------------------------------------------------------
+
+def test_minimum_jerk_move_by_hand_values_before_during_and_after():
+    import math as _m
+    from rcdpr_ros.core.pose_control import MinimumJerkMove
+    start, goal = np.array([0.2, -0.1, 0.3]), np.array([-0.1, 0.3, -0.2])
+    move = MinimumJerkMove.plan(start, goal, max_speed=[0.25, 0.25, 0.5])
+    # peak speed 1.875 |delta| / T on the slowest coordinate: T = 1.875 * 0.4 / 0.25 = 3 s
+    assert move.duration == pytest.approx(3.0, rel=1e-12)
+    for t in (-0.5, 0.0):                                          # before the start: at rest at the start
+        p, v, a = move.sample(t)
+        np.testing.assert_array_equal(p, start)
+        np.testing.assert_array_equal(v, np.zeros(3))
+        np.testing.assert_array_equal(a, np.zeros(3))
+    p, v, a = move.sample(1.5)                                     # half way: s = 0.5
+    np.testing.assert_allclose(p, 0.5 * (start + goal), atol=1e-15)
+    np.testing.assert_allclose(v, 1.875 * (goal - start) / 3.0, atol=1e-15)
+    np.testing.assert_allclose(a, np.zeros(3), atol=1e-15)
+    s = 0.25                                                       # a quarter: 10 s^3 - 15 s^4 + 6 s^5
+    p, _, a = move.sample(0.75)
+    np.testing.assert_allclose(p, start + (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5) * (goal - start), atol=1e-15)
+    np.testing.assert_allclose(a, 60 * s * (1 - s) * (1 - 2 * s) / 9.0 * (goal - start), atol=1e-15)
+    for t in (3.0, 7.0):                                           # at and after the end: at rest at the goal
+        p, v, a = move.sample(t)
+        np.testing.assert_array_equal(p, goal)
+        np.testing.assert_array_equal(v, np.zeros(3))
+    assert _m.isfinite(move.duration)
+
+
+def _gains():
+    from rcdpr_ros.core.pose_control import PoseGains
+    return PoseGains(kp=[50.0, 50.0, 1.5], kd=[18.0, 18.0, 0.45])
+
+
+GAINS = _gains()
+
+
+@pytest.mark.parametrize('name, lo, hi', [
+    ('min_duration', 0.0, 3600.0), ('slider_speed', 1e-6, 100.0), ('aws_usage', 1e-6, 1.0),
+    ('min_gap', 0.0, 100.0), ('aws_refresh_s', 0.0, 10.0)])
+def test_pose_control_settings_ranges_are_closed_at_both_ends(name, lo, hi):
+    from rcdpr_ros.core.pose_control import PoseControlSettings
+    for ok in (lo, hi):
+        assert getattr(PoseControlSettings(GAINS, **{name: ok}), name) == ok
+    for bad in (np.nextafter(lo, -np.inf), np.nextafter(hi, np.inf)):
+        with pytest.raises(ConfigError, match=rf'^PoseControlSettings\.{name}: must be in '):
+            PoseControlSettings(GAINS, **{name: float(bad)})
+
+
+def test_pose_control_margin_settings_ranges():
+    from rcdpr_ros.core.pose_control import PoseControlSettings
+    edge = PoseControlSettings(GAINS, margin_threshold=-1e9, margin_target=1e9)
+    assert (edge.margin_threshold, edge.margin_target) == (-1e9, 1e9)
+    for kwargs, field in (({'margin_threshold': -1.0000001e9}, 'margin_threshold'),
+                          ({'margin_target': 1.0000001e9}, 'margin_target')):
+        with pytest.raises(ConfigError, match=rf'^PoseControlSettings\.{field}: must be in '):
+            PoseControlSettings(GAINS, **kwargs)
