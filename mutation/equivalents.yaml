@@ -230,4 +230,4 @@
   reason: >-
     unreachable with a NaN target - the loop returns before this when there is no estimate, and the
     first estimate gives every active slider without a target its measured position (tested: a slider
-    activated before any estimate holds where it is measured), so t is never NaN here.
+    activated before any estimate takes its measured position as target), so t is never NaN here.

@@ -216,3 +216,17 @@ def test_pose_control_margin_settings_ranges():
                           ({'margin_target': 1.0000001e9}, 'margin_target')):
         with pytest.raises(ConfigError, match=rf'^PoseControlSettings\.{field}: must be in '):
             PoseControlSettings(GAINS, **kwargs)
+
+
+def test_a_slider_activated_before_any_estimate_takes_its_measured_position_as_target():
+    from rcdpr_ros.core import allocation_loop as AL
+    from rcdpr_ros.core.allocation import AllocationSettings
+    loop = AL.AllocationLoop(ROBOT.with_slider_status(['locked', 'active', 'active', 'active']),
+                             settings=AllocationSettings(tension_reference=15.0))
+    loop.set_robot(ROBOT)                          # slider1 active, no estimate yet: no target
+    assert np.isnan(loop.targets[0])
+    sliders = HOME + np.array([-0.2, 0.0, 0.0, 0.0])
+    loop.update_state(sliders, cable_lengths(ROBOT, [0.1, 0.05, 0.05], sliders), np.zeros(4))
+    assert loop.targets[0] == pytest.approx(sliders[0])
+    acc = loop.slider_accelerations(0.0)
+    assert np.all(np.isfinite(acc)) and acc[0] == 0.0
