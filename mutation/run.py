@@ -43,7 +43,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import cosmic_ray.plugins
-import parso
 import yaml
 from cosmic_ray.ast import ast_nodes, get_ast
 from cosmic_ray.ast.ast_query import ASTQuery
@@ -72,7 +71,8 @@ TESTS = {
     'kinematics': ['test_kinematics.py', 'test_mutation_gaps_kinematics.py', 'test_core_oracles.py', 'test_wrench.py'],
     'allocation': ['test_allocation.py', 'test_mutation_gaps_allocation.py', 'test_allocation_robot.py'],
     # allocation.py's backends since the restructure; the fakes of daqp/quadprog live in the gap tests
-    'qp_backends': ['test_mutation_gaps_allocation.py', 'test_allocation.py', 'test_allocation_robot.py'],
+    'qp_backends': ['test_mutation_gaps_qp_backends.py', 'test_mutation_gaps_allocation.py', 'test_allocation.py',
+                    'test_allocation_robot.py'],
     # control.py became estimation, pose_control and allocation_loop
     'estimation': ['test_mutation_gaps_control.py', 'test_control.py'],
     'pose_control': ['test_mutation_gaps_control.py', 'test_control.py', 'test_input_safety.py'],
@@ -534,15 +534,16 @@ def _mutated_line(m: dict) -> str:
 def report_table(modules: list) -> str:
     """Markdown table of the last run of each module: sample, kills, survivors, equivalents, scores."""
     seen, left = [], []
-    rows = ['| module | mutants (all) | run | killed | survived | equivalent | raw score | non-equivalent score |',
-            '| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
+    rows = ['| module | mutants (all) | sample (seed) | run | killed | survived | equivalent | raw score | '
+            'non-equivalent score |',
+            '| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
     for module in modules:
         path = OUT / f'{module}.json'
         if not path.is_file():
             continue
         r = json.loads(path.read_text())
         if 'error' in r:
-            rows.append(f"| {module} | | | | | | {r['error']} | |")
+            rows.append(f"| {module} | | | | | | | {r['error']} | |")
             continue
         # survivors judged against today's equivalents.yaml (an entry added after the run counts)
         entries = load_equivalents()
@@ -564,7 +565,11 @@ def report_table(modules: list) -> str:
         r['survived'] = run - killed - eq
         raw = f'{100.0 * killed / run:.0f} %' if run else '-'
         neq = f'{100.0 * killed / (run - eq):.0f} %' if run - eq else '-'
-        rows.append(f"| {module} | {r['mutants_total']} | {run} | {killed} | {r['survived']} | {eq} | {raw} | {neq} |")
+        drawn = 'all' if r['mode'] == 'full' else f"{min(r['sample'], r['mutants_total'])} ({r['seed']})"
+        if r.get('not_run'):
+            drawn += f", {r['not_run']} not reached"
+        rows.append(f"| {module} | {r['mutants_total']} | {drawn} | {run} | {killed} | {r['survived']} | {eq} | {raw} "
+                    f"| {neq} |")
     out = '\n'.join(rows)
     if seen:
         out += '\n\nEquivalent survivors in these runs:\n\n' + '\n'.join(seen)
