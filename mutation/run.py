@@ -376,6 +376,18 @@ def tests_for(module: str, root: Path = ROOT) -> list:
     return sorted({f for imp in importers if imp != module for f in tests_for(imp, root)})
 
 
+def _wirex_dir() -> Path | None:
+    """The shared WireX designs as ``core.wirex.wirex_search_dir`` finds them from this tree (without
+    importing the package): ``$RCDPR_WIREX_DIR``, else ``shared/robots/wirex`` beside an ancestor."""
+    if os.environ.get('RCDPR_WIREX_DIR'):
+        return Path(os.environ['RCDPR_WIREX_DIR'])
+    for parent in ROOT.parents:
+        cand = parent / 'shared' / 'robots' / 'wirex'
+        if cand.is_dir():
+            return cand
+    return None
+
+
 def make_copy(dest: Path) -> None:
     for name in COPY:
         src = ROOT / name
@@ -627,6 +639,9 @@ def main(argv=None) -> int:
         workdir = Path(tmp)
         make_copy(workdir)
         env = {'PYTHONPATH': str(workdir), 'PYTHONDONTWRITEBYTECODE': '1'}
+        wirex = _wirex_dir()
+        if wirex is not None:   # the copy is not beside shared/: point the WireX tests at the designs
+            env['RCDPR_WIREX_DIR'] = str(wirex)
         for module in wanted:
             report = run_module(module, args, entries, workdir, env)
             failed |= 'error' in report
