@@ -61,3 +61,16 @@ def test_an_osqp_answer_that_is_not_solved_is_not_used(monkeypatch):
     assert res.status == 'optimal' and res.solver != 'osqp'
     assert 'osqp: failed' in res.message
     np.testing.assert_allclose(J @ res.x, [2.0, 0.1], atol=1e-8)
+
+
+@pytest.mark.parametrize('offset, found', [(-5e-10, True), (-2e-9, False)])
+def test_the_null_space_method_takes_a_fixed_entry_within_its_bound_tolerance(offset, found):
+    # x_0 has no null-space freedom (h_0 = 0) and must equal b_0 = offset, just below its lower bound 0;
+    # the tolerance of that bound is 1e-12 * (1 + max(|lower|, |upper|)) = 1e-12 * 1001 ~ 1e-9
+    from rcdpr_ros.core.qp_backends import nullspace_solution
+    A = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+    x = nullspace_solution(A, [offset, 1.0], [0.0, 0.0, 0.0], [1000.0, 1.0, 1.0], np.ones(3), [0.0, 0.5, 0.5])
+    if found:
+        np.testing.assert_allclose(x, [0.0, 0.5, 0.5], atol=1e-15)      # clipped onto the bound
+    else:
+        assert x is None
