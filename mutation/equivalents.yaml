@@ -130,3 +130,104 @@
   reason: >-
     1-D upper bounds then take the per-configuration path, which broadcasts them to every
     configuration: same margins (and errors), only slower.
+- module: kinematics
+  operator: NumberReplacer
+  line: return np.zeros((0, 3))
+  definition: cold_start_poses
+  reason: >-
+    the n < 3 guard of cold_start_poses is unreachable - the loader refuses a robot with fewer chains
+    than DOF + 1 = 4 (test_a_two_cable_robot_never_reaches_the_cold_start_it_cannot_constrain), and an
+    empty result of any shape makes forward_kinematics fall back to the frame centre.
+- module: aws
+  operator: NumberReplacer
+  line: triple_start = tuple(comb(c, 3) for c in range(m + 1))
+  reason: >-
+    one more table entry at the end - _facets reads triple_start[k] and triple_start[k + 1] for
+    k < m only, so entry m + 1 is never read.
+- module: aws
+  operator: AddNot
+  line: 'if batch <= _SMALL_BATCH:'
+  reason: >-
+    _facets_small and _facets compute the same facet data (the gather-based and the blocked colex
+    layout of the same determinants); which one a batch size takes is a speed choice (tested: batched
+    margins equal single-pose margins across chunk and batch sizes).
+- module: aws
+  operator: AddNot
+  line: 'if 8 * cand.size > batch:  # many candidates (e.g. the zero wrench on a vertex): full reductions'
+  reason: >-
+    both branches take the same maxima over the same candidate columns (reduce all columns then
+    select, or select then reduce); the choice is a speed one.
+- module: aws
+  operator: NumberReplacer
+  line: rank = int(np.linalg.matrix_rank(centred, tol=tol)) if len(pts) > 1 else 0
+  reason: >-
+    the rank of a single distinct image is only compared with 3 (rank < 3: degenerate), so 0 and -1
+    take the same branch; +1 is also < 3.
+- module: aws
+  operator: NumberReplacer
+  line: key = np.round(np.column_stack([normals, offsets / scale]) * 1e8).astype(np.int64)
+  reason: >-
+    quantum of the coplanarity key that merges qhull triangles into facets: coplanar triangles agree
+    to round-off (~1e-15), far inside either quantum (1e-8 or 1/(1e8 + 1)), and distinct facets of
+    an AWS differ by far more; the key is never on a rounding edge for a real facet.
+- module: aws
+  operator: ReplaceComparisonOperator_LtE_Eq
+  line: 'shared = np.ndim(lower) <= 1 and np.ndim(upper) <= 1   # one bound row for every pose of the batch'
+  reason: >-
+    scalar (0-D) bounds then take the per-configuration path, which broadcasts them to every
+    configuration: same margins (and errors), only slower.
+- module: allocation
+  operator: NumberReplacer
+  line: columns = tuple(f'x{i}' for i in range(held.shape[0]))
+  reason: >-
+    held is 1-D (the previous command, shape (m,), or zeros(0)), so shape[-1] is shape[0]; shape[1]
+    raises and is killed.
+- module: allocation
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if code == OK and i:'
+  reason: >-
+    the result codes are OK = 0, INFEASIBLE = 1 and FAILED = 2, so "code <= OK" holds exactly when
+    "code == OK" does.
+- module: '*'
+  operator: NumberReplacer
+  line: i = int(np.argmin(np.min(lengths.reshape(-1, robot.n_cables), axis=0)))
+  reason: >-
+    numpy's reshape reads any negative size as the one unknown dimension (numpy 1.26 and 2.x alike),
+    so reshape(-2, n) is reshape(-1, n); reshape(0, n) raises and is killed.
+- module: aws
+  operator: NumberReplacer
+  line: 'if m < 2 or np.any(lo > hi):'
+  definition: zonotope_halfspaces
+  reason: >-
+    for m = 1 the general path finds no pair of generators, so no facet normal, and returns the same
+    empty (0, 3), (0,) half-spaces as the early return (tested: one generator gives no facets).
+- module: qp_backends
+  operator: ReplaceComparisonOperator_Lt_LtE
+  line: 'if flag < 0:'
+  definition: daqp_persistent
+  reason: >-
+    daqp's Model.setup returns 1 on success and a negative code on failure (its exit flags), never 0,
+    so "flag <= 0" and "flag < 0" refuse the same setups.
+- module: estimation
+  operator: ReplaceComparisonOperator_Eq_Lt
+  line: 'if robot.n_cables == 3:'
+  reason: >-
+    the loader refuses a planar robot with fewer than DOF + 1 = 4 chains, so n_cables is at least 4:
+    "== 3", "< 3" and "<= 3" are all false and the least-squares branch runs.
+- module: estimation
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if robot.n_cables == 3:'
+  reason: n_cables >= 4 for every robot the loader accepts, so "<= 3" is false like "== 3".
+- module: pose_control
+  operator: ReplaceComparisonOperator_Gt_NotEq
+  line: 'if np.any(gains.ki > 0) and scale >= 1.0:'
+  reason: >-
+    PoseGains refuses a negative ki (nonnegative, ConfigError), so an entry of ki is != 0 exactly
+    when it is > 0.
+- module: allocation_loop
+  operator: ReplaceComparisonOperator_NotEq_Gt
+  line: 'if t != t:   # NaN: no target yet'
+  reason: >-
+    unreachable with a NaN target - the loop returns before this when there is no estimate, and the
+    first estimate gives every active slider without a target its measured position (tested: a slider
+    activated before any estimate takes its measured position as target), so t is never NaN here.

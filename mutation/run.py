@@ -43,7 +43,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import cosmic_ray.plugins
-import parso
 import yaml
 from cosmic_ray.ast import ast_nodes, get_ast
 from cosmic_ray.ast.ast_query import ASTQuery
@@ -70,14 +69,31 @@ TESTS = {
     'wrench': ['test_wrench.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py', 'test_kinematics.py'],
     'aws': ['test_aws.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py'],
     'kinematics': ['test_kinematics.py', 'test_mutation_gaps_kinematics.py', 'test_core_oracles.py', 'test_wrench.py'],
-    'allocation': ['test_allocation.py', 'test_mutation_gaps_allocation.py'],
+    'allocation': ['test_allocation.py', 'test_mutation_gaps_allocation.py', 'test_allocation_robot.py'],
+    # allocation.py's backends since the restructure; the fakes of daqp/quadprog live in the gap tests
+    'qp_backends': ['test_mutation_gaps_qp_backends.py', 'test_mutation_gaps_allocation.py', 'test_allocation.py',
+                    'test_allocation_robot.py'],
+    # control.py became estimation, pose_control and allocation_loop
+    'estimation': ['test_mutation_gaps_control.py', 'test_control.py'],
+    'pose_control': ['test_mutation_gaps_control.py', 'test_control.py', 'test_input_safety.py'],
+    'allocation_loop': ['test_mutation_gaps_control.py', 'test_control.py', 'test_input_safety.py'],
+    # the shared argument checks: direct tests first, then the typed-error tests of every module
+    'argcheck': ['test_mutation_gaps_argcheck.py', 'test_bad_input_core.py', 'test_allocation.py'],
+    'limits': ['test_input_safety.py'],
+    'plausibility': ['test_input_safety.py'],
     'lie': ['test_lie.py', 'test_wrench.py'],
     'robot': ['test_robot.py', 'test_kinematics.py'],
     'errors': ['test_mutation_gaps_kinematics.py', 'test_bad_input_core.py'],
-    'sim': ['test_sim_physics.py'],
+    'sim': ['test_sim_physics.py', 'test_sim_saturation.py'],
     'workspace': ['test_workspace.py'],
     'reconfiguration': ['test_reconfiguration.py'],
-    'control': ['test_control.py'],
+    'se3': ['test_spatial.py', 'test_wirex.py'],
+    'spatial': ['test_spatial.py', 'test_wirex.py'],
+    'spatial_statics': ['test_spatial.py', 'test_spatial_sim.py'],
+    'spatial_sim': ['test_spatial_sim.py'],
+    # only reached through the spatial CLI (plan, workspace, limits)
+    'spatial_workspace': ['test_spatial_cli.py'],
+    'wirex': ['test_wirex.py', 'test_spatial_cli.py'],
 }
 
 #: cosmic-ray core operators used. Left out: replacements that only make a type error on float code
@@ -360,6 +376,18 @@ def tests_for(module: str, root: Path = ROOT) -> list:
     return sorted({f for imp in importers if imp != module for f in tests_for(imp, root)})
 
 
+def _wirex_dir() -> Path | None:
+    """The shared WireX designs as ``core.wirex.wirex_search_dir`` finds them from this tree (without
+    importing the package): ``$RCDPR_WIREX_DIR``, else ``shared/robots/wirex`` beside an ancestor."""
+    if os.environ.get('RCDPR_WIREX_DIR'):
+        return Path(os.environ['RCDPR_WIREX_DIR'])
+    for parent in ROOT.parents:
+        cand = parent / 'shared' / 'robots' / 'wirex'
+        if cand.is_dir():
+            return cand
+    return None
+
+
 def make_copy(dest: Path) -> None:
     for name in COPY:
         src = ROOT / name
@@ -518,15 +546,16 @@ def _mutated_line(m: dict) -> str:
 def report_table(modules: list) -> str:
     """Markdown table of the last run of each module: sample, kills, survivors, equivalents, scores."""
     seen, left = [], []
-    rows = ['| module | mutants (all) | run | killed | survived | equivalent | raw score | non-equivalent score |',
-            '| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
+    rows = ['| module | mutants (all) | sample (seed) | run | killed | survived | equivalent | raw score | '
+            'non-equivalent score |',
+            '| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
     for module in modules:
         path = OUT / f'{module}.json'
         if not path.is_file():
             continue
         r = json.loads(path.read_text())
         if 'error' in r:
-            rows.append(f"| {module} | | | | | | {r['error']} | |")
+            rows.append(f"| {module} | | | | | | | {r['error']} | |")
             continue
         # survivors judged against today's equivalents.yaml (an entry added after the run counts)
         entries = load_equivalents()
@@ -548,7 +577,11 @@ def report_table(modules: list) -> str:
         r['survived'] = run - killed - eq
         raw = f'{100.0 * killed / run:.0f} %' if run else '-'
         neq = f'{100.0 * killed / (run - eq):.0f} %' if run - eq else '-'
-        rows.append(f"| {module} | {r['mutants_total']} | {run} | {killed} | {r['survived']} | {eq} | {raw} | {neq} |")
+        drawn = 'all' if r['mode'] == 'full' else f"{min(r['sample'], r['mutants_total'])} ({r['seed']})"
+        if r.get('not_run'):
+            drawn += f", {r['not_run']} not reached"
+        rows.append(f"| {module} | {r['mutants_total']} | {drawn} | {run} | {killed} | {r['survived']} | {eq} | {raw} "
+                    f"| {neq} |")
     out = '\n'.join(rows)
     if seen:
         out += '\n\nEquivalent survivors in these runs:\n\n' + '\n'.join(seen)
@@ -606,6 +639,9 @@ def main(argv=None) -> int:
         workdir = Path(tmp)
         make_copy(workdir)
         env = {'PYTHONPATH': str(workdir), 'PYTHONDONTWRITEBYTECODE': '1'}
+        wirex = _wirex_dir()
+        if wirex is not None:   # the copy is not beside shared/: point the WireX tests at the designs
+            env['RCDPR_WIREX_DIR'] = str(wirex)
         for module in wanted:
             report = run_module(module, args, entries, workdir, env)
             failed |= 'error' in report

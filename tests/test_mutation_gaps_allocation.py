@@ -288,18 +288,20 @@ def test_one_inverted_bound_is_refused(index):
         alloc.solve_fast(J, np.array([3.5, 0.3]), fields['lower'], np.ones(6), 6)
 
 
+@pytest.mark.parametrize('which', ['upper', 'lower'])
 @pytest.mark.parametrize('index', [2, 'all'])
-def test_solve_fast_refuses_one_non_finite_bound_after_a_good_cycle(index):
+def test_solve_fast_refuses_one_non_finite_bound_after_a_good_cycle(index, which):
     alloc = TensionAllocator()
     x, status = alloc.solve_fast(J, np.array([3.5, 0.3]), np.zeros(6), np.ones(6), 6)
     assert status == 'optimal'
-    upper = np.ones(6)
+    bounds = {'lower': np.zeros(6), 'upper': np.ones(6)}
+    bad = np.nan if which == 'upper' else -np.inf
     if index == 'all':
-        upper[:] = np.nan
+        bounds[which][:] = bad
     else:
-        upper[index] = np.nan
-    with pytest.raises(InputError, match='upper'):
-        alloc.solve_fast(J, np.array([3.5, 0.3]), np.zeros(6), upper, 6)
+        bounds[which][index] = bad
+    with pytest.raises(InputError, match=which):
+        alloc.solve_fast(J, np.array([3.5, 0.3]), bounds['lower'], bounds['upper'], 6)
     np.testing.assert_array_equal(alloc.x_prev, x)      # the refused cycle changed nothing
 
 
@@ -337,3 +339,122 @@ def test_fixed_entries_are_substituted_when_every_full_qp_solver_fails(fake_mode
     assert (res.status, res.solver) == ('optimal', 'daqp_reduced')
     assert 'fixed entries substituted' in res.message
     np.testing.assert_allclose(res.x, expected, atol=1e-9)
+
+
+# ------------------------------------------------------------------------------------------------
+# more answers of a solver that the allocator must not pass on, and paths it must not take
+# ------------------------------------------------------------------------------------------------
+
+def test_an_answer_above_an_upper_bound_in_one_entry_is_rejected(monkeypatch):
+    # x_0 = 1.02 (upper bound 1), the free entries 3 and 5 make up for it so that J x = w still holds
+    # and every other entry stays inside its bounds: only the upper-bound check can refuse it
+    x_opt = reference_optimum()
+    bad = x_opt.copy()
+    bad[0] += 0.02
+    bad[[3, 5]] += np.linalg.solve(J[:, [3, 5]], -0.02 * J[:, 0])
+    assert np.allclose(J @ bad, [3.5, 0.3], atol=1e-14) and bad[0] == pytest.approx(1.02)
+    assert np.all(bad[1:] >= 0.0) and np.all(bad[1:] <= 1.0)
+    quadprog_answers(monkeypatch, bad)
+    res = TensionAllocator('quadprog', settings=SETTINGS).solve(problem())
+    assert res.status == 'optimal' and res.solver == 'daqp'
+    assert 'quadprog: answer rejected' in res.message
+    np.testing.assert_allclose(res.x, reference_optimum(), atol=1e-9)
+
+
+def test_an_answer_of_the_wrong_length_is_rejected(monkeypatch):
+    quadprog_answers(monkeypatch, reference_optimum()[:5])
+    res = TensionAllocator('quadprog', settings=SETTINGS).solve(problem())
+    assert res.status == 'optimal' and res.solver == 'daqp' and 'quadprog: answer rejected' in res.message
+    np.testing.assert_allclose(res.x, reference_optimum(), atol=1e-9)
+
+
+def test_a_hot_answer_within_the_scaled_tolerance_is_kept_on_the_hot_path(fake_model):
+    # residual 2.2e-9 N: above the absolute tolerance 1e-9, below 1e-9 * |b|_inf = 3.5e-9: accepted as is
+    shift = np.array([0.0, 0.0, 0.0, 2e-9, 0.0, 0.0])
+    fake_model.x_override = lambda x: x - shift
+    res = TensionAllocator(settings=SETTINGS).solve(problem())
+    assert (res.status, res.solver, res.message) == ('optimal', 'daqp', '')
+    assert 1e-9 < res.residual.wrench < 3.5e-9
+
+
+def test_a_wrench_beyond_reach_but_not_absurd_is_met_as_closely_as_the_bounds_allow():
+    # 3 kN off each edge of the AWS polygon (reach ~7 N): far outside, yet below the 1e3 * reach at
+    # which a wrench is scaled down to its direction. The achieved wrench is the point of the AWS
+    # nearest to the request (bounded least squares, scipy's BVLS), on the edge, not at a vertex.
+    from scipy.optimize import lsq_linear
+    for j in (0, 3, 5):
+        g = J[:, j]
+        n = np.array([g[1], -g[0]]) / np.linalg.norm(g)
+        up = (J.T @ n) > 0
+        mid = J[:, up].sum(axis=1) - (g if up[j] else 0.0) + 0.5 * g      # middle of the edge along g
+        w = mid + 3000.0 * n
+        nearest = J @ lsq_linear(J, w, bounds=(0.0, 1.0), method='bvls', tol=1e-12).x
+        np.testing.assert_allclose(nearest, mid, atol=1e-9)
+        res = allocate(problem(tuple(w)), settings=SETTINGS)
+        assert res.status == 'infeasible_least_violation'
+        np.testing.assert_allclose(J @ res.x, nearest, atol=1e-8)
+
+
+def test_a_zero_width_bound_solved_by_the_chosen_solver_stays_its_answer():
+    # the reduced problem is the way out only when the full QP fails
+    lo, hi = np.zeros(6), np.ones(6)
+    lo[4] = hi[4] = 0.5
+    res = TensionAllocator('quadprog', settings=SETTINGS).solve(
+        AllocationProblem(matrix=J, wrench=[3.5, 0.3], lower=lo, upper=hi, n_cables=6))
+    assert (res.status, res.solver) == ('optimal', 'quadprog') and 'fixed entries' not in res.message
+    assert res.x[4] == 0.5
+
+
+def test_a_partly_non_finite_least_violation_answer_is_not_sent(monkeypatch):
+    alloc = TensionAllocator(settings=SETTINGS)
+    first = alloc.solve(problem())
+
+    def one_nan(self, ws, b):
+        x = np.full(ws.m, 0.5)
+        x[2] = np.nan
+        return x, 'infeasible_least_violation', 'fake', None, ''
+
+    monkeypatch.setattr(TensionAllocator, '_least_violation', one_nan)
+    res = alloc.solve(problem((50.0, 0.3)))                      # infeasible: least violation
+    assert res.solver == 'hold' and 'non-finite answer' in res.message
+    assert np.all(np.isfinite(res.x))
+    np.testing.assert_allclose(res.x, first.x, atol=1e-12)
+
+
+def test_an_invalid_request_reports_a_sane_solve_time():
+    alloc = TensionAllocator(settings=SETTINGS)
+    for kwargs in ({'matrix': J, 'wrench': [np.nan, 0.3], 'lower': np.zeros(6), 'upper': np.ones(6),
+                    'n_cables': 6},
+                   {'matrix': J, 'wrench': [3.5, 0.3], 'lower': np.zeros(6), 'upper': np.ones(6), 'n_cables': 6,
+                    'no_such_field': 1}):
+        res = alloc.solve_safe(**kwargs)
+        assert res.status == 'invalid_input'
+        assert 0.0 <= res.solve_time < 5.0
+
+
+def test_a_stage_two_answer_that_gives_up_wrench_is_not_taken(fake_model):
+    # an infeasible request: stage 1 finds the nearest achievable wrench, stage 2 must keep it. The
+    # warm DAQP model answers half of its solution with a success flag; that loses wrench against
+    # stage 1, so the next stage-2 solver (a fresh DAQP) gives the answer
+    from scipy.optimize import lsq_linear
+    fake_model.x_override = lambda x: 0.5 * x
+    w = np.array([50.0, 0.3])
+    res = TensionAllocator(settings=SETTINGS).solve(problem(tuple(w)))
+    nearest = J @ lsq_linear(J, w, bounds=(0.0, 1.0), method='bvls', tol=1e-12).x
+    assert res.status == 'infeasible_least_violation' and res.solver.startswith('two_stage:')
+    np.testing.assert_allclose(J @ res.x, nearest, atol=1e-8)
+
+
+def test_coming_back_to_a_problem_shape_drops_its_rate_term():
+    # the rate term pulls toward the previous command of the same shape; after a problem of another
+    # shape there is none, so the answer is the rate-free optimum (that of a fresh allocator)
+    settings = AllocationSettings(tension_reference=SETTINGS.tension_reference, rate_weight=5.0)
+    alloc = TensionAllocator(settings=settings)
+    alloc.solve(problem((3.5, 0.3)))
+    moved = alloc.solve(problem((2.5, -0.2)))                                # rate term active
+    fresh = TensionAllocator(settings=settings).solve(problem((2.5, -0.2)))
+    assert np.abs(moved.x - fresh.x).max() > 1e-3
+    alloc.solve(AllocationProblem(matrix=J[:1], wrench=[3.0], lower=np.zeros(6), upper=np.ones(6), n_cables=6))
+    back = alloc.solve(problem((2.5, -0.2)))
+    assert back.status == 'optimal'
+    np.testing.assert_allclose(back.x, fresh.x, atol=1e-9)
