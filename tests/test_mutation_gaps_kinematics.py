@@ -231,23 +231,29 @@ def test_cold_start_on_a_grid_orientation_is_the_exact_pose_away_from_the_origin
     np.testing.assert_allclose(starts[0], pose, atol=1e-9)
 
 
-def test_fk_cold_start_keeps_the_start_with_the_lowest_residual():
+def test_fk_cold_start_keeps_the_start_with_the_lowest_residual(monkeypatch):
     # noisy lengths: every cold start converges to the least-squares pose, with residuals that
-    # differ in the last digits; the result is the start with the lowest one (not the last)
-    from rcdpr_ros.core.kinematics import cold_start_poses
+    # differ in the last digits; whatever order the starts come in, the result is the start with the
+    # lowest residual (not the first, not the last). Which start wins depends on the platform's
+    # round-off, so every order is tried rather than one.
+    import itertools
+
+    from rcdpr_ros.core import kinematics
     robot = load_robot('paper_4prpr')
     pose = np.array([-0.075, 0.0, -0.3])
     sliders = robot.slider_travel_min + np.array([0.9375, 0.40625, 0.0625, 0.375]) * \
         (robot.slider_travel_max - robot.slider_travel_min)
     lengths = cable_lengths(robot, pose, sliders) + np.array([2e-4, -1e-4, 1e-4, -2e-4])
-    starts = cold_start_poses(robot, lengths, sliders)
+    starts = kinematics.cold_start_poses(robot, lengths, sliders)
     assert len(starts) == 3
     each = [forward_kinematics(robot, lengths, sliders, initial_pose=s0, residual_limit=1.0) for s0 in starts]
+    assert len({r.residual for r in each}) == 3
     best = min(each, key=lambda r: r.residual)
-    assert len({r.residual for r in each}) > 1 and best is not each[-1]
-    cold = forward_kinematics(robot, lengths, sliders, residual_limit=1.0)
-    assert cold.residual == best.residual and cold.iterations == best.iterations
-    np.testing.assert_array_equal(cold.pose, best.pose)
+    for order in itertools.permutations(range(3)):
+        monkeypatch.setattr(kinematics, 'cold_start_poses', lambda *a, **k: [starts[i] for i in order])
+        cold = forward_kinematics(robot, lengths, sliders, residual_limit=1.0)
+        assert cold.residual == best.residual and cold.iterations == best.iterations, order
+        np.testing.assert_array_equal(cold.pose, best.pose)
 
 
 def test_fk_gives_up_when_the_damping_passes_1e8():
