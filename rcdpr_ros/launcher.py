@@ -14,7 +14,8 @@ benchmark (``benchmarks/bench_nodes.py``), so each of these jobs is written once
   line by line under a ``[node]`` prefix, and :func:`stop_processes` stops processes with SIGINT, then
   SIGTERM, then SIGKILL after timeouts, each signal sent to the PID of a process it started and to
   nothing else. On Linux a started process gets a parent-death signal (``prctl(PR_SET_PDEATHSIG)``),
-  so it dies with its parent even when the parent is killed with SIGKILL;
+  so it dies with its parent even when the parent is killed with SIGKILL, and starts with SIGINT at its
+  default action even when the launcher was started with SIGINT ignored (``cmd &`` in a script);
   :func:`interrupt_once` turns the first Ctrl-C into an exception and absorbs the ones that follow
   while the caller shuts down (the node ``main`` and ``rcdpr sim`` use it).
 
@@ -65,7 +66,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import yaml
 
@@ -228,38 +229,53 @@ def _print_sink(line: str) -> None:
 _PR_SET_PDEATHSIG = 1
 
 
-def _libc_prctl() -> Callable | None:
-    """``prctl`` of the C library on Linux, else ``None`` (the parent-death signal is Linux only)."""
+def _libc_function(name: str, argtypes: list, restype: Any) -> Callable | None:
+    """Function ``name`` of the C library on Linux, else ``None``."""
     if not sys.platform.startswith('linux'):
         return None
     try:
-        prctl = ctypes.CDLL(None, use_errno=True).prctl
+        function = getattr(ctypes.CDLL(None, use_errno=True), name)
     except (OSError, AttributeError):
         return None
-    prctl.argtypes = [ctypes.c_int] + [ctypes.c_ulong] * 4
-    prctl.restype = ctypes.c_int
-    return prctl
+    function.argtypes = argtypes
+    function.restype = restype
+    return function
 
 
-_PRCTL = _libc_prctl()
+_PRCTL = _libc_function('prctl', [ctypes.c_int] + [ctypes.c_ulong] * 4, ctypes.c_int)
+_SIGNAL = _libc_function('signal', [ctypes.c_int, ctypes.c_void_p], ctypes.c_void_p)
 
 
-def _parent_death_hook(sig: int | None) -> Callable[[], None] | None:
-    """A ``preexec_fn`` that makes the child receive ``sig`` when the thread that started it dies.
+def _child_set_up_hook(sig: int | None) -> Callable[[], None] | None:
+    """A ``preexec_fn``: SIGINT back to its default action and, if ``sig``, a parent-death signal.
 
-    Runs in the forked child before ``exec``: one ``prctl`` call through a function resolved in the
-    parent (no import, no lock taken), then a check that the parent did not die between the fork and
-    the ``prctl`` (the child exits at once if it did). The signal survives the ``exec``.
-    ``None`` where the platform has no ``prctl`` or ``sig`` is ``None``.
+    Runs in the forked child before ``exec``, through C functions resolved in the parent (no import,
+    no lock taken, no Python signal API, which only the main thread may call):
+
+    * SIGINT is set to its default action. A launcher started in the background by a shell without
+      job control (``cmd &`` in a script or a Makefile) inherits SIGINT *ignored*, and an ignored
+      signal stays ignored across ``exec``: its children would then not see the SIGINT that starts
+      every stop here, and each stop would wait for the SIGTERM. (A handler set by the parent is reset
+      by ``exec`` anyway; only the ignore survives.)
+    * ``prctl(PR_SET_PDEATHSIG, sig)`` makes the child receive ``sig`` when the thread that started it
+      dies; then the child checks that the parent did not die between the fork and the ``prctl`` (and
+      exits at once if it did). The signal survives the ``exec``.
+
+    ``None`` where the platform has neither function.
     """
-    if sig is None or _PRCTL is None:
+    libc_signal = _SIGNAL
+    prctl = _PRCTL if sig is not None else None
+    if libc_signal is None and prctl is None:
         return None
-    prctl, parent, signum = _PRCTL, os.getpid(), int(sig)
+    parent, signum, sigint = os.getpid(), int(sig or 0), int(signal.SIGINT)
 
     def hook() -> None:
-        prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0)
-        if os.getppid() != parent:
-            os._exit(1)
+        if libc_signal is not None:
+            libc_signal(sigint, None)      # SIG_DFL
+        if prctl is not None:
+            prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0)
+            if os.getppid() != parent:
+                os._exit(1)
 
     return hook
 
@@ -305,7 +321,7 @@ class ManagedProcess:
         self.popen = subprocess.Popen(self.cmd, env=dict(env) if env is not None else None, cwd=cwd,
                                       stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, text=True, bufsize=1, errors='replace',
-                                      start_new_session=True, preexec_fn=_parent_death_hook(parent_death_signal))
+                                      start_new_session=True, preexec_fn=_child_set_up_hook(parent_death_signal))
         self._reader = threading.Thread(target=self._read, name=f'output-{name}', daemon=True)
         self._reader.start()
 

@@ -362,3 +362,21 @@ def test_nodes_started_by_rcdpr_sim_die_with_it_even_on_sigkill():
         proc.stop(2.0, 2.0)
         for pid in pids.values():
             _kill_if_ours(pid, 'rcdpr_ros.ros.')
+
+
+def test_a_child_sees_sigint_when_the_launcher_was_started_with_sigint_ignored():
+    # a shell without job control starts `cmd &` with SIGINT ignored, and exec keeps an ignore: the
+    # launcher's children must still get the SIGINT that starts every stop (not wait for the SIGTERM)
+    script = (
+        'import signal, sys\n'
+        'signal.signal(signal.SIGINT, signal.SIG_IGN)\n'
+        'from rcdpr_ros import launcher\n'
+        'p = launcher.ManagedProcess("child", [sys.executable, "-c", sys.argv[1]], sink=None)\n'
+        'assert p.wait_for_output("ready", 10.0)\n'
+        'code = p.stop(sigint_timeout=5.0, sigterm_timeout=3.0)\n'
+        'print(p.stop_signal, code)\n')
+    out = subprocess.run([sys.executable, '-c', script, STUBBORN], capture_output=True, text=True, timeout=30,
+                         cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert out.returncode == 0, out.stderr
+    signal_name, code = out.stdout.split()
+    assert signal_name == 'SIGINT' and int(code) != 0

@@ -614,7 +614,9 @@ class TensionAllocator:
         data. The answers are those of :meth:`solve_fast` bit for bit (tested).
 
         This lean path serves the default settings (solver ``'daqp'``, no ``rate_weight``, no
-        ``max_step``); with other settings every call is :meth:`solve_fast`.
+        ``max_step``); with other settings every call is :meth:`solve_fast`. It is one function on
+        purpose (about 50 lines of code under this docstring): it runs once per control cycle, and each
+        helper call it would make costs a measurable share of the cycle (``benchmarks/bench_hotpath.py``).
 
         Parameters
         ----------
