@@ -15,7 +15,6 @@ run (> 1: the project is faster).
 from __future__ import annotations
 
 import contextlib
-import copy
 import gc
 import os
 import platform
@@ -23,7 +22,6 @@ import time
 from typing import Callable, Sequence
 
 import numpy as np
-import yaml
 
 SCHEMA_VERSION = 1
 
@@ -155,23 +153,6 @@ def print_rows(rows: list) -> None:
 def print_goals(goals: list) -> None:
     for g in goals:
         print(f'goal {g["name"]}: {g["value"]:.4g} (goal {g["goal"]:.4g}) {"met" if g["met"] else "MISSED"}')
-
-
-def eight_cable_robot():
-    """An 8-cable planar robot: paper_4prpr's four PRPR chains plus four fixed-anchor RPR chains at the
-    frame's edge midpoints (mixed active sliders and fixed exit points, 12 actuators)."""
-    from rcdpr_ros.core.robot import resolve_robot_path, robot_from_dict
-    raw = yaml.safe_load(resolve_robot_path('paper_4prpr').read_text())
-    raw = copy.deepcopy(raw)
-    raw['name'] = 'bench_8cable'
-    anchors = [([0.5, 0.0], [0.195, 0.0]), ([0.0, 0.5], [0.0, 0.08]), ([-0.5, 0.0], [-0.195, 0.0]),
-               ([0.0, -0.5], [0.0, -0.08])]
-    for k, (anchor, attach) in enumerate(anchors, start=5):
-        raw['chains'].append({'name': f'chain{k}', 'joints': [
-            {'name': f'pivot{k}', 'type': 'R', 'status': 'passive', 'anchor': anchor},
-            {'name': f'cable{k}', 'type': 'P', 'status': 'active', 'tension': [0.0, 1.0], 'length': [0.01, 1.5]},
-            {'name': f'contact{k}', 'type': 'R', 'status': 'passive', 'attachment': attach}]})
-    return robot_from_dict(raw, source='bench_8cable')
 
 
 def numpy_hyperplane_margin(generators: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

@@ -42,6 +42,9 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'tests'))
+import problems as P  # noqa: E402
+
 from rcdpr_ros.core.allocation import TensionAllocator  # noqa: E402
 from rcdpr_ros.core.qp_backends import DAQP_PRIMAL_TOL  # noqa: E402
 from rcdpr_ros.core.robot import load_robot  # noqa: E402
@@ -179,7 +182,7 @@ def run(quick: bool) -> dict:
     out = C.header('bench_hotpath')
     calls = 2000 if quick else 20000
     cases = [('paper_4rpr', load_robot('paper_4rpr')), ('paper_4prpr', load_robot('paper_4prpr')),
-             ('lab_4prpr', load_robot('lab_4prpr')), ('bench_8cable', C.eight_cable_robot())]
+             ('lab_4prpr', load_robot('lab_4prpr')), ('bench_8cable', P.eight_cable_robot())]
     for name, robot in cases:
         out['rows'].extend(bench_case(name, robot, calls))
     hot = [r for r in out['rows'] if r['method'] == 'hot']

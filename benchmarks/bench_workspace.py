@@ -230,7 +230,7 @@ def run(quick: bool) -> dict:
     repeats, loop_poses = (2, 150) if quick else (3, 400)
     out = {**C.header('bench_workspace'), 'python': platform.python_version(), 'numpy': np.__version__,
            'robots': {}}
-    for name, robot in [(n, load_robot(n)) for n in ROBOTS] + [('bench_8cable', C.eight_cable_robot())]:
+    for name, robot in [(n, load_robot(n)) for n in ROBOTS] + [('bench_8cable', P.eight_cable_robot())]:
         out['rows'].extend(bench_sweep_geometry(name, robot, 2 if quick else 5, 21 if quick else 61))
     for name in ROBOTS:
         robot = load_robot(name)

@@ -231,3 +231,9 @@
     unreachable with a NaN target - the loop returns before this when there is no estimate, and the
     first estimate gives every active slider without a target its measured position (tested: a slider
     activated before any estimate takes its measured position as target), so t is never NaN here.
+- module: wrench
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: source, fmt = _kernel_source(robot, self.frame == 'platform')
+  reason: >-
+    the frame was checked to be 'world' or 'platform' just before, and 'world' <= 'platform' is False
+    while 'platform' <= 'platform' is True: the same flag for both frames.

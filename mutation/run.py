@@ -66,17 +66,21 @@ COPY = ('rcdpr_ros', 'tests', 'config', 'pytest.ini', 'setup.cfg', 'setup.py', '
 #: failure). A module not listed here (e.g. a new one after a split) gets every offline test file
 #: that imports it, or, when none does, those that import a core module importing it.
 TESTS = {
-    'wrench': ['test_wrench.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py', 'test_kinematics.py'],
+    # test_fast_paths: the robot-specialised WrenchKernel (its generated source) against wrench_jacobian
+    'wrench': ['test_wrench.py', 'test_fast_paths.py', 'test_equality_status.py', 'test_core_oracles.py',
+               'test_mutation_gaps_wrench_aws.py', 'test_kinematics.py'],
     'aws': ['test_aws.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py'],
     'kinematics': ['test_kinematics.py', 'test_mutation_gaps_kinematics.py', 'test_core_oracles.py', 'test_wrench.py'],
-    'allocation': ['test_allocation.py', 'test_mutation_gaps_allocation.py', 'test_allocation_robot.py'],
+    'allocation': ['test_allocation.py', 'test_mutation_gaps_allocation.py', 'test_fast_paths.py',
+                   'test_allocation_robot.py'],
     # allocation.py's backends since the restructure; the fakes of daqp/quadprog live in the gap tests
     'qp_backends': ['test_mutation_gaps_qp_backends.py', 'test_mutation_gaps_allocation.py', 'test_allocation.py',
                     'test_allocation_robot.py'],
     # control.py became estimation, pose_control and allocation_loop
     'estimation': ['test_mutation_gaps_control.py', 'test_control.py'],
     'pose_control': ['test_mutation_gaps_control.py', 'test_control.py', 'test_input_safety.py'],
-    'allocation_loop': ['test_mutation_gaps_control.py', 'test_control.py', 'test_input_safety.py'],
+    'allocation_loop': ['test_mutation_gaps_control.py', 'test_control.py', 'test_fast_paths.py',
+                        'test_equality_status.py', 'test_input_safety.py'],
     # the shared argument checks: direct tests first, then the typed-error tests of every module
     'argcheck': ['test_mutation_gaps_argcheck.py', 'test_bad_input_core.py', 'test_allocation.py'],
     'limits': ['test_input_safety.py'],

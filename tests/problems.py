@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+import yaml
 
 from rcdpr_ros.core.allocation import AllocationProblem
 from rcdpr_ros.core.wrench import effective_tension_bounds
@@ -123,3 +124,34 @@ def random_spatial_poses(rng: np.random.Generator, count: int, spread=(1.2, 0.9,
     uniform in ``+- angle`` (rad)."""
     pos = np.asarray(centre) + rng.uniform(-1, 1, (count, 3)) * np.asarray(spread)
     return np.hstack([pos, rng.uniform(-angle, angle, (count, 3))])
+
+
+def eight_cable_robot():
+    """An 8-cable planar robot: paper_4prpr's four PRPR chains plus four fixed-anchor RPR chains at the
+    frame's edge midpoints (mixed active sliders and fixed exit points, 12 actuators)."""
+    from rcdpr_ros.core.robot import resolve_robot_path, robot_from_dict
+    raw = yaml.safe_load(resolve_robot_path('paper_4prpr').read_text())
+    raw['name'] = 'bench_8cable'
+    anchors = [([0.5, 0.0], [0.195, 0.0]), ([0.0, 0.5], [0.0, 0.08]), ([-0.5, 0.0], [-0.195, 0.0]),
+               ([0.0, -0.5], [0.0, -0.08])]
+    for k, (anchor, attach) in enumerate(anchors, start=5):
+        raw['chains'].append({'name': f'chain{k}', 'joints': [
+            {'name': f'pivot{k}', 'type': 'R', 'status': 'passive', 'anchor': anchor},
+            {'name': f'cable{k}', 'type': 'P', 'status': 'active', 'tension': [0.0, 1.0], 'length': [0.01, 1.5]},
+            {'name': f'contact{k}', 'type': 'R', 'status': 'passive', 'attachment': attach}]})
+    return robot_from_dict(raw, source='bench_8cable')
+
+
+def fixed_anchor_robot(sliders: int):
+    """paper_4prpr with only its first ``sliders`` chains on rails: each other chain is an RPR chain
+    whose fixed anchor is its slider's home point (no slider joint at all), so the robot has
+    ``sliders`` slider joints (0 to 4) and the same home geometry."""
+    from rcdpr_ros.core.robot import resolve_robot_path, robot_from_dict
+    raw = yaml.safe_load(resolve_robot_path('paper_4prpr').read_text())
+    raw['name'] = f'fixed_anchor_{sliders}'
+    for chain in raw['chains'][sliders:]:
+        slider, pivot, *rest = chain['joints']
+        rail = slider['rail']
+        anchor = [o + rail['home'] * d for o, d in zip(rail['origin'], rail['direction'])]
+        chain['joints'] = [dict(pivot, anchor=anchor), *rest]
+    return robot_from_dict(raw, source=raw['name'])

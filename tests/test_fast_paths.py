@@ -8,8 +8,6 @@
   ``solve_fast`` on the same buffers;
 * the fused sweep (geometry once per pose) against the reference margin of the same poses.
 """
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,8 +17,7 @@ from rcdpr_ros.core.errors import GeometryError, InputError
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.wrench import WrenchKernel, effective_tension_bounds, wrench_jacobian
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'benchmarks'))
-from _common import eight_cable_robot  # noqa: E402
+from problems import eight_cable_robot, fixed_anchor_robot
 
 BUNDLED = ('paper_4rpr', 'paper_4prpr', 'paper_3rpr_1prpr', 'lab_4prpr')
 STATUS_MIXES = (None, ('passive', 'active', 'locked', 'active'), ('passive',) * 4)
@@ -33,6 +30,7 @@ def robots():
         for mix in STATUS_MIXES:
             out.append(base if mix is None else base.with_slider_status(mix))
     out.append(eight_cable_robot())
+    out += [fixed_anchor_robot(0), fixed_anchor_robot(1)]    # no slider joint at all, and exactly one
     return out
 
 

@@ -219,3 +219,36 @@ def test_closure_intervals_take_the_given_sliders_and_refuse_a_batch_of_them():
     assert closure_intervals(robot, position, moved, samples=181) != closure_intervals(robot, position, samples=181)
     with pytest.raises(InputError, match=r'sliders: expected one coordinate per slider \(4,\), got shape \(2, 4\)'):
         closure_intervals(robot, position, np.stack([home, home]))
+
+
+def test_effective_tension_bounds_with_one_acceleration_per_pose_equal_the_single_pose_calls():
+    # a batch of geometries with one slider-acceleration vector per pose (P, k) broadcasts over the
+    # batch, not over a single pose; large accelerations make the slider force limits bind
+    from rcdpr_ros.core.kinematics import cable_geometry
+    from rcdpr_ros.core.wrench import effective_tension_bounds
+    robot = load_robot('lab_4prpr')
+    rng = np.random.default_rng(5)
+    count = 6
+    poses = np.column_stack([rng.uniform(-0.3, 0.3, count), rng.uniform(-0.2, 0.2, count),
+                             rng.uniform(-0.2, 0.2, count)])
+    sliders = rng.uniform(robot.slider_travel_min, robot.slider_travel_max, (count, robot.n_sliders))
+    acc = rng.normal(0.0, 200.0, (count, robot.n_sliders))
+    lo, hi = effective_tension_bounds(robot, cable_geometry(robot, poses, sliders), acc)
+    assert lo.shape == hi.shape == (count, robot.n_cables)
+    binding = 0
+    for p in range(count):
+        lo1, hi1 = effective_tension_bounds(robot, cable_geometry(robot, poses[p], sliders[p]), acc[p])
+        np.testing.assert_array_equal(lo[p], lo1)
+        np.testing.assert_array_equal(hi[p], hi1)
+        binding += int(np.sum(lo1 > robot.tension_min) + np.sum(hi1 < robot.tension_max))
+    assert binding > 0
+
+
+def test_wrench_kernel_names_the_pose_when_it_has_too_many_values():
+    from rcdpr_ros.core.wrench import WrenchKernel
+    robot = load_robot('paper_4prpr')
+    kernel = WrenchKernel(robot)
+    with pytest.raises(InputError, match=r'^pose: '):
+        kernel.update([0.0, 0.0, 0.0, 0.0], robot.home_sliders())
+    with pytest.raises(InputError, match=r'^sliders: '):
+        kernel.update([0.0, 0.0, 0.0], list(robot.home_sliders()) + [0.0])
