@@ -8,7 +8,7 @@
 /**:
   ros__parameters:
     # robot comes from config/sim.yaml (or `robot:=`); it is not repeated here so a custom file wins.
-    formulation: statics            # statics | paper (the same on every node of a rig)
+    formulation: statics            # statics | paper (paper: model_node only; the commanding nodes refuse it)
     # slider_status defaults to the robot file; change it at run time on one node of the rig (the rig
     # first), e.g. `ros2 param set /sim_hardware slider_status "[locked, active, locked, active]"`: the
     # others adopt it from the latched slider_status topic (msg_docs/slider_status.md)

@@ -196,10 +196,16 @@ def test_the_bound_follows_the_robot_and_the_timing():
 
 
 def test_paper_formulation_is_refused_for_closed_loop_control():
-    from rcdpr_ros.ros import pose_controller
+    # both nodes that command the rig refuse it; model_node (analysis only) keeps it
+    from rcdpr_ros.ros import model_node, pose_controller, tension_allocator
     table = ParameterTable(pose_controller.parameter_specs(ROBOT), cross_check=pose_controller.cross_check_for(ROBOT))
     reason = table.check({'formulation': 'paper'})
     assert reason is not None and "formulation 'paper' is refused for closed-loop control" in reason
+    reason = ParameterTable(tension_allocator.parameter_specs(ROBOT)).check({'formulation': 'paper'})
+    assert reason is not None and "formulation 'paper' is refused for closed-loop control" in reason
+    assert ParameterTable(tension_allocator.parameter_specs(ROBOT)).check({'formulation': 'statics'}) is None
+    assert ParameterTable(model_node.parameter_specs(ROBOT)).check({'formulation': 'paper'}) is None
+    assert 'is not one of' in ParameterTable(tension_allocator.parameter_specs(ROBOT)).check({'formulation': 'x'})
 
 
 # ----- slider targets -------------------------------------------------------------------------------------

@@ -134,12 +134,8 @@ def pose_loop_timing(p: Any) -> LoopTiming:
 
 def pose_loop_problem(robot: Any, p: Any) -> str | None:
     """Why ``pose_controller`` parameters are not safe in closed loop on ``robot``, or ``None``: gains
-    outside the robot's stability bound, or the ``paper`` formulation (its slider wrench columns do not
-    exist on a real rig: the loop cannot reach the goal orientation)."""
-    if p.formulation == 'paper':
-        return ("formulation 'paper' is refused for closed-loop control: its selectively non-reciprocal "
-                'slider wrenches do not act on a real rig, so the loop misjudges the available wrench set '
-                "(use 'statics'; the paper model stays available to model_node and the analysis commands)")
+    outside the robot's stability bound. (The ``paper`` formulation is refused by the ``formulation``
+    parameter itself: :func:`~rcdpr_ros.ros.robot_parameters.formulation_spec` with ``closed_loop``.)"""
     return pd_gain_problem(robot, p.kp, p.kd, pose_loop_timing(p), p.gain_margin)
 
 

@@ -62,7 +62,7 @@ def _three(v: tuple) -> str | None:
 def parameter_specs(robot) -> list:
     """Parameters of ``pose_controller`` besides ``robot``."""
     return [
-        formulation_spec(),
+        formulation_spec(closed_loop=True),
         slider_status_spec(robot),
         required_wrench_box_spec(),
         ParameterSpec('rate_hz', 100.0, 'Rate (Hz) of wrench_command with trigger timer; the largest rate with '

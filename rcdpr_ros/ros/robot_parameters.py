@@ -18,7 +18,7 @@ from rcdpr_ros.core.robot import STATUSES, Robot
 from rcdpr_ros.core.wrench import FORMULATIONS
 from rcdpr_ros.ros.parameters import ParameterSpec, one_of
 
-__all__ = ['robot_spec', 'formulation_spec', 'slider_status_spec', 'required_wrench_box_spec',
+__all__ = ['robot_spec', 'formulation_spec', 'PAPER_IN_CLOSED_LOOP', 'slider_status_spec', 'required_wrench_box_spec',
            'required_wrench_set', 'autostart_spec', 'PendingRobot']
 
 
@@ -29,11 +29,27 @@ def robot_spec() -> ParameterSpec:
                          validator=lambda v: None if v.strip() else 'must not be empty')
 
 
-def formulation_spec(read_only: bool = False) -> ParameterSpec:
-    """``formulation``: ``statics`` (physically consistent, default) or ``paper``."""
+#: Why the nodes that command the rig (``tension_allocator``, ``pose_controller``) refuse ``paper``.
+PAPER_IN_CLOSED_LOOP = ("formulation 'paper' is refused for closed-loop control: its selectively non-reciprocal "
+                        'slider wrenches do not act on a real rig, so the loop misjudges the available wrench set '
+                        "and commands forces that do not give the wrench asked for (use 'statics'; the paper "
+                        'model stays available to model_node and the analysis commands)')
+
+
+def formulation_spec(read_only: bool = False, closed_loop: bool = False) -> ParameterSpec:
+    """``formulation``: ``statics`` (physically consistent, default) or ``paper``.
+
+    ``closed_loop``: the node commands the rig, so ``paper`` is refused (:data:`PAPER_IN_CLOSED_LOOP`).
+    """
+    allowed = one_of(*FORMULATIONS)
+
+    def closed_loop_formulation(value: str) -> str | None:
+        return allowed(value) or (PAPER_IN_CLOSED_LOOP if value == 'paper' else None)
+
     return ParameterSpec('formulation', 'statics', 'Wrench model: statics (cables are two-force members, '
                          'sliders balance their cable\'s rail pull) or paper (the published model with slider '
-                         'wrench columns).', read_only=read_only, validator=one_of(*FORMULATIONS))
+                         'wrench columns' + ('; refused here: this node commands the rig' if closed_loop else '')
+                         + ').', read_only=read_only, validator=closed_loop_formulation if closed_loop else allowed)
 
 
 def slider_status_spec(robot: Robot, effect: str = 'the model') -> ParameterSpec:

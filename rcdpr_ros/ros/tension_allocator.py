@@ -90,7 +90,7 @@ def parameter_specs(robot) -> list:
     limit raised or switched off) are refused while the node is active.
     """
     return [
-        formulation_spec(),
+        formulation_spec(closed_loop=True),
         ParameterSpec('solver', 'daqp', 'QP backend: daqp (persistent, warm-started), quadprog, osqp, nullspace, '
                       'closed_form or qpsolvers:<name>.', read_only=True, validator=solver_problem),
         slider_status_spec(robot),
