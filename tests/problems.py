@@ -155,3 +155,13 @@ def fixed_anchor_robot(sliders: int):
         anchor = [o + rail['home'] * d for o, d in zip(rail['origin'], rail['direction'])]
         chain['joints'] = [dict(pivot, anchor=anchor), *rest]
     return robot_from_dict(raw, source=raw['name'])
+
+
+def inclined_rail_robot(gravity=(-9.81, 0.0)):
+    """lab_4prpr stood on its side: gravity along its rails (``-x`` by default), so every carriage
+    (1.5 kg) feels 14.7 N along its rail and the platform (2 kg) 19.6 N; otherwise the lab rig."""
+    from rcdpr_ros.core.robot import resolve_robot_path, robot_from_dict
+    raw = yaml.safe_load(resolve_robot_path('lab_4prpr').read_text())
+    raw['name'] = 'lab_4prpr_inclined'
+    raw['gravity'] = [float(g) for g in gravity]
+    return robot_from_dict(raw, source=raw['name'])

@@ -312,9 +312,11 @@ class AllocationProblem:
             Desired wrench in ``jacobian.frame`` (N, N, N m).
         slider_accel : array_like, (n_sliders,), optional
             Desired acceleration of every slider of the robot (m/s^2), zero by default
-            (``rhs = equality_mass * a``). Only an active slider of the ``statics`` formulation can be
-            accelerated: a nonzero entry for a locked or passive slider, or any nonzero entry with the
-            ``paper`` formulation, raises :class:`~rcdpr_ros.core.errors.InputError`.
+            (``rhs = equality_mass * (a - g . d)``, the carriage weight along an inclined rail
+            included: :func:`~rcdpr_ros.core.wrench.carriage_gravity`). Only an active slider of the
+            ``statics`` formulation can be accelerated: a nonzero entry for a locked or passive slider,
+            or any nonzero entry with the ``paper`` formulation, raises
+            :class:`~rcdpr_ros.core.errors.InputError`.
         x_prev : array_like, (m,), optional
         """
         rhs = None
@@ -333,11 +335,18 @@ class AllocationProblem:
             check_drivable_slider_accel(acc, jacobian.formulation, status)
             if rows:
                 rhs = jacobian.equality_rhs(acc)
+        elif jacobian.equality_sliders.size and _any_nonzero(getattr(jacobian, 'carriage_gravity', None)):
+            rhs = jacobian.equality_rhs()       # carriage weights along inclined rails
         n_cables = _count_cables(jacobian)
         return cls(matrix=jacobian.matrix, wrench=wrench, lower=jacobian.lower, upper=jacobian.upper,
                    n_cables=n_cables, equality_matrix=jacobian.equality_matrix, equality_rhs=rhs,
                    columns=tuple(jacobian.columns), equality_names=tuple(jacobian.equality_names),
                    x_prev=x_prev, formulation=jacobian.formulation, frame=jacobian.frame)
+
+
+def _any_nonzero(values: np.ndarray | None) -> bool:
+    """Whether an optional array has a nonzero entry."""
+    return values is not None and bool(np.any(values))
 
 
 def _count_cables(jacobian: Any) -> int:

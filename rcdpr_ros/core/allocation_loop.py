@@ -31,7 +31,8 @@ from .errors import ConfigError, InputError
 from .estimation import ConfigurationEstimate, ConfigurationEstimator
 from .robot import ACTIVE, Robot
 from .sim import HOLD_FRACTION
-from .wrench import FORMULATIONS, WrenchJacobian, WrenchKernel, rotate_wrench_rows, wrench_jacobian
+from .wrench import (FORMULATIONS, WrenchJacobian, WrenchKernel, carriage_gravity, rotate_wrench_rows,
+                     wrench_jacobian)
 
 __all__ = ['SliderHoldGains', 'slider_hold_acceleration', 'hold_command', 'command_in_layout',
            'AllocationOutput', 'AllocationLoop', 'COMMAND_FRAMES', 'STATUS_HOLD', 'STATUS_LAST_SAFE']
@@ -112,15 +113,17 @@ def hold_command(robot: Robot, geometry: Any = None, hold_tension: float | None 
     r"""The safe command of the allocator in ``robot.actuator_names`` order (N).
 
     Every cable at ``hold_tension`` (default ``T_min + 10 %`` of the range), clamped to its limits, and
-    every active slider force balancing its cable's rail pull, ``F_j = c_i T_i`` clamped to its limits
-    (so the carriage does not accelerate); ``c_i = 0`` without a geometry.
+    every active slider force balancing its cable's rail pull and its carriage's weight along the rail,
+    ``F_j = c_i T_i - m_j (g . d_j)`` clamped to its limits (so the carriage does not accelerate);
+    ``c_i = 0`` without a geometry.
     """
     lo, hi = robot.tension_min, robot.tension_max
     t = lo + HOLD_FRACTION * (hi - lo) if hold_tension is None else np.clip(float(hold_tension), lo, hi)
     act = list(robot.active_sliders)
     chains = [robot.slider_chains[j] for j in act]
     c = np.zeros(len(act)) if geometry is None else np.asarray(geometry.rail_projection)[chains]
-    f = np.clip(c * t[chains], robot.slider_force_min[act], robot.slider_force_max[act])
+    weight = robot.slider_mass[act] * carriage_gravity(robot)[act]
+    f = np.clip(c * t[chains] - weight, robot.slider_force_min[act], robot.slider_force_max[act])
     return np.concatenate([t, f])
 
 
@@ -277,7 +280,9 @@ class AllocationLoop:
         self._active = tuple(robot.active_sliders)
         self._travel = (robot.slider_travel_min.tolist(), robot.slider_travel_max.tolist())
         k = self._kernel
-        self._rhs_rows = () if k is None else tuple(zip(k.equality_sliders.tolist(), k.equality_mass.tolist()))
+        # (slider, carriage mass, gravity along its rail) of each slider row: rhs = m (a - g . d)
+        self._rhs_rows = () if k is None else tuple(zip(k.equality_sliders.tolist(), k.equality_mass.tolist(),
+                                                        k.carriage_gravity[k.equality_sliders].tolist()))
         self._jacobian = None
         self._platform_matrix = None
 
@@ -512,8 +517,8 @@ class AllocationLoop:
             message = f'wrench {excess:.3g} times beyond the limit of the rig, direction kept'
         kernel, alloc = self._kernel, self.allocator
         if kernel is not None:
-            a = acc.tolist()        # equality_mass * a of each slider row, as WrenchKernel.equality_rhs
-            rhs = [mass * a[j] for j, mass in self._rhs_rows]
+            a = acc.tolist()        # equality_mass * (a - g . d) of each slider row, as WrenchKernel.equality_rhs
+            rhs = [mass * (a[j] - g) for j, mass, g in self._rhs_rows]
             if frame == 'world':
                 x, status = alloc.solve_kernel(kernel, solve_w, rhs)
             else:

@@ -50,8 +50,8 @@ from .argcheck import as_vector, batched_bounds
 from .errors import GeometryError, InputError
 from .kinematics import as_array, cable_geometry
 from .robot import Robot
-from .wrench import (FORMULATIONS, check_drivable_slider_accel, effective_tension_bounds, paper_wrench_matrix,
-                     rotate_wrench_rows, slider_accelerations, wrench_matrix)
+from .wrench import (FORMULATIONS, carriage_gravity, check_drivable_slider_accel, effective_tension_bounds,
+                     paper_wrench_matrix, rotate_wrench_rows, slider_accelerations, wrench_matrix)
 
 #: Largest number of actuators for which the 2^m extreme images are enumerated.
 MAX_ENUMERATED_ACTUATORS = 16
@@ -606,6 +606,11 @@ def aws_generators(robot: Robot, pose: Any, sliders: Any = None, formulation: st
         check_drivable_slider_accel(acc, formulation, robot.slider_status)
     if formulation == 'statics':
         mats = wrench_matrix(robot, pose, sliders, frame, geometry=g)
+        weight = carriage_gravity(robot)
+        if np.any(weight):      # the carriage weights along inclined rails, as an acceleration -g . d
+            acc = slider_accelerations(robot, np.zeros(robot.n_sliders) if slider_accel is None else slider_accel,
+                                       pose.shape[:-1])
+            slider_accel = acc - weight
         lo, hi = effective_tension_bounds(robot, g, slider_accel)
         return mats, lo, hi, robot.cable_names
     if formulation == 'paper':

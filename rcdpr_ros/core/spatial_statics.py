@@ -55,7 +55,7 @@ from .aws import FEASIBILITY_RTOL, wrench_closure
 from .errors import InputError
 from .se3 import SpatialGeometry, spatial_geometry
 from .spatial import SpatialRobot
-from .wrench import WrenchJacobian, effective_tension_bounds, slider_equality_rows
+from .wrench import WrenchJacobian, carriage_gravity, effective_tension_bounds, slider_equality_rows
 
 ROWS6 = ('fx', 'fy', 'fz', 'mx', 'my', 'mz')
 FRAMES = ('world', 'platform')
@@ -133,7 +133,8 @@ def spatial_wrench_jacobian(robot: SpatialRobot, pose: Any, sliders: Any = None,
                           matrix=mat, equality_matrix=eq,
                           equality_names=tuple(names), equality_status=tuple(robot.slider_status[j] for j in sl),
                           equality_sliders=np.array(sl, dtype=int),
-                          equality_mass=np.array(mass, dtype=float), lower=lower, upper=upper, geometry=g)
+                          equality_mass=np.array(mass, dtype=float), lower=lower, upper=upper, geometry=g,
+                          carriage_gravity=carriage_gravity(robot))
 
 
 def spatial_allocation_problem(robot: SpatialRobot, pose: Any, sliders: Any, wrench: Any, frame: str = 'world',
@@ -149,8 +150,7 @@ def spatial_allocation_problem(robot: SpatialRobot, pose: Any, sliders: Any, wre
     jac = spatial_wrench_jacobian(robot, pose, sliders, frame=frame)
     acc = np.zeros(robot.n_sliders) if slider_accel is None else slider_accelerations(robot, slider_accel)
     check_drivable_slider_accel(acc, 'statics', robot.slider_status)
-    eff = acc - carriage_gravity(robot)
-    rhs = jac.equality_mass * eff[jac.equality_sliders] if jac.equality_sliders.size else np.zeros(0)
+    rhs = jac.equality_rhs(acc)       # equality_mass * (a - g . d): the carriage weights included
     return AllocationProblem(matrix=jac.matrix, wrench=wrench, lower=jac.lower, upper=jac.upper,
                              n_cables=robot.n_cables, equality_matrix=jac.equality_matrix, equality_rhs=rhs,
                              columns=tuple(jac.columns), equality_names=tuple(jac.equality_names), x_prev=x_prev,
@@ -385,11 +385,6 @@ def wrench_closure6(wrench_matrices: Any, lower: Any, upper: Any, tol: float = 1
 # ======================================================================================================
 # Robot level
 # ======================================================================================================
-
-def carriage_gravity(robot: SpatialRobot) -> np.ndarray:
-    """Gravity along each slider's rail, ``g . d`` (m/s^2), shape (k,)."""
-    return np.array([robot.gravity @ robot.rail_directions[:, i] for i in robot.slider_chains], dtype=float)
-
 
 def spatial_aws_generators(robot: SpatialRobot, pose: Any, sliders: Any = None, frame: str = 'world',
                            slider_accel: Any = None) -> tuple:

@@ -15,15 +15,18 @@ from ``c_i`` to ``a_i``), and its wrench column is ``(u_i, (R b_i) x u_i)`` in t
 
 The carriage of slider ``j`` (on chain ``i``, rail direction ``d_i``, mass ``m_j``) feels the
 opposite cable force ``-T_i u_i``, the rail's normal reaction (unbounded, does no work along the
-rail) and the actuator force ``F_j`` along ``d_i``. Along the rail:
+rail), its weight ``m_j g`` and the actuator force ``F_j`` along ``d_i``. Along the rail:
 
-.. math:: m_j \ddot s_j = F_j - T_i\,(u_i \cdot d_i)
-          \quad\Longrightarrow\quad F_j = c_i T_i + m_j a_j,\qquad c_i = u_i\cdot d_i .
+.. math:: m_j \ddot s_j = F_j - T_i\,(u_i \cdot d_i) + m_j\, g \cdot d_i
+          \quad\Longrightarrow\quad F_j = c_i T_i + m_j (a_j - g \cdot d_i),\qquad c_i = u_i\cdot d_i .
+
+The weight enters as the acceleration ``-g . d_i`` (:func:`carriage_gravity`; zero on horizontal
+rails, so for every bundled planar robot).
 
 Hence a slider force adds **no** wrench at the platform (its columns in ``matrix`` are zero); it
 must balance the rail component of its cable's pull, which, with ``F_min <= F_j <= F_max``, caps the
 tension that cable can hold. Joint status semantics: *locked*: brake reaction unbounded, no motion,
-no constraint; *active*: ``F_j`` within its limits (one equality row ``F_j - c_i T_i = m_j a_j``);
+no constraint; *active*: ``F_j`` within its limits (one equality row ``F_j - c_i T_i = m_j (a_j - g . d_i)``);
 *passive*: ``F_j = 0`` so ``c_i T_i = 0`` (the cable can only pull when it is perpendicular to the
 rail; one row ``c_i T_i = 0``).
 
@@ -111,7 +114,9 @@ def effective_tension_bounds(robot: Robot, geometry: CableGeometry, slider_accel
                              tol: float = 1e-12) -> tuple:
     r"""Cable tension intervals that keep every slider in equilibrium within its force limits.
 
-    For an active slider ``j`` on chain ``i``: ``F_min <= c_i T_i + m_j a_j <= F_max``; for a passive
+    For an active slider ``j`` on chain ``i``: ``F_min <= c_i T_i + m_j a_j <= F_max``, with ``a_j`` the
+    acceleration to allow for (pass ``a - carriage_gravity(robot)`` for the carriage weight on inclined
+    rails, as :func:`~rcdpr_ros.core.aws.aws_generators` does); for a passive
     one ``c_i T_i = 0`` (so ``T_i = 0`` unless the cable is perpendicular to the rail); locked sliders
     and fixed exit points leave ``[T_min, T_max]``.
 
@@ -154,6 +159,20 @@ def effective_tension_bounds(robot: Robot, geometry: CableGeometry, slider_accel
             lo[..., i] = np.where(perp, lo[..., i], np.maximum(lo[..., i], 0.0))
             hi[..., i] = np.where(perp, hi[..., i], np.minimum(hi[..., i], 0.0))
     return lo, hi
+
+
+def carriage_gravity(robot: Any) -> np.ndarray:
+    """Gravity along each slider's rail, ``g . d_j`` (m/s^2), shape (k,); planar and spatial robots.
+
+    A carriage of mass ``m_j`` feels its weight ``m_j (g . d_j)`` along its rail, so an active slider's
+    equilibrium reads ``F_j - c_i T_i = m_j (a_j - g . d_j)``: the weight enters every formula of the
+    statics model as the acceleration ``-g . d_j`` (:func:`effective_tension_bounds` takes
+    ``a - carriage_gravity(robot)``, :meth:`WrenchJacobian.equality_rhs` adds it). Zero for horizontal
+    rails or in-plane gravity zero (every bundled planar robot). A passive carriage's row stays
+    ``c_i T_i = 0``: on an inclined rail it is only in equilibrium at its end stop.
+    """
+    g = np.asarray(robot.gravity, dtype=float)
+    return np.array([g @ robot.rail_directions[:, i] for i in robot.slider_chains], dtype=float)
 
 
 def slider_accelerations(robot: Robot, slider_accel: Any, batch_shape: tuple = ()) -> np.ndarray:
@@ -292,6 +311,22 @@ def slider_equality_rows(robot: Any, rail_projection: np.ndarray) -> tuple:
     return np.array(rows).reshape(len(rows), m), names, sl, mass
 
 
+def _equality_rhs(mass: np.ndarray, sliders: np.ndarray, gravity: np.ndarray | None, slider_accel: Any,
+                  k: int, exact: bool) -> np.ndarray:
+    """``mass * (a - gravity)[sliders]``: the slider rows' right-hand side (see :func:`carriage_gravity`).
+
+    ``slider_accel`` (k,) (m/s^2), ``None`` for zero; ``exact``: exactly ``k`` values, else at least ``k``.
+    A robot without gravity along its rails gives ``mass * a`` bit for bit.
+    """
+    weight = gravity is not None and bool(np.any(gravity))
+    if slider_accel is None:
+        return mass * -gravity[sliders] if weight else np.zeros(len(mass))
+    a = np.asarray(slider_accel, dtype=float) if not isinstance(slider_accel, str) else None
+    if a is None or a.ndim != 1 or (a.shape[0] != k if exact else a.shape[0] < k) or not np.all(np.isfinite(a)):
+        raise InputError(f'slider_accel: expected one finite acceleration per slider, got {slider_accel!r}')
+    return mass * (a - gravity)[sliders] if weight else mass * a[sliders]
+
+
 @dataclass(frozen=True)
 class WrenchJacobian:
     r"""Wrench Jacobian of one configuration, with everything an allocator needs.
@@ -323,6 +358,9 @@ class WrenchJacobian:
         Actuator bounds: tensions ``[T_min, T_max]``, slider forces ``[F_min, F_max]`` (N).
     geometry : CableGeometry
         The cable geometry it was computed from.
+    carriage_gravity : ndarray, (k,), optional
+        Gravity along each slider's rail (m/s^2, :func:`carriage_gravity`); ``None``: zero. The slider
+        rows' right-hand side is ``equality_mass * (a - carriage_gravity)``.
     """
 
     formulation: str
@@ -338,16 +376,13 @@ class WrenchJacobian:
     lower: np.ndarray
     upper: np.ndarray
     geometry: CableGeometry
+    carriage_gravity: np.ndarray | None = None
 
     def equality_rhs(self, slider_accel: Any = None) -> np.ndarray:
-        """Right-hand side ``equality_mass * a`` for desired slider accelerations ``a`` (k,) (m/s^2)."""
-        if slider_accel is None:
-            return np.zeros(len(self.equality_names))
-        a = np.asarray(slider_accel, dtype=float) if not isinstance(slider_accel, str) else None
-        needed = int(self.equality_sliders.max()) + 1 if self.equality_sliders.size else 0
-        if a is None or a.ndim != 1 or a.shape[0] < needed or not np.all(np.isfinite(a)):
-            raise InputError(f'slider_accel: expected one finite acceleration per slider, got {slider_accel!r}')
-        return self.equality_mass * a[self.equality_sliders]
+        """Right-hand side ``equality_mass * (a - g . d)`` of the slider rows (N) for desired slider
+        accelerations ``a`` (k,) (m/s^2; zero by default), carriage weights included."""
+        return _equality_rhs(self.equality_mass, self.equality_sliders, self.carriage_gravity, slider_accel,
+                             int(self.equality_sliders.max()) + 1 if self.equality_sliders.size else 0, exact=False)
 
     def as_dict(self) -> dict:
         """JSON-ready description (rows, columns, matrix, equality rows, bounds)."""
@@ -395,7 +430,8 @@ def wrench_jacobian(robot: Robot, pose: Any, sliders: Any = None, formulation: s
                           matrix=mat, equality_matrix=eq, equality_names=tuple(names),
                           equality_status=tuple(robot.slider_status[j] for j in sl),
                           equality_sliders=np.array(sl, dtype=int), equality_mass=np.array(mass, dtype=float),
-                          lower=lower, upper=upper, geometry=g)
+                          lower=lower, upper=upper, geometry=g,
+                          carriage_gravity=carriage_gravity(robot) if formulation == 'statics' else None)
 
 
 def _float_literal(value: float) -> str:
@@ -536,6 +572,7 @@ class WrenchKernel:
         self.equality_status = tuple(robot.slider_status[j] for j in sl)
         self.equality_sliders = np.array(sl, dtype=int)
         self.equality_mass = np.array(mass, dtype=float)
+        self.carriage_gravity = carriage_gravity(robot)
         self.stacked = np.zeros((3 + len(names), self.m))
         self.matrix = self.stacked[:3]
         self.equality_matrix = self.stacked[3:]
@@ -602,13 +639,10 @@ class WrenchKernel:
         return InputError(f'sliders: expected {k} finite slider coordinates (m), got {sliders!r}')
 
     def equality_rhs(self, slider_accel: Any = None) -> np.ndarray:
-        """Right-hand side ``equality_mass * a`` of the slider rows (see :meth:`WrenchJacobian.equality_rhs`)."""
-        if slider_accel is None:
-            return np.zeros(len(self.equality_names))
-        a = np.asarray(slider_accel, dtype=float) if not isinstance(slider_accel, str) else None
-        if a is None or a.ndim != 1 or a.shape[0] != self.robot.n_sliders or not np.all(np.isfinite(a)):
-            raise InputError(f'slider_accel: expected one finite acceleration per slider, got {slider_accel!r}')
-        return self.equality_mass * a[self.equality_sliders]
+        """Right-hand side ``equality_mass * (a - g . d)`` of the slider rows (N; see
+        :meth:`WrenchJacobian.equality_rhs`); ``slider_accel`` has exactly one value per slider."""
+        return _equality_rhs(self.equality_mass, self.equality_sliders, self.carriage_gravity, slider_accel,
+                             self.robot.n_sliders, exact=True)
 
     def jacobian(self) -> WrenchJacobian:
         """The last update as a :class:`WrenchJacobian` (copies; geometry recomputed by the reference)."""
@@ -620,4 +654,4 @@ class WrenchKernel:
                               equality_names=self.equality_names, equality_status=self.equality_status,
                               equality_sliders=self.equality_sliders.copy(),
                               equality_mass=self.equality_mass.copy(), lower=self.lower.copy(),
-                              upper=self.upper.copy(), geometry=g)
+                              upper=self.upper.copy(), geometry=g, carriage_gravity=self.carriage_gravity.copy())
