@@ -458,3 +458,86 @@ def test_coming_back_to_a_problem_shape_drops_its_rate_term():
     back = alloc.solve(problem((2.5, -0.2)))
     assert back.status == 'optimal'
     np.testing.assert_allclose(back.x, fresh.x, atol=1e-9)
+
+
+# ------------------------------------------------------------------------------------------------
+# results, validation edges and the lean kernel path
+# ------------------------------------------------------------------------------------------------
+
+def test_every_array_of_a_result_is_read_only():
+    res = TensionAllocator(settings=SETTINGS).solve(problem())
+    for name in ('x', 'tensions', 'slider_forces', 'achieved_wrench'):
+        arr = getattr(res, name)
+        assert not arr.flags.writeable, name
+        with pytest.raises(ValueError):
+            arr[0] = 7.0
+
+
+def test_an_invalid_request_with_fewer_columns_than_the_held_command_holds_nothing():
+    # the previous command has 6 entries; a refused request names 2 columns: neither size fits the
+    # other, so nothing is held (empty arrays), whichever of the two is the longer
+    alloc = TensionAllocator(settings=SETTINGS)
+    alloc.solve(problem())
+    res = alloc.solve_safe(matrix=J[:, :2], wrench=[1.0, 0.0], lower=[1.0, 0.0], upper=[0.0, 1.0], n_cables=2,
+                           columns=('a', 'b'))
+    assert res.status == 'invalid_input' and 'lower[0]' in res.message
+    assert res.x.shape == (0,) and res.tensions.shape == (0,) and res.columns == ()
+    same = alloc.solve_safe(matrix=J, wrench=[3.5, np.nan], lower=np.zeros(6), upper=np.ones(6), n_cables=6,
+                            columns=tuple('abcdef'))
+    assert same.columns == tuple('abcdef') and same.x.shape == (6,)
+
+
+def test_equality_names_must_match_the_rows_in_number_both_ways():
+    base = dict(matrix=J, wrench=[3.5, 0.3], lower=np.zeros(6), upper=np.ones(6), n_cables=6,
+                equality_matrix=np.ones((1, 6)), equality_rhs=[3.0])
+    assert AllocationProblem(**base, equality_names=('row',)).equality_names == ('row',)
+    for names in ((), ('a', 'b')):
+        with pytest.raises(InputError, match=r'equality_names: expected 1 names, got %d' % len(names)):
+            AllocationProblem(**base, equality_names=names)
+
+
+def test_a_problem_of_slider_forces_only_has_zero_cables():
+    prob = AllocationProblem(matrix=J[:, :2], wrench=[1.0, 0.0], lower=np.zeros(2), upper=np.ones(2), n_cables=0)
+    assert prob.n_cables == 0 and prob.n_sliders == 2
+    assert prob.columns == ('slider_force1', 'slider_force2')
+    res = allocate(prob)
+    assert res.status == 'optimal' and res.tensions.shape == (0,)
+    np.testing.assert_allclose(res.slider_forces, [0.5, 0.5], atol=1e-12)   # x1 + x2 = 1, x1 - x2 = 0
+    for bad in (-1, 3):
+        with pytest.raises(InputError, match=r'n_cables: expected an int in \[0, 2\]'):
+            AllocationProblem(matrix=J[:, :2], wrench=[1.0, 0.0], lower=np.zeros(2), upper=np.ones(2),
+                              n_cables=bad)
+
+
+def test_an_absurd_wrench_on_strong_actuators_ends_at_the_vertex_of_its_direction():
+    # bounds of 1 kN: the largest producible wrench norm is ~7 kN, so 1e20 N is absurd and is solved in its
+    # direction. Far out in a direction u the nearest point of the wrench polygon is the vertex maximising
+    # u . (J x): x_i at its upper bound where (J^T u)_i > 0, at its lower bound otherwise
+    u = np.array([0.8, 0.6])
+    res = TensionAllocator(settings=SETTINGS).solve(
+        AllocationProblem(matrix=J, wrench=1e20 * u, lower=np.zeros(6), upper=np.full(6, 1000.0), n_cables=6))
+    assert res.status == 'infeasible_least_violation'
+    np.testing.assert_allclose(res.x, np.where(J.T @ u > 0, 1000.0, 0.0), atol=1e-6)
+
+
+def test_the_kernel_path_sets_up_once_and_then_skips_the_general_solve(monkeypatch):
+    from rcdpr_ros.core.wrench import WrenchKernel
+    robot = load_robot('lab_4prpr')
+    kernel = WrenchKernel(robot, 'world')
+    alloc = TensionAllocator()
+    calls = []
+    real = alloc.solve_fast
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(alloc, 'solve_fast', counting)
+    rhs = np.zeros(kernel.equality_matrix.shape[0])
+    for k, pose in enumerate(([0.0, 0.0, 0.0], [0.01, 0.0, 0.02], [0.02, -0.01, 0.0])):
+        kernel.update(pose)
+        for e in (None, rhs, list(rhs)):
+            x, st = alloc.solve_kernel(kernel, [5.0 + k, 1.0, 0.1], e)
+            assert st == 'optimal' and alloc.last_solver == 'daqp'
+            np.testing.assert_allclose(kernel.matrix @ x, [5.0 + k, 1.0, 0.1], atol=1e-8)
+    assert len(calls) == 1          # the first call sets up; the other eight take the lean path
