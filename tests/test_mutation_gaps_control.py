@@ -106,6 +106,93 @@ def test_a_residual_limit_refuses_the_warm_answer_of_inconsistent_lengths():
         strict.update(HOME, lengths)
 
 
+@pytest.fixture
+def fk_calls(monkeypatch):
+    """Count the estimator's calls of the damped solver (the fallback of its warm Gauss-Newton steps)."""
+    calls = []
+    real = E.forward_kinematics
+
+    def counting(*args, **kwargs):
+        calls.append(kwargs.get('initial_pose'))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(E, 'forward_kinematics', counting)
+    return calls
+
+
+def _fd_length_jacobian(pose, sliders, h=1e-6):
+    return np.column_stack([(cable_lengths(ROBOT, pose + h * e, sliders) - cable_lengths(ROBOT, pose - h * e, sliders))
+                            / (2 * h) for e in np.eye(3)])
+
+
+def _inconsistent_lengths(pose, residual):
+    """Lengths of ``pose`` moved along the left null space of dl/dpose: the least-squares pose is still
+    ``pose`` (to second order) and the largest length residual there is ``residual``."""
+    null = np.linalg.svd(_fd_length_jacobian(pose, HOME))[0][:, -1]
+    return cable_lengths(ROBOT, pose, HOME) + residual * null / np.abs(null).max()
+
+
+def test_the_default_residual_limit_scales_with_the_longest_cable(fk_calls):
+    # limit 1e-6 + 1e-3 * max(lengths) = 1.35e-3 m here (1e-3 * min(lengths) would be 0.94e-3 m): a
+    # residual of 1.2e-3 m is the warm Gauss-Newton answer, 3e-3 m is refused by both solvers
+    from rcdpr_ros.core.errors import KinematicsError
+    pose = np.array([0.2, -0.1, 0.1])
+    lengths = _inconsistent_lengths(pose, 1.2e-3)
+    assert 1e-6 + 1e-3 * lengths.min() < 1.2e-3 < 1e-6 + 1e-3 * lengths.max()
+    e = E.ConfigurationEstimator(ROBOT, initial_pose=pose).update(HOME, lengths)
+    assert fk_calls == [] and e.iterations <= E.ConfigurationEstimator.FAST_ITERATIONS
+    assert e.residual == pytest.approx(1.2e-3, rel=1e-6)
+    np.testing.assert_allclose(e.pose, pose, atol=1e-8)
+    est = E.ConfigurationEstimator(ROBOT, initial_pose=pose)
+    with pytest.raises(KinematicsError, match='did not converge'):
+        est.update(HOME, _inconsistent_lengths(pose, 3e-3))
+    assert len(fk_calls) == 2 and est.last is None        # the damped solver warm, then cold
+
+
+def test_a_residual_exactly_at_the_limit_is_accepted_on_the_warm_path(fk_calls):
+    pose = np.array([0.2, -0.1, 0.1])
+    lengths = _inconsistent_lengths(pose, 1.2e-3)
+    first = E.ConfigurationEstimator(ROBOT, initial_pose=pose).update(HOME, lengths)
+    again = E.ConfigurationEstimator(ROBOT, residual_limit=first.residual, initial_pose=pose).update(HOME, lengths)
+    assert fk_calls == [] and again.residual == first.residual
+    np.testing.assert_array_equal(again.pose, first.pose)
+
+
+def test_the_warm_steps_stop_on_the_largest_pose_step_not_the_smallest(fk_calls):
+    # on the symmetry axis of the rig (y = 0, phi = 0) every Gauss-Newton step is along x only: its y and
+    # phi entries are zero, so only the x entry says whether the iteration has converged
+    pose = np.array([0.2, 0.0, 0.0])
+    e = E.ConfigurationEstimator(ROBOT, initial_pose=[0.25, 0.0, 0.0]).update(HOME, cable_lengths(ROBOT, pose, HOME))
+    assert fk_calls == [] and 2 <= e.iterations <= E.ConfigurationEstimator.FAST_ITERATIONS
+    np.testing.assert_allclose(e.pose, pose, atol=1e-12)
+
+
+def test_a_warm_step_onto_a_cable_of_zero_length_is_left_to_the_damped_solver(fk_calls):
+    # the measured lengths belong to a pose where cable1's attachment sits 0.5 um from its exit point:
+    # the plain steps divide by that length, so the estimator hands the sample to forward_kinematics
+    from rcdpr_ros.core.kinematics import cable_geometry
+    g = cable_geometry(ROBOT, [0.1, -0.05, 0.1], HOME)
+    pose = np.array([g.exit_points[0, 0] - g.arms[0, 0] + 5e-7, g.exit_points[1, 0] - g.arms[1, 0], 0.1])
+    lengths = cable_geometry(ROBOT, pose, HOME, check=False).lengths
+    assert 0.0 < lengths[0] < 1e-6
+    e = E.ConfigurationEstimator(ROBOT, initial_pose=pose).update(HOME, lengths)
+    assert len(fk_calls) == 1 and fk_calls[0] is not None        # warm-started damped solver
+    np.testing.assert_allclose(e.pose, pose, atol=1e-12)
+
+
+@pytest.mark.parametrize('bad', [0.0, -0.5])
+def test_a_non_positive_length_is_refused_even_where_any_warm_answer_would_pass(bad, fk_calls):
+    # a step tolerance and a residual limit so loose that the first Gauss-Newton step is accepted: the
+    # length check itself must refuse the sample, before any solver runs
+    pose = np.array([0.1, -0.1, 0.05])
+    lengths = cable_lengths(ROBOT, pose, HOME)
+    lengths[2] = bad
+    est = E.ConfigurationEstimator(ROBOT, tolerance=10.0, residual_limit=100.0, initial_pose=pose)
+    with pytest.raises(InputError, match=r'^lengths: must be > 0'):
+        est.update(HOME, lengths)
+    assert fk_calls == [] and est.last is None
+
+
 @pytest.mark.parametrize('tolerance', [0.0, -1e-9, float('nan'), float('inf')])
 def test_the_estimator_tolerance_must_be_finite_and_positive(tolerance):
     with pytest.raises(ConfigError, match=r'^tolerance: must be finite and > 0'):
@@ -155,6 +242,51 @@ def test_the_guard_refuses_an_answer_below_one_lower_bound():
     out, status, message = loop.guard(bad, 'optimal')
     assert status == AL.STATUS_LAST_SAFE and 'outside the bounds' in message
     np.testing.assert_array_equal(out, good.command)
+
+
+def test_the_hold_reference_advances_at_most_a_tenth_of_a_second_per_cycle():
+    # target 0.3 m away, reference speed 0.2 m/s: 20 mm per cycle, whatever the gap between the cycles
+    loop = _loop()
+    assert loop.hold.max_speed == 0.2
+    loop.set_slider_targets(['slider1'], [HOME[0] - 0.3], None, now=1.0)
+    loop.slider_accelerations(1.0)                         # first cycle: dt = 0
+    assert loop.reference[0] == pytest.approx(HOME[0])
+    for now, k in ((1.05, 1), (1.55, 2), (4.0, 3)):          # 50 ms, then gaps of 0.5 s and 2.45 s
+        loop.slider_accelerations(now)
+        assert loop.reference[0] == pytest.approx(HOME[0] - 0.01 - 0.02 * (k - 1), abs=1e-12)
+
+
+@pytest.mark.parametrize('wrench', [[0.5, np.inf, 0.0], [1.0, np.nan, 0.0], [5.0, 0.5, np.inf], [2.0, 1.0, np.nan],
+                                    [-np.inf, 0.0, 0.0]])
+def test_a_wrench_command_with_one_non_finite_entry_is_refused(wrench):
+    loop = _loop()
+    with pytest.raises(InputError, match='wrench'):
+        loop.command(np.array(wrench), now=0.0)
+    assert loop.last_safe is None
+
+
+@pytest.mark.parametrize('wrench, excess', [([8000.0, 0.0, 0.0], 2.0), ([0.0, -12000.0, 0.0], 3.0),
+                                            ([6000.0, 8000.0, 0.0], 2.5), ([0.0, 0.0, 2000.0], 2.0),
+                                            ([0.0, 0.0, -1500.0], 1.5)])
+def test_a_wrench_beyond_the_rig_is_scaled_by_its_larger_excess(wrench, excess):
+    # limits: 10 x the summed tension maxima (4 x 100 N) for the force, times the largest attachment
+    # radius (0.25 m) for the moment
+    loop = _loop()
+    assert loop.robot.tension_max.sum() == 400.0
+    radius = np.max(np.hypot(ROBOT.attachments[0], ROBOT.attachments[1]))
+    assert 10.0 * 400.0 * radius == pytest.approx(1000.0)
+    out = loop.command(wrench, now=0.0)
+    assert out.message.startswith(f'wrench {excess:.3g} times beyond the limit of the rig, direction kept')
+    normal = loop.command(np.array(wrench) / (1.01 * excess), now=0.0)
+    assert 'beyond the limit' not in normal.message
+
+
+def test_slider_hold_gains_need_a_positive_acceleration_and_speed_limit():
+    from rcdpr_ros.core.allocation_loop import SliderHoldGains
+    assert SliderHoldGains(kp=0.0, kd=0.0).kp == 0.0
+    for name in ('max_accel', 'max_speed'):
+        with pytest.raises(ConfigError, match=name):
+            SliderHoldGains(**{name: 0.0})
 
 
 # ------------------------------------------------------------------------------------------------
@@ -230,3 +362,73 @@ def test_a_slider_activated_before_any_estimate_takes_its_measured_position_as_t
     assert loop.targets[0] == pytest.approx(sliders[0])
     acc = loop.slider_accelerations(0.0)
     assert np.all(np.isfinite(acc)) and acc[0] == 0.0
+
+
+def test_pose_control_settings_are_frozen_and_need_a_positive_max_speed():
+    import dataclasses
+    from rcdpr_ros.core.pose_control import PoseControlSettings
+    st = PoseControlSettings(GAINS)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        st.aws_usage = 0.5
+    assert st.aws_usage == 0.8
+    for speed in ((0.25, 0.0, 0.5), 0.0, (0.25, -0.1, 0.5)):
+        with pytest.raises(ConfigError, match=r'^PoseControlSettings\.max_speed'):
+            PoseControlSettings(GAINS, max_speed=speed)
+    np.testing.assert_array_equal(PoseControlSettings(GAINS, max_speed=1e-6).max_speed, np.full(3, 1e-6))
+
+
+def test_the_integrator_takes_at_most_one_tenth_of_a_second_per_cycle():
+    from rcdpr_ros.core.pose_control import PoseControlLoop, PoseControlSettings, PoseGains
+    gains = PoseGains(kp=[50.0, 50.0, 1.5], kd=[18.0, 18.0, 0.45], ki=[20.0, 20.0, 0.5],
+                      integral_limit=[10.0, 10.0, 1.0])
+    ctl = PoseControlLoop(ROBOT, PoseControlSettings(gains))
+    assert ctl.MAX_INTEGRATION_STEP_S == 0.1
+    hold = np.array([0.15, -0.1, 0.05])
+    pose = hold - np.array([0.004, -0.002, 0.01])
+    ctl.hold(hold, HOME, 10.0)
+    ctl.step(pose, np.zeros(3), HOME, 10.0)                 # first cycle: nothing integrated
+    for now, dt in ((10.05, 0.05), (10.75, 0.1), (12.0, 0.1)):
+        before = ctl.integral.copy()
+        assert ctl.step(pose, np.zeros(3), HOME, now).scale == 1.0
+        np.testing.assert_allclose(ctl.integral - before, np.array([20.0, 20.0, 0.5]) * (hold - pose) * dt,
+                                   rtol=1e-9, atol=1e-15)
+
+
+def _flat_margins(ctl, value):
+    """Replace the loop's capacity margins by ``value`` everywhere."""
+    ctl._margins = lambda poses, sliders: np.full(np.shape(poses)[:-1], float(value))
+
+
+def test_a_goal_whose_margin_equals_the_feasibility_threshold_is_accepted():
+    from rcdpr_ros.core.aws import robot_feasibility_threshold
+    from rcdpr_ros.core.pose_control import PoseControlLoop, PoseControlSettings
+    ctl = PoseControlLoop(ROBOT, PoseControlSettings(GAINS, margin_threshold=-1e9, margin_target=-1e9))
+    threshold = robot_feasibility_threshold(ROBOT, None)
+    _flat_margins(ctl, threshold)
+    decision = ctl.set_goal([0.2, -0.1, 0.1], [0.1, 0.05, 0.0], HOME, 0.0)
+    assert decision.accepted, decision.reason
+    assert decision.margin_planned == threshold and decision.path_margin == threshold
+    _flat_margins(ctl, np.nextafter(threshold, -np.inf))
+    refused = ctl.set_goal([0.2, -0.1, 0.1], [0.1, 0.05, 0.0], HOME, 1.0)
+    assert not refused.accepted and 'not wrench-feasible' in refused.reason
+
+
+def test_the_best_path_wins_by_any_margin_above_the_tie_band():
+    # margin -0.5 * t_pose * (1 - t_slider) (t: progress of the pose and of slider1 along the move):
+    # moving together has a smallest margin of -0.125 (half way), sliders first 0, pose first -0.5
+    from rcdpr_ros.core.pose_control import PoseControlLoop, PoseControlSettings
+    ctl = PoseControlLoop(ROBOT, PoseControlSettings(GAINS))
+    p0, goal = np.array([0.1, 0.05, 0.0]), np.array([0.3, 0.05, 0.0])
+    s_goal = HOME + np.array([0.2, 0.0, 0.0, 0.0])
+
+    def margins(poses, sliders):
+        t_pose = (np.asarray(poses)[..., 0] - p0[0]) / (goal[0] - p0[0])
+        t_slider = (np.asarray(sliders)[..., 0] - HOME[0]) / 0.2
+        return -0.5 * t_pose * (1.0 - t_slider)
+
+    ctl._margins = margins
+    name, worst, legs = ctl._best_path(goal, p0, HOME, s_goal, True)
+    assert name == 'sliders_first' and worst == pytest.approx(0.0, abs=1e-12) and len(legs) == 2
+    np.testing.assert_allclose(legs[0][1], np.concatenate([p0, s_goal]))
+    name, worst, _ = ctl._best_path(goal, p0, HOME, s_goal, False)
+    assert name == 'together' and worst == pytest.approx(-0.125, abs=1e-12)
