@@ -220,17 +220,22 @@ def test_an_answer_out_of_bounds_in_one_entry_is_rejected(monkeypatch):
     np.testing.assert_allclose(res.x, x_opt, atol=1e-9)
 
 
-def test_an_answer_within_the_bound_tolerance_band_is_kept_and_clipped(monkeypatch):
+@pytest.mark.parametrize('past, kept', [(5e-9, True), (9e-9, False)])
+def test_an_answer_within_the_bound_tolerance_band_is_kept_and_clipped(monkeypatch, past, kept):
     # the acceptance band of a bound is tol * (1 + |bound|) = 2 * 3.5e-9 N here (tol = 1e-9 * |b|_inf);
-    # an answer 5e-9 N past an upper bound (wrench still met) is the primary solver's, clipped
+    # an answer 5e-9 N past an upper bound (wrench still met) is the primary solver's, clipped; 9e-9 N
+    # past it is a failure of the primary solver, and DAQP answers
     x_opt = reference_optimum()
     null = np.linalg.svd(J)[2][-1]
     null = null if null[:3].max() > 0 else -null
-    near = x_opt + 5e-9 / null[:3].max() * null
-    assert np.max(near - 1.0) == pytest.approx(5e-9, rel=1e-6) and np.allclose(J @ near, [3.5, 0.3], atol=1e-15)
+    near = x_opt + past / null[:3].max() * null
+    assert np.max(near - 1.0) == pytest.approx(past, rel=1e-6) and np.allclose(J @ near, [3.5, 0.3], atol=1e-15)
     quadprog_answers(monkeypatch, near)
     res = TensionAllocator('quadprog', settings=SETTINGS).solve(problem())
-    assert (res.status, res.solver, res.message) == ('optimal', 'quadprog', '')
+    if kept:
+        assert (res.status, res.solver, res.message) == ('optimal', 'quadprog', '')
+    else:
+        assert res.status == 'optimal' and res.solver == 'daqp' and 'quadprog: answer rejected' in res.message
     assert np.all(res.x <= 1.0) and np.all(res.x >= 0.0)
     np.testing.assert_allclose(res.x, x_opt, atol=1e-8)
 
@@ -541,3 +546,45 @@ def test_the_kernel_path_sets_up_once_and_then_skips_the_general_solve(monkeypat
             assert st == 'optimal' and alloc.last_solver == 'daqp'
             np.testing.assert_allclose(kernel.matrix @ x, [5.0 + k, 1.0, 0.1], atol=1e-8)
     assert len(calls) == 1          # the first call sets up; the other eight take the lean path
+
+
+def test_ok_is_a_flag_of_the_status():
+    good = allocate(problem(), settings=SETTINGS)
+    bad = allocate(problem((50.0, 0.3)), settings=SETTINGS)
+    assert good.ok is True and bad.ok is False
+    assert (good.status, bad.status) == ('optimal', 'infeasible_least_violation')
+
+
+def test_a_residual_equal_to_the_tolerance_is_accepted(monkeypatch):
+    # one cable, one row, no wrench: x = 1e-9 leaves a residual of exactly 1e-9 = feasibility_tolerance * 1
+    prob = AllocationProblem(matrix=[[1.0]], wrench=[0.0], lower=[0.0], upper=[1.0], n_cables=1)
+    x = np.array([1e-9])
+    assert np.linalg.norm(prob.matrix @ x - prob.wrench) == 1e-9
+    quadprog_answers(monkeypatch, x)
+    res = TensionAllocator('quadprog').solve(prob)
+    assert (res.status, res.solver, res.message) == ('optimal', 'quadprog', '')
+    assert res.x[0] == 1e-9
+
+
+def test_one_equality_row_of_one_entry_is_kept_and_an_empty_one_means_none():
+    one = AllocationProblem(matrix=[[1.0, 1.0]], wrench=[2.0], lower=[0.0, -5.0], upper=[5.0, 5.0], n_cables=1,
+                            equality_matrix=[[1.0, -1.0]], equality_rhs=[1.0])
+    assert one.equality_matrix.shape == (1, 2)
+    np.testing.assert_allclose(allocate(one).x, [1.5, 0.5], atol=1e-12)          # T + F = 2, T - F = 1
+    single = AllocationProblem(matrix=[[1.0]], wrench=[0.5], lower=[0.0], upper=[1.0], n_cables=1,
+                               equality_matrix=[[2.0]], equality_rhs=[1.0])
+    assert single.equality_matrix.shape == (1, 1) and single.equality_rhs.shape == (1,)
+    for empty in (np.zeros((0, 6)), np.zeros((6, 0)), np.zeros((0, 0))):
+        prob = AllocationProblem(matrix=J, wrench=[3.5, 0.3], lower=np.zeros(6), upper=np.ones(6), n_cables=6,
+                                 equality_matrix=empty)
+        assert prob.equality_matrix.shape == (0, 6) and prob.equality_rhs.shape == (0,)
+
+
+def test_the_default_slider_force_weight_equals_the_tension_weight():
+    # min T^2 + w_f F^2 subject to T + F = 2 (T_ref = 0): T = 2 w_f / (1 + w_f), so T = F = 1 for w_f = 1
+    prob = AllocationProblem(matrix=[[1.0, 1.0]], wrench=[2.0], lower=[0.0, -5.0], upper=[5.0, 5.0], n_cables=1)
+    res = allocate(prob, settings=AllocationSettings(tension_reference=0.0))
+    np.testing.assert_allclose(res.x, [1.0, 1.0], atol=1e-12)
+    assert res.objective == pytest.approx(2.0, rel=1e-12)
+    heavy = allocate(prob, settings=AllocationSettings(tension_reference=0.0, slider_force_weight=3.0))
+    np.testing.assert_allclose(heavy.x, [1.5, 0.5], atol=1e-12)
