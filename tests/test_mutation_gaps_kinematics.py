@@ -263,3 +263,38 @@ def test_fk_gives_up_when_the_damping_passes_1e8():
     with np.errstate(over='ignore', invalid='ignore'), pytest.raises(KinematicsError) as err:
         forward_kinematics(robot, np.full(4, 1e200), initial_pose=[0.3, -0.2, 0.1], max_iterations=50)
     assert err.value.iterations == 15
+
+
+def test_fk_keeps_the_first_of_equally_good_cold_starts(monkeypatch):
+    # the orientation scan lists its starts best first, so among starts that converge to the same
+    # residual the first one's answer is kept. The solver is replaced by one that converges at every
+    # start with one residual (its answer: the start itself, its iteration count: the start's rank)
+    from rcdpr_ros.core import kinematics
+    robot = load_robot(ROBOT)
+    starts = [np.array([0.1, -0.1, 0.2]), np.array([-0.2, 0.1, 0.0]), np.array([0.05, 0.05, -0.3])]
+    monkeypatch.setattr(kinematics, 'cold_start_poses', lambda *a, **k: [s.copy() for s in starts])
+    rank = {tuple(s): k for k, s in enumerate(starts)}
+    monkeypatch.setattr(kinematics, '_levenberg_marquardt',
+                        lambda robot, lengths, s, x0, tol, it: (x0.copy(), 1e-5, 1 + rank[tuple(x0)], True))
+    fk = forward_kinematics(robot, cable_lengths(robot, [0.0, 0.0, 0.0]))
+    np.testing.assert_array_equal(fk.pose, starts[0])
+    assert (fk.residual, fk.iterations) == (1e-5, 1)
+
+
+def test_fk_starts_at_the_frame_centre_when_the_scan_finds_no_start(monkeypatch):
+    from rcdpr_ros.core import kinematics
+    robot = load_robot(ROBOT)
+    seen = []
+    real = kinematics._levenberg_marquardt
+
+    def recording(robot, lengths, s, x0, tol, it):
+        seen.append(np.array(x0))
+        return real(robot, lengths, s, x0, tol, it)
+
+    monkeypatch.setattr(kinematics, 'cold_start_poses', lambda *a, **k: np.zeros((0, 3)))
+    monkeypatch.setattr(kinematics, '_levenberg_marquardt', recording)
+    pose = np.array([0.12, -0.08, 0.1])
+    fk = forward_kinematics(robot, cable_lengths(robot, pose))
+    assert len(seen) == 1
+    np.testing.assert_array_equal(seen[0], np.zeros(3))
+    np.testing.assert_allclose(fk.pose, pose, atol=1e-9)
