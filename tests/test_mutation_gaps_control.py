@@ -289,6 +289,59 @@ def test_slider_hold_gains_need_a_positive_acceleration_and_speed_limit():
             SliderHoldGains(**{name: 0.0})
 
 
+def test_targets_faster_than_the_reference_speed_by_hand_values():
+    # slider1 and slider2 targets at their positions, moving at -1 and +1 m/s (5 x the 0.2 m/s reference
+    # speed): after 20 ms each reference has reached its extrapolated target (a step of speed * dt) with
+    # the velocity clipped to +-0.2 m/s; the hold law gives kp * (ref - s) + kd * (v_ref - v)
+    loop = _loop()
+    h = loop.hold
+    assert (h.kp, h.kd, h.max_accel, h.max_speed) == (25.0, 9.0, 4.0, 0.2)
+    assert loop.set_slider_targets(['slider1', 'slider2'], [HOME[0], HOME[1]], [-1.0, 1.0], now=1.0) == []
+    np.testing.assert_allclose(loop.slider_accelerations(1.0), [-1.8, 1.8, 0.0, 0.0], atol=1e-12)
+    acc = loop.slider_accelerations(1.02)
+    np.testing.assert_allclose(loop.reference, HOME + [-0.02, 0.02, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(loop.reference_velocity, [-0.2, 0.2, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(acc, [25.0 * -0.02 + 9.0 * -0.2, 25.0 * 0.02 + 9.0 * 0.2, 0.0, 0.0], atol=1e-12)
+
+
+def test_the_hold_law_and_the_hold_command_by_hand_values():
+    from rcdpr_ros.core import allocation_loop as AL
+    # a target at rest by default: clip(25 * 0.1 + 9 * (0 - 0.1), +-4) = 1.6
+    np.testing.assert_allclose(AL.slider_hold_acceleration([0.5], [0.4], [0.1], 25.0, 9.0, 4.0), [1.6], atol=1e-12)
+    np.testing.assert_allclose(AL.slider_hold_acceleration([0.5], [0.4], [0.1], 25.0, 9.0, 4.0, 0.1), [2.5],
+                               atol=1e-12)
+    # T_min + 10 % of the range (0.5 + 0.1 * 99.5 N); no geometry: no rail pull to balance
+    assert AL.HOLD_FRACTION == 0.1
+    np.testing.assert_allclose(AL.hold_command(ROBOT), [10.45] * 4 + [0.0] * 4, atol=1e-12)
+
+
+def test_the_guard_band_scales_with_the_larger_bound_magnitude():
+    # cable bounds [0.5, 100] N: band 1e-9 * (1 + 100) = 1.01e-7 N (with the smaller magnitude it would
+    # be 1.5e-9 N). 5e-8 N over the upper bound is clipped onto it and sent; 2e-7 N over is refused
+    from rcdpr_ros.core import allocation_loop as AL
+    loop = _loop()
+    good = loop.command([2.0, 0.0, 0.0], now=0.0).command
+    near = good.copy()
+    near[0] = 100.0 + 5e-8
+    out, status, message = loop.guard(near.copy(), 'optimal')
+    assert (status, message) == ('optimal', '') and out[0] == 100.0
+    far = good.copy()
+    far[0] = 100.0 + 2e-7
+    out, status, message = loop.guard(far, 'optimal')
+    assert status == AL.STATUS_LAST_SAFE and 'outside the bounds' in message
+
+
+def test_the_command_message_is_the_allocator_message_with_the_scaling_note_first():
+    loop = _loop()
+    out = loop.command([500.0, 0.0, 0.0], now=0.0)             # beyond reach, within the rig's limit
+    assert out.status == 'infeasible_least_violation'
+    assert out.message == loop.allocator.last_message and out.message.startswith('daqp: infeasible')
+    huge = loop.command([8000.0, 0.0, 0.0], now=0.0)
+    assert huge.message == ('wrench 2 times beyond the limit of the rig, direction kept; '
+                            + loop.allocator.last_message)
+    assert loop.command([2.0, 0.0, 0.0], now=0.0).message == ''
+
+
 # ------------------------------------------------------------------------------------------------
 # pose control: the minimum-jerk reference by hand values, the settings ranges at their edges
 # ------------------------------------------------------------------------------------------------
