@@ -10,6 +10,7 @@ import pytest
 
 from rcdpr_ros.core.allocation import AllocationProblem, TensionAllocator
 from rcdpr_ros.core.qp_backends import least_squares_with_equalities
+from test_mutation_gaps_allocation import FakeModel
 
 
 @pytest.mark.parametrize('residual, accepted', [(7e-9, True), (9e-9, False)])
@@ -74,3 +75,90 @@ def test_the_null_space_method_takes_a_fixed_entry_within_its_bound_tolerance(of
         np.testing.assert_allclose(x, [0.0, 0.5, 0.5], atol=1e-15)      # clipped onto the bound
     else:
         assert x is None
+
+
+def test_the_null_space_method_takes_a_fixed_entry_exactly_at_its_upper_tolerance():
+    # x_0 = b_0 = 1 + 2e-12, the upper bound 1 plus its tolerance 1e-12 * (1 + 1) to the last bit
+    from rcdpr_ros.core.qp_backends import nullspace_solution
+    A = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+    edge = 1.0 + 1e-12 * (1.0 + 1.0)
+    x = nullspace_solution(A, [edge, 1.0], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0], np.ones(3), [0.0, 0.5, 0.5])
+    np.testing.assert_allclose(x, [1.0, 0.5, 0.5], atol=1e-15)        # clipped onto the bound
+    assert nullspace_solution(A, [np.nextafter(edge, 2.0), 1.0], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0], np.ones(3),
+                              [0.0, 0.5, 0.5]) is None
+
+
+def test_the_equality_least_squares_gives_daqp_a_proximal_term_scaled_by_the_hessian(monkeypatch):
+    # H = 2 J^T J has the largest diagonal entry 2 * 2^2 = 8: the proximal weight is 1e-3 * 8, with
+    # 5000 iterations (five times DAQP's default) and the allocator's primal tolerance
+    from rcdpr_ros.core.qp_backends import DAQP_PRIMAL_TOL
+    seen = {}
+    real = daqp.solve
+
+    def recording(*args, **kwargs):
+        seen.update(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(daqp, 'solve', recording)
+    J, w = np.array([[2.0, 0.0, 1.0], [0.0, 1.0, 1.0]]), np.array([3.0, 1.0])
+    E, e = np.array([[1.0, -1.0, 0.0]]), np.array([0.5])
+    x = least_squares_with_equalities(J, w, E, e, np.zeros(3), np.full(3, 5.0))
+    assert seen == {'eps_prox': 1e-3 * 8.0, 'primal_tol': DAQP_PRIMAL_TOL, 'iter_limit': 5000}
+    np.testing.assert_allclose(E @ x, e, atol=1e-9)
+    np.testing.assert_allclose(J @ x, w, atol=1e-7)             # feasible here: the wrench is met
+
+
+class _SetupSays(FakeModel):
+    """The allocator tests' ``daqp.Model`` wrapper, whose ``setup`` reports the exit flag ``flag``."""
+
+    setup_flag = -1
+
+    def setup(self, *args, **kwargs):
+        super().setup(*args, **kwargs)
+        return _SetupSays.setup_flag
+
+
+@pytest.mark.parametrize('flag', [-1, -3])
+def test_a_persistent_model_whose_setup_reports_failure_is_not_used(monkeypatch, flag):
+    J = np.array([[1.0, 1.0, 1.0, 1.0], [1.0, -1.0, 0.5, -0.5]])
+    prob = AllocationProblem(matrix=J, wrench=[2.0, 0.1], lower=np.zeros(4), upper=np.ones(4), n_cables=4)
+    good = TensionAllocator().solve(prob)
+    assert (good.solver, good.status) == ('daqp', 'optimal')
+    monkeypatch.setattr(_SetupSays, 'setup_flag', flag)
+    monkeypatch.setattr(daqp, 'Model', _SetupSays)
+    res = TensionAllocator().solve(prob)
+    assert res.message.startswith('daqp: ')          # the hot path says why it was not used
+    np.testing.assert_allclose(res.x, good.x, atol=1e-8)
+
+
+class _RecordingOsqp:
+    """``osqp.OSQP`` that records the keywords of every ``update``."""
+
+    real = osqp.OSQP
+    updates: list = []
+
+    def __init__(self, *args, **kwargs):
+        self._solver = self.real(*args, **kwargs)
+
+    def setup(self, *args, **kwargs):
+        return self._solver.setup(*args, **kwargs)
+
+    def update(self, **kwargs):
+        _RecordingOsqp.updates.append(sorted(kwargs))
+        return self._solver.update(**kwargs)
+
+    def solve(self, *args, **kwargs):
+        return self._solver.solve(*args, **kwargs)
+
+
+def test_osqp_gets_a_new_hessian_only_when_it_changed(monkeypatch):
+    from rcdpr_ros.core.allocation import AllocationSettings
+    monkeypatch.setattr(_RecordingOsqp, 'updates', [])
+    monkeypatch.setattr(osqp, 'OSQP', _RecordingOsqp)
+    J = np.array([[1.0, 1.0, 1.0, 1.0], [1.0, -1.0, 0.5, -0.5]])
+    alloc = TensionAllocator('osqp', AllocationSettings(rate_weight=0.5))
+    for k in range(3):     # no rate term at first (no previous command), then the same Hessian twice
+        res = alloc.solve(AllocationProblem(matrix=J, wrench=[2.0 + 0.1 * k, 0.1], lower=np.zeros(4),
+                                            upper=np.ones(4), n_cables=4))
+        assert (res.solver, res.status) == ('osqp', 'optimal')
+    assert _RecordingOsqp.updates == [['Ax', 'Px', 'l', 'q', 'u'], ['Ax', 'l', 'q', 'u']]
