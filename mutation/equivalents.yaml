@@ -188,6 +188,12 @@
   reason: >-
     the result codes are OK = 0, INFEASIBLE = 1 and FAILED = 2, so "code <= OK" holds exactly when
     "code == OK" does.
+- module: argcheck
+  operator: NumberReplacer
+  line: v = v.reshape(-1)
+  reason: >-
+    numpy's reshape reads any negative size as the one unknown dimension, so reshape(-2) is
+    reshape(-1): the same flat view; reshape(0) raises and is killed.
 - module: '*'
   operator: NumberReplacer
   line: i = int(np.argmin(np.min(lengths.reshape(-1, robot.n_cables), axis=0)))
@@ -237,3 +243,16 @@
   reason: >-
     the frame was checked to be 'world' or 'platform' just before, and 'world' <= 'platform' is False
     while 'platform' <= 'platform' is True: the same flag for both frames.
+- module: allocation_loop
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if not math.isfinite(v) or v < 0 or (positive and v == 0):'
+  definition: __post_init__
+  reason: >-
+    a negative v is refused by "v < 0" before this test, so here v >= 0 (or NaN, refused by isfinite
+    first) and "v <= 0" holds exactly when "v == 0".
+- module: allocation_loop
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if now == ACTIVE and was != ACTIVE:'
+  reason: >-
+    a slider status is one of 'active', 'passive', 'locked' (the robot refuses any other); both others
+    sort after 'active', so "now <= 'active'" holds exactly when "now == 'active'".

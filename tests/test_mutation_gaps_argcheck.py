@@ -109,6 +109,8 @@ def test_as_vector_shapes_broadcast_and_views():
         as_vector([1.0, 2.0], 'v', 3, broadcast=True)
     with pytest.raises(InputError, match=r'^v: expected 3 values, got 2$'):
         as_vector([1.0, 2.0], 'v', 3)
+    with pytest.raises(InputError, match=r'^v: expected 3 values, got 4$'):      # too many, not only too few
+        as_vector([1.0, 2.0, 3.0, 4.0], 'v', 3)
     with pytest.raises(InputError, match=r"^v: not numeric \('x'\)$"):
         as_vector('x', 'v')
     src = np.array([1.0, 2.0, 3.0])

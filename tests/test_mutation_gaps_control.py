@@ -232,6 +232,17 @@ def test_a_slider_activated_again_holds_still():
     assert loop.targets[0] == pytest.approx(HOME[0])
 
 
+def test_a_slider_locked_while_its_target_moves_keeps_no_target_and_no_velocity():
+    loop = _loop()
+    loop.set_slider_targets(['slider1'], [HOME[0] - 0.3], [-0.2], now=0.0)
+    loop.slider_accelerations(0.0)
+    loop.slider_accelerations(0.05)
+    assert loop.reference_velocity[0] == pytest.approx(-0.2) and loop.target_velocities[0] == -0.2
+    loop.set_robot(ROBOT.with_slider_status(['locked', 'active', 'active', 'active']))
+    assert np.isnan(loop.targets[0]) and np.isnan(loop.reference[0])
+    assert loop.target_velocities[0] == 0.0 and loop.reference_velocity[0] == 0.0
+
+
 def test_the_guard_refuses_an_answer_below_one_lower_bound():
     from rcdpr_ros.core import allocation_loop as AL
     loop = _loop()
