@@ -256,3 +256,14 @@
   reason: >-
     a slider status is one of 'active', 'passive', 'locked' (the robot refuses any other); both others
     sort after 'active', so "now <= 'active'" holds exactly when "now == 'active'".
+- module: allocation_loop
+  operator: ReplaceComparisonOperator_Gt_GtE
+  line: acc[j] = -amax if a < -amax else (amax if a > amax else a)
+  reason: where a equals amax, "a >= amax" gives amax and "a > amax" gives a, the same value.
+- module: qp_backends
+  operator: ReplaceComparisonOperator_Gt_NotEq
+  line: 'if not np.any(viol > 0.0):'
+  definition: closed_form_solution
+  reason: >-
+    viol holds 0 or a violation above bound_tol (>= 0) divided by a positive span, so no entry is
+    negative or NaN and "!= 0" selects the entries "> 0" does.

@@ -310,6 +310,20 @@ def test_solve_fast_refuses_one_non_finite_bound_after_a_good_cycle(index, which
     np.testing.assert_array_equal(alloc.x_prev, x)      # the refused cycle changed nothing
 
 
+def test_solve_fast_refuses_one_infinite_lower_bound_even_when_daqp_would_answer(fake_model):
+    # a warm model answers whatever its bounds (here: a finite answer with a success flag), so the bounds
+    # are checked before it is asked: one lower bound of -inf among finite ones is refused
+    alloc = TensionAllocator()
+    x, status = alloc.solve_fast(J, np.array([3.5, 0.3]), np.zeros(6), np.ones(6), 6)
+    assert status == 'optimal'
+    fake_model.x_override = lambda x: np.full(6, 0.5)
+    lower = np.zeros(6)
+    lower[4] = -np.inf
+    with pytest.raises(InputError, match='lower'):
+        alloc.solve_fast(J, np.array([3.5, 0.3]), lower, np.ones(6), 6)
+    np.testing.assert_array_equal(alloc.x_prev, x)
+
+
 def test_one_zero_width_bound_among_free_ones_is_solved_exactly():
     # one fixed entry (lower == upper) next to free ones: still an exact optimum
     lo, hi = np.zeros(6), np.ones(6)

@@ -276,6 +276,14 @@ def test_a_wrench_command_with_one_non_finite_entry_is_refused(wrench):
     assert loop.last_safe is None
 
 
+def test_the_command_keeps_its_own_copy_of_the_requested_wrench():
+    loop = _loop()
+    wrench = np.array([2.0, 1.0, 0.1])
+    out = loop.command(wrench, now=0.0)
+    wrench[:] = [50.0, -50.0, 5.0]                  # the caller reuses its buffer for the next command
+    np.testing.assert_array_equal(out.requested, [2.0, 1.0, 0.1])
+
+
 @pytest.mark.parametrize('wrench, excess', [([8000.0, 0.0, 0.0], 2.0), ([0.0, -12000.0, 0.0], 3.0),
                                             ([6000.0, 8000.0, 0.0], 2.5), ([0.0, 0.0, 2000.0], 2.0),
                                             ([0.0, 0.0, -1500.0], 1.5)])
