@@ -214,16 +214,6 @@
   reason: >-
     daqp's Model.setup returns 1 on success and a negative code on failure (its exit flags), never 0,
     so "flag <= 0" and "flag < 0" refuse the same setups.
-- module: estimation
-  operator: ReplaceComparisonOperator_Eq_Lt
-  line: 'if robot.n_cables == 3:'
-  reason: >-
-    the loader refuses a planar robot with fewer than DOF + 1 = 4 chains, so n_cables is at least 4:
-    "== 3", "< 3" and "<= 3" are all false and the least-squares branch runs.
-- module: estimation
-  operator: ReplaceComparisonOperator_Eq_LtE
-  line: 'if robot.n_cables == 3:'
-  reason: n_cables >= 4 for every robot the loader accepts, so "<= 3" is false like "== 3".
 - module: pose_control
   operator: ReplaceComparisonOperator_Gt_NotEq
   line: 'if np.any(gains.ki > 0) and scale >= 1.0:'

@@ -64,10 +64,9 @@ def _twist_from_geometry(robot: Robot, g: Any, ldot: np.ndarray, sdot: np.ndarra
     if robot.n_sliders and sdot is not None:
         chains = list(robot.slider_chains)
         rhs[chains] -= g.rail_projection[chains] * sdot
-    jl = _length_jacobian(g)
-    if robot.n_cables == 3:
-        return np.linalg.solve(jl, rhs)
-    twist, *_ = np.linalg.lstsq(jl, rhs, rcond=None)
+    # least squares: every robot has at least DOF + 1 = 4 cables (the loader refuses fewer), so the
+    # system is over-determined
+    twist, *_ = np.linalg.lstsq(_length_jacobian(g), rhs, rcond=None)
     return twist
 
 
