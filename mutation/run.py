@@ -67,9 +67,10 @@ COPY = ('rcdpr_ros', 'tests', 'config', 'pytest.ini', 'setup.cfg', 'setup.py', '
 #: that imports it, or, when none does, those that import a core module importing it.
 TESTS = {
     # test_fast_paths: the robot-specialised WrenchKernel (its generated source) against wrench_jacobian
+    # test_carriage_weight: the slider rows, bounds and hold command on inclined rails (gravity along them)
     'wrench': ['test_wrench.py', 'test_fast_paths.py', 'test_equality_status.py', 'test_core_oracles.py',
-               'test_mutation_gaps_wrench_aws.py', 'test_kinematics.py'],
-    'aws': ['test_aws.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py'],
+               'test_mutation_gaps_wrench_aws.py', 'test_kinematics.py', 'test_carriage_weight.py'],
+    'aws': ['test_aws.py', 'test_core_oracles.py', 'test_mutation_gaps_wrench_aws.py', 'test_carriage_weight.py'],
     'kinematics': ['test_kinematics.py', 'test_mutation_gaps_kinematics.py', 'test_core_oracles.py', 'test_wrench.py'],
     'allocation': ['test_allocation.py', 'test_mutation_gaps_allocation.py', 'test_fast_paths.py',
                    'test_allocation_robot.py'],
@@ -80,7 +81,7 @@ TESTS = {
     'estimation': ['test_mutation_gaps_control.py', 'test_control.py'],
     'pose_control': ['test_mutation_gaps_control.py', 'test_control.py', 'test_input_safety.py'],
     'allocation_loop': ['test_mutation_gaps_control.py', 'test_control.py', 'test_fast_paths.py',
-                        'test_equality_status.py', 'test_input_safety.py'],
+                        'test_equality_status.py', 'test_input_safety.py', 'test_carriage_weight.py'],
     # the shared argument checks: direct tests first, then the typed-error tests of every module
     'argcheck': ['test_mutation_gaps_argcheck.py', 'test_bad_input_core.py', 'test_allocation.py'],
     'limits': ['test_input_safety.py'],
