@@ -257,3 +257,53 @@
   reason: >-
     viol holds 0 or a violation above bound_tol (>= 0) divided by a positive span, so no entry is
     negative or NaN and "!= 0" selects the entries "> 0" does.
+- module: wrench
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: '"modelled (use formulation ''statics'')" if formulation == ''paper'' else'
+  definition: check_drivable_slider_accel
+  reason: >-
+    formulation is 'statics' or 'paper' (checked where the Jacobian is built); 'statics' sorts after
+    'paper', so "<= 'paper'" holds exactly when "== 'paper'" does.
+- module: wrench
+  operator: NumberReplacer
+  line: acc = np.zeros(shape[:-1] + (robot.n_sliders,)) if slider_accel is None else \
+  definition: effective_tension_bounds
+  reason: >-
+    without slider accelerations acc is all zeros; zeros of shape (k,) (shape[:-2] or shape[:0] of a
+    single pose or a batch) broadcast against the batch exactly like zeros of shape (..., k): the same
+    bounds.
+- module: wrench
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if status == ACTIVE:'
+  definition: slider_equality_rows
+  reason: >-
+    locked sliders are skipped just above, so status is 'active' or 'passive'; 'passive' sorts after
+    'active', so "<= 'active'" holds exactly when "== 'active'".
+- module: wrench
+  operator: NumberReplacer
+  line: int(self.equality_sliders.max()) + 1 if self.equality_sliders.size else 0, exact=False)
+  definition: equality_rhs
+  column: 101
+  reason: >-
+    the 0 of "else 0" - with no slider rows the count is only a lower bound on the length of
+    slider_accel (exact=False), and no length is below 0 or -1: both accept every length (an empty
+    right-hand side either way).
+- module: wrench
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if k == 0:'
+  definition: _kernel_source
+  reason: k is the robot's number of sliders, never negative, so "k <= 0" holds exactly when "k == 0".
+- module: aws
+  operator: NumberReplacer
+  line: pair_start = tuple(comb(b, 2) for b in range(m + 1))
+  definition: _colex_tables
+  column: 53
+  reason: >-
+    range(m + 2) only appends C(m + 1, 2) past the last block: pair_start is read at b < m only
+    (the blocks of generators 0..m-1), so the tables in use are the same.
+- module: aws
+  operator: NumberReplacer
+  line: lo, hi = lo[0], hi[0]
+  definition: capacity_margin
+  reason: >-
+    shared bounds come from batched_bounds with an empty batch, shape (1, m): index -1 is row 0.

@@ -252,3 +252,96 @@ def test_wrench_kernel_names_the_pose_when_it_has_too_many_values():
         kernel.update([0.0, 0.0, 0.0, 0.0], robot.home_sliders())
     with pytest.raises(InputError, match=r'^sliders: '):
         kernel.update([0.0, 0.0, 0.0], list(robot.home_sliders()) + [0.0])
+
+
+@pytest.mark.parametrize('pose, sliders, field', [
+    (5.0, None, 'pose'),                              # no length
+    (['x', 0.0, 0.0], None, 'pose'),                  # not a number
+    ([None, 0.0, 0.0], None, 'pose'),                 # not convertible
+    ([0.0, 0.0, 0.0], [None, 0.1, 0.2, 0.3], 'sliders'),
+    ([0.0, 0.0, 0.0], 0.5, 'sliders')])
+def test_the_kernel_names_the_field_of_a_configuration_that_is_no_numbers(pose, sliders, field):
+    from rcdpr_ros.core.wrench import WrenchKernel
+    kernel = WrenchKernel(load_robot('paper_4prpr'))
+    with pytest.raises(InputError, match=f'^{field}: expected'):
+        kernel.update(pose, sliders)
+    assert kernel.pose is None
+
+
+def test_a_required_wrench_set_is_read_only():
+    req = RequiredWrenchSet(np.array([1.0, 2.0, 0.5]), np.array([0.1, 0.2, 0.3]))
+    for arr in (req.center, req.half_widths):
+        assert not arr.flags.writeable
+        with pytest.raises(ValueError):
+            arr[0] = 9.0
+
+
+@pytest.mark.parametrize('phi_range', [[[0.0, 1.0]], [[0.0, 1.0], [1.0, 2.0]], [0.5, 0.5], [1.0, -1.0]])
+def test_closure_intervals_refuse_a_phi_range_that_is_not_one_increasing_pair(phi_range):
+    from rcdpr_ros.core.aws import closure_intervals
+    with pytest.raises(InputError, match=r'^phi_range: expected \(lo, hi\) with lo < hi'):
+        closure_intervals(load_robot('paper_4rpr'), [0.0, 0.0], phi_range=phi_range)
+
+
+def test_a_closure_interval_that_starts_at_the_range_start_starts_there():
+    # statics closure of paper_3rpr_1prpr at the centre: |phi| <= 0.3960814 rad. Scanned from -0.2 (closed)
+    # to 1.0 (not closed): the interval starts at the scan start, and ends at the bisected boundary
+    from rcdpr_ros.core.aws import closure_intervals
+    robot = load_robot('paper_3rpr_1prpr')
+    intervals = closure_intervals(robot, [0.0, 0.0], phi_range=(-0.2, 1.0), samples=61)
+    assert len(intervals) == 1 and intervals[0][0] == -0.2
+    assert intervals[0][1] == pytest.approx(0.3960814, abs=2e-7)
+    assert closure_intervals(robot, [0.0, 0.0], phi_range=(-1.0, 0.2), samples=61)[0] == \
+        [pytest.approx(-0.3960814, abs=2e-7), 0.2]
+
+
+def test_a_flat_polytope_has_no_triangles_nor_facets():
+    g = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
+    p = polytope(g, np.zeros(3), np.ones(3))
+    assert p.degenerate and p.triangles.shape == (0, 3) and p.A.shape == (0, 3) and p.b.shape == (0,)
+    assert p.summary()['facets'] == 0
+
+
+def test_the_summary_counts_the_facets_of_the_polytope():
+    # a box: 6 facets (the generators are the axes)
+    p = polytope(np.diag([1.0, 2.0, 3.0]), np.zeros(3), np.ones(3))
+    assert p.A.shape == (6, 3) and p.summary()['facets'] == 6 and p.summary()['volume'] == pytest.approx(6.0)
+
+
+def test_parallel_generators_give_no_facet_normal_of_their_own():
+    # g1 and g2 = 2 g1 are parallel: their pair has no normal and is dropped; the pairs (g1, g3) and
+    # (g2, g3) remain (the same normal twice), each as +-n: four finite rows of unit length
+    from rcdpr_ros.core.aws import zonotope_halfspaces
+    g = np.array([[1.0, 2.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 1.0]])
+    A, b = zonotope_halfspaces(g, np.zeros(3), np.ones(3))
+    assert np.all(np.isfinite(A)) and np.all(np.isfinite(b))
+    np.testing.assert_allclose(np.linalg.norm(A, axis=1), 1.0, atol=1e-12)
+    assert A.shape == (4, 3)
+
+
+def _flat_margin_oracle(g, lo, hi, point):
+    """Signed distance of ``point`` to the nearest edge of a zonotope in the z = 0 plane: every
+    generator's in-plane normal (both signs), the support of the zonotope along it minus the point's."""
+    best = np.inf
+    for k in range(g.shape[1]):
+        u = np.cross([0.0, 0.0, 1.0], g[:, k])
+        u /= np.linalg.norm(u)
+        for v in (u, -u):
+            support = sum(max(v @ g[:, j] * lo[j], v @ g[:, j] * hi[j]) for j in range(g.shape[1]))
+            best = min(best, support - v @ point)
+    return best
+
+
+def test_a_short_generator_of_a_flat_set_keeps_its_edge_whatever_the_batch():
+    # a unit square in the z = 0 plane with a third generator 1e-5 long along (1, -1): it cuts the corners
+    # (0, 0) and (1, 1) by a short edge of normal (1, 1). Seen from (2, 2) that edge is the nearest, at
+    # -sqrt(2); without it the margin would be -1. The edge counts for one configuration as for many
+    d = 1e-5
+    g = np.array([[1.0, 0.0, d / np.sqrt(2)], [0.0, 1.0, -d / np.sqrt(2)], [0.0, 0.0, 0.0]])
+    lo, hi, point = np.zeros(3), np.ones(3), np.array([2.0, 2.0, 0.0])
+    expected = _flat_margin_oracle(g, lo, hi, point)
+    assert expected == pytest.approx(-np.sqrt(2.0), abs=1e-9)
+    assert _flat_margin_oracle(g[:, :2], lo[:2], hi[:2], point) == pytest.approx(-1.0)
+    req = RequiredWrenchSet(center=point)
+    for batch in (1, 2, 7):
+        np.testing.assert_allclose(capacity_margin(np.stack([g] * batch), lo, hi, req), expected, atol=1e-9)
