@@ -180,6 +180,42 @@ def test_a_warm_step_onto_a_cable_of_zero_length_is_left_to_the_damped_solver(fk
     np.testing.assert_allclose(e.pose, pose, atol=1e-12)
 
 
+def test_a_cable_exactly_at_the_length_floor_is_still_a_cable_for_the_warm_steps(monkeypatch, fk_calls):
+    # the plain steps give up below 1e-6 m (where a direction is no longer defined), not at it: the
+    # geometry after the first step reports cable1 at exactly 1e-6 m; with a step tolerance and residual
+    # limit loose enough to take that step, it is the warm answer and the damped solver does not run
+    import dataclasses
+    real = E.cable_geometry
+    calls = []
+
+    def geometry(*args, **kwargs):
+        g = real(*args, **kwargs)
+        calls.append(1)
+        if len(calls) == 2:
+            lengths = g.lengths.copy()
+            lengths[0] = 1e-6
+            return dataclasses.replace(g, lengths=lengths)
+        return g
+
+    monkeypatch.setattr(E, 'cable_geometry', geometry)
+    pose = np.array([0.1, -0.05, 0.1])
+    est = E.ConfigurationEstimator(ROBOT, tolerance=10.0, residual_limit=100.0, initial_pose=pose)
+    e = est.update(HOME, cable_lengths(ROBOT, pose, HOME))
+    assert fk_calls == [] and e.iterations == 1 and len(calls) == 2
+
+
+@pytest.mark.parametrize('side', ['min', 'max'])
+def test_a_slider_exactly_at_the_travel_tolerance_is_accepted(side):
+    tol = E.ConfigurationEstimator.TRAVEL_TOLERANCE
+    s = HOME.copy()
+    j = 1
+    s[j] = ROBOT.slider_travel_min[j] - tol if side == 'min' else ROBOT.slider_travel_max[j] + tol
+    pose = np.array([0.1, 0.05, 0.05])
+    e = E.ConfigurationEstimator(ROBOT).update(s, cable_lengths(ROBOT, pose, s))
+    np.testing.assert_allclose(e.pose, pose, atol=1e-9)
+    np.testing.assert_array_equal(e.sliders, s)
+
+
 @pytest.mark.parametrize('bad', [0.0, -0.5])
 def test_a_non_positive_length_is_refused_even_where_any_warm_answer_would_pass(bad, fk_calls):
     # a step tolerance and a residual limit so loose that the first Gauss-Newton step is accepted: the
