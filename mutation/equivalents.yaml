@@ -23,18 +23,6 @@
     cache size - keeping 9 workspaces instead of 8 changes memory only; a dropped workspace is rebuilt
     cold and gives the same answers.
 - module: allocation
-  operator: ReplaceComparisonOperator_GtE_Gt
-  line: high = x >= ws.hi - ws.active_tol
-  reason: >-
-    edge of a tolerance band - differs only when x equals hi - active_tol to the last bit; x is clipped
-    to hi, so an upper-active entry sits at hi (inside the band either way).
-- module: allocation
-  operator: ReplaceComparisonOperator_LtE_Lt
-  line: low = x <= ws.lo + ws.active_tol
-  reason: >-
-    edge of a tolerance band - differs only when x equals lo + active_tol to the last bit; x is clipped
-    to lo, so a lower-active entry sits at lo (inside the band either way).
-- module: allocation
   operator: NumberReplacer
   line: keep = np.zeros(0, dtype=int)
   reason: >-
@@ -81,21 +69,6 @@
   reason: >-
     the result codes are _OK = 0, _INFEASIBLE = 1 and _FAILED = 2, so "code <= _OK" holds exactly when
     "code == _OK" does.
-- module: '*'
-  operator: ReplaceComparisonOperator_LtE_Lt
-  line: 'if not (r2 <= tol * tol or math.sqrt(r2) <= self._tolerance(ws.b)):   # safety net (NaN-safe)'
-  reason: >-
-    edge of a tolerance - differs only when the residual equals the tolerance to the last bit.
-- module: '*'
-  operator: ReplaceComparisonOperator_Gt_GtE
-  line: rank = int(np.sum(s > rank_tol * max(s[0], 1e-300))) if s.size else 0
-  reason: >-
-    edge of the rank tolerance - differs only when a singular value equals rank_tol * s_max exactly.
-- module: kinematics
-  operator: ReplaceComparisonOperator_LtE_Lt
-  line: if not lo - tol <= v <= hi + tol]
-  reason: >-
-    edge of the slack - differs only when a cable length equals l_max + tol to the last bit.
 - module: aws
   operator: ReplaceBinaryOperator_Add_Div
   line: 'per_config = 8 * m + 9 * comb(m, 2) + comb(m, 3) + 3  # doubles of one _MarginWorkspace column'

@@ -602,3 +602,32 @@ def test_the_default_slider_force_weight_equals_the_tension_weight():
     assert res.objective == pytest.approx(2.0, rel=1e-12)
     heavy = allocate(prob, settings=AllocationSettings(tension_reference=0.0, slider_force_weight=3.0))
     np.testing.assert_allclose(heavy.x, [1.5, 0.5], atol=1e-12)
+
+
+@pytest.mark.parametrize('side', ['upper', 'lower'])
+def test_an_entry_exactly_at_the_edge_of_the_active_band_is_active(monkeypatch, side):
+    # bounds [0, 1]: the active band is 1e-9 * (1 + 1) = 2e-9 N wide; an answer exactly that far inside a
+    # bound still counts as at the bound, one ulp further inside does not
+    band = 1e-9 * (1.0 + 1.0)
+    edge = 1.0 - band if side == 'upper' else 0.0 + band
+    inside = np.nextafter(edge, 0.5)
+    for x, active in ((edge, True), (inside, False)):
+        prob = AllocationProblem(matrix=[[1.0]], wrench=[x], lower=[0.0], upper=[1.0], n_cables=1)
+        quadprog_answers(monkeypatch, np.array([x]))
+        res = TensionAllocator('quadprog').solve(prob)
+        assert (res.solver, res.x[0]) == ('quadprog', x)
+        assert (res.active_upper if side == 'upper' else res.active_lower) == ((0,) if active else ())
+
+
+def test_a_hot_answer_with_a_residual_exactly_at_the_scaled_tolerance_is_kept(fake_model):
+    # |b|_inf = 2 and feasibility_tolerance 2^-30: the scaled tolerance is 2^-29, above the absolute one.
+    # The warm model answers 2 + 2^-29 (residual exactly 2^-29): kept, on the hot path; one ulp more is not
+    settings = AllocationSettings(feasibility_tolerance=2.0 ** -30)
+    prob = AllocationProblem(matrix=[[1.0]], wrench=[2.0], lower=[0.0], upper=[5.0], n_cables=1)
+    fake_model.x_override = lambda x: np.array([2.0 + 2.0 ** -29])
+    res = TensionAllocator(settings=settings).solve(prob)
+    assert (res.status, res.solver, res.message) == ('optimal', 'daqp', '')
+    assert res.x[0] == 2.0 + 2.0 ** -29 and res.residual.wrench == 2.0 ** -29
+    fake_model.x_override = lambda x: np.array([np.nextafter(2.0 + 2.0 ** -29, 3.0)])
+    res = TensionAllocator(settings=settings).solve(prob)
+    assert res.status == 'optimal' and res.message != '' and res.x[0] == pytest.approx(2.0, abs=1e-12)

@@ -298,3 +298,23 @@ def test_fk_starts_at_the_frame_centre_when_the_scan_finds_no_start(monkeypatch)
     assert len(seen) == 1
     np.testing.assert_array_equal(seen[0], np.zeros(3))
     np.testing.assert_allclose(fk.pose, pose, atol=1e-9)
+
+
+def test_limits_exactly_at_their_slack_are_inside():
+    # a cable length at l_max + tol or l_min - tol, a slider at its travel end +- tol: inside, to the
+    # last bit; one ulp further out: outside
+    robot = load_robot(ROBOT)
+    tol = 1e-3
+    at = np.array([robot.length_max[0] + tol, robot.length_min[1] - tol, 1.0, 1.0])
+    assert cable_length_problems(robot, at, tol) == []
+    out = at.copy()
+    out[0], out[1] = np.nextafter(at[0], np.inf), np.nextafter(at[1], -np.inf)
+    assert [p.split(' = ')[0] for p in cable_length_problems(robot, out, tol)] == \
+        [f'cable length {robot.cable_names[0]}', f'cable length {robot.cable_names[1]}']
+    s = robot.home_sliders()
+    s[0], s[1] = robot.slider_travel_max[0] + tol, robot.slider_travel_min[1] - tol
+    pose = np.array([0.05, -0.02, 0.03])
+    assert not [p for p in limit_problems(robot, pose, s, tol) if p.startswith('sliders')]
+    s[0], s[1] = np.nextafter(s[0], np.inf), np.nextafter(s[1], -np.inf)
+    assert [p.split(' (')[0] for p in limit_problems(robot, pose, s, tol) if p.startswith('sliders')] == \
+        ['sliders[0]', 'sliders[1]']

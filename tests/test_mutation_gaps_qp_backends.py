@@ -162,3 +162,19 @@ def test_osqp_gets_a_new_hessian_only_when_it_changed(monkeypatch):
                                             upper=np.ones(4), n_cables=4))
         assert (res.solver, res.status) == ('osqp', 'optimal')
     assert _RecordingOsqp.updates == [['Ax', 'Px', 'l', 'q', 'u'], ['Ax', 'l', 'q', 'u']]
+
+
+def test_a_singular_value_exactly_at_the_rank_tolerance_does_not_count():
+    # singular values 1 and 1e-10 = rank_tol * s_max to the last bit: rank 1, not the m - 1 = 2 the
+    # null-space method needs; one ulp above the tolerance it counts
+    from rcdpr_ros.core.errors import InputError
+    from rcdpr_ros.core.qp_backends import nullspace_solution
+    for small, rank in ((1e-10, 1), (np.nextafter(1e-10, 1.0), 2)):
+        A = np.array([[1.0, 0.0, 0.0], [0.0, small, 0.0]])
+        assert np.linalg.svd(A, compute_uv=False)[1] == small
+        args = (A, [0.5, 0.0], np.zeros(3), np.ones(3), np.ones(3), np.full(3, 0.5))
+        if rank == 1:
+            with pytest.raises(InputError, match='got rank 1'):
+                nullspace_solution(*args)
+        else:
+            np.testing.assert_allclose(nullspace_solution(*args), [0.5, 0.0, 0.5], atol=1e-12)
