@@ -103,14 +103,6 @@
   reason: >-
     1-D upper bounds then take the per-configuration path, which broadcasts them to every
     configuration: same margins (and errors), only slower.
-- module: kinematics
-  operator: NumberReplacer
-  line: return np.zeros((0, 3))
-  definition: cold_start_poses
-  reason: >-
-    the n < 3 guard of cold_start_poses is unreachable - the loader refuses a robot with fewer chains
-    than DOF + 1 = 4 (test_a_two_cable_robot_never_reaches_the_cold_start_it_cannot_constrain), and an
-    empty result of any shape makes forward_kinematics fall back to the frame centre.
 - module: aws
   operator: NumberReplacer
   line: triple_start = tuple(comb(c, 3) for c in range(m + 1))

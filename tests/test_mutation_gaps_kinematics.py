@@ -318,3 +318,14 @@ def test_limits_exactly_at_their_slack_are_inside():
     s[0], s[1] = np.nextafter(s[0], np.inf), np.nextafter(s[1], -np.inf)
     assert [p.split(' (')[0] for p in limit_problems(robot, pose, s, tol) if p.startswith('sliders')] == \
         ['sliders[0]', 'sliders[1]']
+
+
+def test_cold_start_poses_are_empty_when_no_orientation_determines_a_position(monkeypatch):
+    # every exit point at the origin and every attachment arm zero (both patched): the position
+    # equations of all cables are the same one at every orientation, so the scan has no start at all
+    from rcdpr_ros.core import kinematics
+    robot = load_robot(ROBOT)
+    monkeypatch.setattr(kinematics, 'exit_points', lambda robot, s: np.zeros((2, robot.n_cables)))
+    monkeypatch.setattr(kinematics, 'rotation', lambda phi: np.zeros(np.shape(phi) + (2, 2)))
+    starts = kinematics.cold_start_poses(robot, np.ones(robot.n_cables))
+    assert isinstance(starts, np.ndarray) and starts.shape == (0, 3)

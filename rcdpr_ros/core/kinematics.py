@@ -366,11 +366,9 @@ def cold_start_poses(robot: Robot, lengths: np.ndarray, sliders: Any = None, sam
     ``e_i = a_i - R(phi) b_i`` become linear in the position ``p`` once the first one is subtracted:
     ``2 (e_i - e_0) . p = |e_i|^2 - |e_0|^2 - l_i^2 + l_0^2``. The least-squares position is found on a
     grid of ``samples`` orientations; the (at most ``keep``) orientations where the length residual has a
-    local minimum, best first, are returned with their positions. Empty when fewer than 3 cables.
+    local minimum, best first, are returned with their positions. Empty when no orientation determines
+    a position (the normal matrix of the linear system is singular there, as with fewer than 3 cables).
     """
-    n = robot.n_cables
-    if n < 3:
-        return np.zeros((0, 3))
     a = exit_points(robot, sliders_or_home(robot, sliders))                  # (2, n)
     phis = np.linspace(-np.pi, np.pi, samples, endpoint=False)
     arms = rotation(phis) @ robot.attachments                                  # (P, 2, n)
