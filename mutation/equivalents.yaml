@@ -272,3 +272,10 @@
   definition: capacity_margin
   reason: >-
     shared bounds come from batched_bounds with an empty batch, shape (1, m): index -1 is row 0.
+- module: kinematics
+  operator: NumberReplacer
+  line: it = 0
+  definition: _levenberg_marquardt
+  reason: >-
+    dead initial value - forward_kinematics, the only caller, refuses max_iterations < 1, so the loop
+    "for it in range(1, max_iterations + 1)" assigns it at least once before it is read.
