@@ -70,6 +70,8 @@ FAST_BUDGET = 1000
 #: Stop refining once every step is below this (m).
 DEFAULT_TOLERANCE = 1e-3
 OBJECTIVES = ('max_margin', 'min_travel')
+#: Planner implementations: the reference search and its fast equivalent (:mod:`.slider_search`).
+METHODS = ('reference', 'fast')
 
 _STENCIL_FULL_MAX_DIM = 4  # full 3^k stencil up to 4 movable sliders (80 neighbours)
 _STARTS_SMALL, _STARTS_LARGE = 2, 3  # local searches kept for the first iterations
@@ -603,7 +605,7 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
                        required: Any = None, objective: str = 'max_margin', target_margin: float | None = None,
                        *, budget: int = DEFAULT_BUDGET, movable: Sequence[str] | None = None,
                        min_gap: float | None = 0.0, tolerance: float = DEFAULT_TOLERANCE,
-                       seed: int = 0) -> SliderPlanBatch:
+                       seed: int = 0, method: str = 'fast', warm_start: Any = None) -> SliderPlanBatch:
     """Plan slider coordinates for a batch of poses (see :func:`plan_sliders` for the parameters).
 
     Parameters
@@ -613,6 +615,10 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
     current_sliders : array_like (k,) or (P, k), optional
         Current slider coordinates (m); home when omitted.
 
+    warm_start : array_like (k,) or (P, k), optional
+        ``method='fast'`` only: an extra start per pose (m), e.g. the neighbour's plan in a sweep or the
+        previous plan of a control loop; it adds one local search and never lowers the margin.
+
     Notes
     -----
     ``max_margin`` is vectorised over the poses (every pose's search is independent of the others, so
@@ -620,6 +626,8 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
     after the other.
     """
     poses, cur = _check_common(robot, poses, current_sliders, objective, budget)
+    if method not in METHODS:
+        raise InputError(f'method: {method!r} is not one of {METHODS}')
     if poses.ndim != 2:
         raise InputError(f'poses: expected shape (P, 3), got {poses.shape}')
     n_poses = poses.shape[0]
@@ -642,8 +650,14 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
                                reached=np.array([pl[1] >= target for pl in plans], dtype=bool),
                                objective=objective, target_margin=target, slider_names=robot.slider_names,
                                movable=tuple(n for n, m in zip(robot.slider_names, cons.movable) if m))
-    best_s, best_m, before, evals = _plan_max_margin(robot, poses, cur, formulation, req, budget, cons,
-                                                     tolerance, seed)
+    warm = _warm_starts(robot, warm_start, n_poses, method)
+    if method == 'fast' and formulation == 'statics':
+        from .slider_search import fast_max_margin
+        best_s, best_m, before, evals = fast_max_margin(robot, poses, cur, req, budget, cons, tolerance, seed,
+                                                        warm=warm)
+    else:
+        best_s, best_m, before, evals = _plan_max_margin(robot, poses, cur, formulation, req, budget, cons,
+                                                         tolerance, seed)
     target = None if target_margin is None else float(target_margin)
     reached = best_m >= (threshold if target is None else target)
     return SliderPlanBatch(sliders=best_s, margin=best_m, margin_before=before, gain=_gain(best_m, before),
@@ -652,10 +666,24 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
                            movable=tuple(n for n, m in zip(robot.slider_names, cons.movable) if m))
 
 
+def _warm_starts(robot: Robot, warm_start: Any, n_poses: int, method: str) -> np.ndarray | None:
+    """``warm_start`` as a checked ``(P, k)`` array (``None`` when not given)."""
+    if warm_start is None:
+        return None
+    if method != 'fast':
+        raise InputError("warm_start: only method='fast' takes a warm start")
+    w = as_array(warm_start, 'warm_start', (robot.n_sliders,))
+    if w.ndim not in (1, 2) or (w.ndim == 2 and w.shape[0] != n_poses):
+        raise InputError(f'warm_start: expected shape ({robot.n_sliders},) or ({n_poses}, {robot.n_sliders}), '
+                         f'got {w.shape}')
+    return np.array(np.broadcast_to(w, (n_poses, robot.n_sliders)), dtype=float)
+
+
 def plan_sliders(robot: Robot, pose: Any, current_sliders: Any = None, formulation: str = 'statics',
                  required: Any = None, objective: str = 'max_margin', target_margin: float | None = None,
                  *, budget: int = DEFAULT_BUDGET, movable: Sequence[str] | None = None,
-                 min_gap: float | None = 0.0, tolerance: float = DEFAULT_TOLERANCE, seed: int = 0) -> SliderPlan:
+                 min_gap: float | None = 0.0, tolerance: float = DEFAULT_TOLERANCE, seed: int = 0,
+                 method: str = 'fast', warm_start: Any = None) -> SliderPlan:
     """Choose slider coordinates for one pose.
 
     Parameters
@@ -685,6 +713,14 @@ def plan_sliders(robot: Robot, pose: Any, current_sliders: Any = None, formulati
         Final step of the local search (m).
     seed : int
         Seed of the random part of the multi-start (the result is deterministic for a given seed).
+    method : {'fast', 'reference'}
+        ``'fast'`` (the default; ``statics`` and ``max_margin``, otherwise the reference runs) follows the
+        reference's search on a fused margin kernel with several step halvings per call
+        (:func:`~rcdpr_ros.core.slider_search.fast_max_margin`): the same plan (the same sliders and
+        margin, to round-off; ``evaluations`` as the reference counts them) in about half the time.
+        ``'reference'`` runs the original implementation.
+    warm_start : array_like (k,), optional
+        ``method='fast'``: an extra start (m), e.g. the previous plan; never lowers the margin.
 
     Returns
     -------
@@ -697,7 +733,7 @@ def plan_sliders(robot: Robot, pose: Any, current_sliders: Any = None, formulati
         raise InputError(f'pose: plan_sliders takes one pose, got shape {pose.shape}; use plan_sliders_batch')
     return plan_sliders_batch(robot, pose[None], current_sliders, formulation, required, objective, target_margin,
                               budget=budget, movable=movable, min_gap=min_gap, tolerance=tolerance,
-                              seed=seed).plan(0)
+                              seed=seed, method=method, warm_start=warm_start).plan(0)
 
 
 _CANDIDATE_CACHE: dict = {}
@@ -762,6 +798,11 @@ def _plan_max_margin(robot: Robot, poses: np.ndarray, cur: np.ndarray, formulati
     return best_s, margin, before, evals
 
 
+def _n_starts(budget: int) -> int:
+    """Local searches the multi-start keeps for its first iterations at this budget."""
+    return 1 if budget < 800 else (_STARTS_SMALL if budget < 2500 else _STARTS_LARGE)
+
+
 def _refine_block(robot: Robot, poses: np.ndarray, base: np.ndarray, cands: np.ndarray, signs: np.ndarray,
                   formulation: str, req: Any, budget: int, cons: SliderConstraints, tolerance: float,
                   step0: np.ndarray, ps: np.ndarray, best_s: np.ndarray, best_m: np.ndarray,
@@ -776,8 +817,7 @@ def _refine_block(robot: Robot, poses: np.ndarray, base: np.ndarray, cands: np.n
     evals[ps] += adm.sum(axis=1)
     # Best starts: highest margin, ties broken by the least travel from the current coordinates.
     travel = np.abs(cands - base[:, None, :]).sum(axis=2)
-    n_starts = 1 if budget < 800 else (_STARTS_SMALL if budget < 2500 else _STARTS_LARGE)
-    n_starts = min(n_starts, n_c)
+    n_starts = min(_n_starts(budget), n_c)
     order = np.lexsort((travel, -np.where(np.isfinite(margins), margins, -1e300)), axis=1)[:, :n_starts]
     rows = np.arange(n_p)[:, None]
     centre = cands[rows, order]  # (n_p, K, k)

@@ -44,7 +44,7 @@ import numpy as np
 from .aws import RequiredWrenchSet, as_required
 from .errors import InputError, RcdprError
 from .kinematics import as_array
-from .reconfiguration import (DEFAULT_TOLERANCE, FEASIBILITY_RTOL, cable_lengths_ok,  # noqa: F401
+from .reconfiguration import (DEFAULT_TOLERANCE, FEASIBILITY_RTOL, METHODS, cable_lengths_ok,  # noqa: F401
                               configuration_margin, configuration_margin_and_lengths, feasibility_threshold,
                               plan_sliders_batch)
 from .robot import Robot
@@ -315,6 +315,7 @@ class _SweepJob:
     movable: tuple | None
     tolerance: float
     seed: int
+    method: str = 'fast'
 
 
 def _evaluate_chunk(job: _SweepJob, poses: np.ndarray) -> tuple:
@@ -339,7 +340,8 @@ def _evaluate_chunk(job: _SweepJob, poses: np.ndarray) -> tuple:
         plan = plan_sliders_batch(robot, poses[idx], job.fixed_sliders, job.formulation, job.required,
                                   'max_margin', budget=job.budget,
                                   movable=None if job.movable is None else list(job.movable),
-                                  min_gap=job.min_gap, tolerance=job.tolerance, seed=job.seed)
+                                  min_gap=job.min_gap, tolerance=job.tolerance, seed=job.seed,
+                                  method=job.method)
         m = plan.margin
         sliders[idx] = plan.sliders
         evaluations = int(plan.evaluations.sum())
@@ -380,7 +382,7 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
                     tolerance: float = DEFAULT_TOLERANCE, seed: int = 0, workers: int = 1,
                     chunk: int | None = None,
                     progress: Callable[[int, int], None] | None = None,
-                    runner: Callable | None = None) -> WorkspaceMap:
+                    runner: Callable | None = None, method: str = 'fast') -> WorkspaceMap:
     """Capacity margin of every pose of ``grid``.
 
     Parameters
@@ -396,8 +398,9 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
         Keep the sliders at ``fixed_sliders`` or plan them per pose (maximum margin).
     fixed_sliders : array_like (k,), optional
         Slider coordinates of the ``fixed`` mode and start of the ``optimal`` one (m); home by default.
-    budget, min_gap, movable, tolerance, seed
-        Planner options (see :func:`~rcdpr_ros.core.reconfiguration.plan_sliders`).
+    budget, min_gap, movable, tolerance, seed, method
+        Planner options (see :func:`~rcdpr_ros.core.reconfiguration.plan_sliders`; ``method='reference'``
+        runs the original planner implementation, which gives the same map more slowly).
     workers : int
         Processes to spread the chunks over (1: in this process). The pool uses the ``forkserver`` (or
         ``spawn``) start method, so a calling script needs the ``if __name__ == '__main__':`` guard.
@@ -418,7 +421,7 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
     WorkspaceMap
     """
     job, size = _sweep_job(robot, formulation, required, sliders, fixed_sliders, budget, min_gap, movable,
-                           tolerance, seed, workers, chunk)
+                           tolerance, seed, workers, chunk, method)
     poses = grid.poses().reshape(-1, 3)
     total = poses.shape[0]
     bounds = [(a, min(a + size, total)) for a in range(0, total, size)]
@@ -435,10 +438,12 @@ def sweep_workspace(robot: Robot, grid: WorkspaceGrid, formulation: str = 'stati
 
 def _sweep_job(robot: Robot, formulation: str, required: Any, sliders: str, fixed_sliders: Any, budget: int,
                min_gap: float | None, movable: Sequence[str] | None, tolerance: float, seed: int, workers: int,
-               chunk: int | None) -> tuple:
+               chunk: int | None, method: str = 'fast') -> tuple:
     """The checked arguments of :func:`sweep_workspace` as a picklable job, and the chunk size."""
     if sliders not in SLIDER_MODES:
         raise InputError(f'sliders: {sliders!r} is not one of {SLIDER_MODES}')
+    if method not in METHODS:
+        raise InputError(f'method: {method!r} is not one of {METHODS}')
     if formulation not in ('statics', 'paper'):
         raise InputError(f"formulation: {formulation!r} is not one of ('statics', 'paper')")
     if not isinstance(workers, (int, np.integer)) or workers < 1:
@@ -456,7 +461,7 @@ def _sweep_job(robot: Robot, formulation: str, required: Any, sliders: str, fixe
     job = _SweepJob(robot=robot, formulation=formulation, required=req, slider_mode=sliders,
                     fixed_sliders=np.array(fixed, dtype=float), budget=int(budget), min_gap=min_gap,
                     movable=None if movable is None else tuple(movable), tolerance=float(tolerance),
-                    seed=int(seed))
+                    seed=int(seed), method=method)
     return job, size
 
 
