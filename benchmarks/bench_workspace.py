@@ -12,15 +12,20 @@ Measured in one run, each against a baseline of the same run:
 * ``sweep fixed``   rate (poses/s) of :func:`sweep_workspace` with fixed (home) sliders on a 41 x 41 x 5
   grid, against a per-pose loop of ``aws.robot_capacity_margin`` (one call per pose) on a subset;
 * ``sweep optimal`` rate of the sweep with sliders planned per pose (vectorised planner, default sweep
-  budget) on a 15 x 15 x 3 grid, against a per-pose loop of ``plan_sliders`` with the same budget;
+  budget) on a 15 x 15 x 3 grid with the planner's default (fast) method, against the same sweep with
+  the reference implementation (``method='reference'``, interleaved; the maps must be equal) and a
+  per-pose loop of ``plan_sliders`` with the same budget;
 * ``planner``       time per pose of ``plan_sliders`` (p50 / p99 / max, ms) at the default and the fast
-  budget, and the capacity margin it reaches, against SciPy's Nelder-Mead on the same scalar margin
-  (one evaluation per call, started at home, clipped to the rails, 400 evaluations).
+  budget, default method against the reference implementation pose by pose (ratio, largest margin
+  difference, poses below the reference), the capacity margin it reaches, and SciPy's Nelder-Mead on
+  the same scalar margin (one evaluation per call, started at home, clipped to the rails, 400
+  evaluations).
 
 Robots: ``paper_4rpr`` (reference, sliders relocated between tasks), ``paper_4prpr`` and ``lab_4prpr``
 (statics), and for the sweep rows an 8-cable robot. Goals: sweep with geometry >= 2x the numpy
 reference, planner p99 <= 50 ms per pose on ``lab_4prpr`` at the default budget (the
-``pose_controller`` budget) and batched fixed-slider sweeps >= 20x the per-pose loop. Bounded
+``pose_controller`` budget), planner p50 <= 2 ms per pose and optimal-slider sweeps >= 5,000 poses/s
+on every robot, and batched fixed-slider sweeps >= 20x the per-pose loop. Bounded
 (well under a minute); ``--json`` prints one JSON object, ``--check`` exits 1 when a goal is missed.
 BLAS is pinned to one thread.
 """
@@ -56,6 +61,8 @@ from rcdpr_ros.core.workspace import (SWEEP_PLAN_BUDGET, platform_inside_frame, 
 from rcdpr_ros.core.wrench import effective_tension_bounds  # noqa: E402
 
 PLANNER_P99_GOAL_MS = 50.0
+PLANNER_P50_GOAL_MS = 2.0
+SWEEP_OPTIMAL_GOAL = 5000.0
 SWEEP_SPEEDUP_GOAL = 20.0
 SWEEP_REFERENCE_GOAL = 2.0
 ROBOTS = ('paper_4rpr', 'paper_4prpr', 'lab_4prpr')
@@ -164,21 +171,45 @@ def bench_fixed(robot, repeats: int, loop_poses: int) -> dict:
             'loop_rate_per_s': loop_rate, 'speedup': (n_eval / best) / loop_rate}
 
 
-def bench_optimal(robot, loop_poses: int) -> dict:
+def bench_optimal(name: str, robot, loop_poses: int, repeats: int) -> tuple:
+    """Optimal-slider sweep on a 15 x 15 x 3 grid: the planner's default (fast) method against the reference
+    implementation (interleaved, same run; the two maps must be equal) and a per-pose loop of plan_sliders.
+    Returns the section and its rows."""
     grid = workspace_grid(robot, 15, 15, (-0.3, 0.0, 0.3))
-    t0 = time.perf_counter()
-    wmap = sweep_workspace(robot, grid, sliders='optimal')
-    sweep = time.perf_counter() - t0
+    times = {'fast': [], 'reference': []}
+    maps = {}
+    for _ in range(repeats):
+        for method in ('fast', 'reference'):
+            t0 = time.perf_counter()
+            maps[method] = sweep_workspace(robot, grid, sliders='optimal', method=method)
+            times[method].append(time.perf_counter() - t0)
+    wmap, ref = maps['fast'], maps['reference']
     n_eval = int(wmap.evaluated.sum())
+    both = wmap.evaluated & np.isfinite(wmap.margin) & np.isfinite(ref.margin)
+    diff = float(np.abs(wmap.margin[both] - ref.margin[both]).max()) if both.any() else 0.0
     poses = grid.poses()[wmap.evaluated][:loop_poses]
     t0 = time.perf_counter()
     for p in poses:
         plan_sliders(robot, p, budget=SWEEP_PLAN_BUDGET)
     loop = time.perf_counter() - t0
-    rate = n_eval / sweep
-    return {'grid_poses': int(wmap.status.size), 'evaluated': n_eval, 'sweep_s': sweep, 'rate_evaluated_per_s': rate,
-            'loop_rate_per_s': len(poses) / loop, 'speedup': rate / (len(poses) / loop),
-            'budget': SWEEP_PLAN_BUDGET, 'evaluations_per_pose': wmap.evaluations / max(n_eval, 1)}
+    rate = n_eval / float(np.median(times['fast']))
+    case = f'{name} optimal sweep'
+    rows = [C.rate_row(case, 'sweep_optimal', 'project', n_eval, times['fast'], evaluated=n_eval,
+                       mean_margin=wmap.mean_margin(), max_abs_diff_vs_reference=diff,
+                       status_mismatch_vs_reference=int((wmap.status != ref.status).sum())),
+            C.rate_row(case, 'sweep_optimal_reference', 'baseline', n_eval, times['reference'], evaluated=n_eval,
+                       mean_margin=ref.mean_margin()),
+            C.rate_row(case, 'plan_sliders_loop', 'baseline', len(poses), [loop])]
+    C.add_ratios(rows, 'sweep_optimal', ['sweep_optimal_reference', 'plan_sliders_loop'])
+    section = {'grid_poses': int(wmap.status.size), 'evaluated': n_eval, 'sweep_s': float(np.median(times['fast'])),
+               'rate_evaluated_per_s': rate,
+               'reference_rate_evaluated_per_s': n_eval / float(np.median(times['reference'])),
+               'ratio_to_reference': rows[0]['ratio']['sweep_optimal_reference'],
+               'loop_rate_per_s': len(poses) / loop, 'speedup': rate / (len(poses) / loop),
+               'budget': SWEEP_PLAN_BUDGET, 'evaluations_per_pose': wmap.evaluations / max(n_eval, 1),
+               'mean_margin': wmap.mean_margin(), 'reference_mean_margin': ref.mean_margin(),
+               'max_abs_diff_vs_reference': diff}
+    return section, rows
 
 
 def nelder_mead(robot, pose: np.ndarray, maxfev: int) -> tuple:
@@ -193,23 +224,41 @@ def nelder_mead(robot, pose: np.ndarray, maxfev: int) -> tuple:
     return float(-res.fun), int(res.nfev)
 
 
-def bench_planner(robot, n_poses: int, nm_poses: int, nm_fev: int) -> dict:
+def bench_planner(name: str, robot, n_poses: int, nm_poses: int, nm_fev: int) -> tuple:
+    """Time per pose of plan_sliders (default fast method) and of the reference implementation at the
+    default and the fast budget, interleaved pose by pose; margins reached and their largest difference."""
     poses = P.random_planar_poses(robot, n_poses, seed=11)
-    plan_sliders(robot, poses[0])  # warm-up (candidate grid cache)
-    plan_sliders(robot, poses[0], budget=FAST_BUDGET)
-    out = {}
+    for method in ('fast', 'reference'):       # warm-up (candidate grid cache)
+        plan_sliders(robot, poses[0], method=method)
+        plan_sliders(robot, poses[0], budget=FAST_BUDGET, method=method)
+    out, rows = {}, []
     for label, budget in (('default', DEFAULT_BUDGET), ('fast', FAST_BUDGET)):
-        times, margins, before, evals = [], [], [], []
+        runs = {m: {'times': [], 'margins': [], 'before': [], 'evals': []} for m in ('fast', 'reference')}
         for p in poses:
-            t0 = time.perf_counter()
-            plan = plan_sliders(robot, p, budget=budget)
-            times.append(time.perf_counter() - t0)
-            margins.append(plan.margin)
-            before.append(plan.margin_before)
-            evals.append(plan.evaluations)
-        out[label] = {'budget': budget, **C.percentiles(times, unit='ms'), 'mean_margin': float(np.mean(margins)),
-                      'mean_margin_home': float(np.mean(before)), 'mean_evaluations': float(np.mean(evals)),
-                      'margins': margins}
+            for method in ('fast', 'reference'):
+                t0 = time.perf_counter()
+                plan = plan_sliders(robot, p, budget=budget, method=method)
+                r = runs[method]
+                r['times'].append(time.perf_counter() - t0)
+                r['margins'].append(plan.margin)
+                r['before'].append(plan.margin_before)
+                r['evals'].append(plan.evaluations)
+        for method, key in (('fast', label), ('reference', f'{label}_reference')):
+            r = runs[method]
+            out[key] = {'budget': budget, 'method': method, **C.percentiles(r['times'], unit='ms'),
+                        'mean_margin': float(np.mean(r['margins'])), 'mean_margin_home': float(np.mean(r['before'])),
+                        'mean_evaluations': float(np.mean(r['evals'])), 'margins': r['margins']}
+        mf, mr = np.asarray(runs['fast']['margins']), np.asarray(runs['reference']['margins'])
+        out[label]['ratio_to_reference'] = out[f'{label}_reference']['p50'] / out[label]['p50']
+        out[label]['max_abs_margin_diff_vs_reference'] = float(np.abs(mf - mr).max())
+        out[label]['poses_below_reference'] = int(np.sum(mf < mr - 1e-12 * max(1.0, float(np.abs(mr).max()))))
+        case = f'{name} planner {label} budget'
+        rows += [C.latency_row(case, 'plan_sliders', 'project', np.asarray(runs['fast']['times']), budget=budget,
+                               mean_margin=out[label]['mean_margin'],
+                               max_abs_margin_diff_vs_reference=out[label]['max_abs_margin_diff_vs_reference']),
+                 C.latency_row(case, 'plan_sliders_reference', 'baseline', np.asarray(runs['reference']['times']),
+                               budget=budget, mean_margin=out[f'{label}_reference']['mean_margin'])]
+    C.add_ratios(rows, 'plan_sliders', ['plan_sliders_reference'])
     times, margins = [], []
     for p in poses[:nm_poses]:
         t0 = time.perf_counter()
@@ -221,9 +270,9 @@ def bench_planner(robot, n_poses: int, nm_poses: int, nm_fev: int) -> dict:
                           'mean_margin': float(np.mean(margins)), 'poses': nm_poses,
                           'planner_mean_margin_same_poses': float(ours.mean()),
                           'planner_better_or_equal': int(np.sum(ours >= np.asarray(margins) - 1e-12))}
-    for label in ('default', 'fast'):
-        del out[label]['margins']
-    return out
+    for entry in out.values():
+        entry.pop('margins', None)
+    return out, rows
 
 
 def run(quick: bool) -> dict:
@@ -234,14 +283,19 @@ def run(quick: bool) -> dict:
         out['rows'].extend(bench_sweep_geometry(name, robot, 2 if quick else 5, 21 if quick else 61))
     for name in ROBOTS:
         robot = load_robot(name)
-        out['robots'][name] = {
-            'sweep_fixed': bench_fixed(robot, repeats, loop_poses),
-            'sweep_optimal': bench_optimal(robot, 10 if quick else 20),
-            'planner': bench_planner(robot, 15 if quick else 40, 4 if quick else 8, 400),
-        }
+        optimal, rows_o = bench_optimal(name, robot, 10 if quick else 20, 1 if quick else 3)
+        planner, rows_p = bench_planner(name, robot, 15 if quick else 40, 4 if quick else 8, 400)
+        out['robots'][name] = {'sweep_fixed': bench_fixed(robot, repeats, loop_poses), 'sweep_optimal': optimal,
+                               'planner': planner}
+        out['rows'].extend(rows_o + rows_p)
     lab = out['robots']['lab_4prpr']
     ratio = min(r['ratio']['numpy_reference'] for r in out['rows'] if r['method'] == 'sweep_workspace')
+    p50 = max(r['planner']['default']['p50'] for r in out['robots'].values())
+    sweep = min(r['sweep_optimal']['rate_evaluated_per_s'] for r in out['robots'].values())
     out['goals'] = {
+        'planner_p50_ms_max_default': {'value': p50, 'goal': PLANNER_P50_GOAL_MS, 'met': p50 <= PLANNER_P50_GOAL_MS},
+        'sweep_optimal_poses_per_s_min': {'value': sweep, 'goal': SWEEP_OPTIMAL_GOAL,
+                                          'met': sweep >= SWEEP_OPTIMAL_GOAL},
         'sweep_with_geometry_vs_numpy_reference_min': {'value': ratio, 'goal': SWEEP_REFERENCE_GOAL,
                                                        'met': ratio >= SWEEP_REFERENCE_GOAL},
         'planner_p99_ms_lab_default': {'value': lab['planner']['default']['p99'], 'goal': PLANNER_P99_GOAL_MS,
@@ -257,7 +311,8 @@ def run(quick: bool) -> dict:
 def print_table(out: dict) -> None:
     print(f'python {out["python"]}, numpy {out["numpy"]}, load average {out["load"]["loadavg_1m"]:.2f} '
           f'on {out["load"]["cpus"]} cores')
-    print('\nfixed-slider sweeps with geometry included (poses/s over every grid pose; baselines of the same run)')
+    print('\nrows: fixed-slider sweeps with geometry included (poses/s over every grid pose), optimal-slider sweeps '
+          '(poses/s over evaluated poses), the planner per pose (us); baselines of the same run')
     C.print_rows(out['rows'])
     print('\nworkspace sweeps (poses/s over evaluated poses; baseline: per-pose loop in the same run)')
     print(f'{"robot":<12} {"mode":<8} {"poses":>7} {"sweep s":>8} {"rate":>10} {"loop rate":>10} {"speed-up":>9}')
@@ -267,15 +322,17 @@ def print_table(out: dict) -> None:
             print(f'{name:<12} {mode[6:]:<8} {s["evaluated"]:>7} {s["sweep_s"]:>8.3f} '
                   f'{s["rate_evaluated_per_s"]:>10.0f} {s["loop_rate_per_s"]:>10.0f} {s["speedup"]:>8.1f}x')
     print('\nplanner per pose (ms) and mean capacity margin reached (home margin in brackets)')
-    print(f'{"robot":<12} {"method":<12} {"evals":>6} {"p50":>7} {"p99":>7} {"max":>7} {"mean margin":>22}')
+    print(f'{"robot":<12} {"method":<18} {"evals":>6} {"p50":>7} {"p99":>7} {"max":>7} {"mean margin":>22}')
     for name, r in out['robots'].items():
         p = r['planner']
-        for label in ('default', 'fast'):
+        for label in ('default', 'default_reference', 'fast', 'fast_reference'):
             q = p[label]
-            print(f'{name:<12} {label:<12} {q["mean_evaluations"]:>6.0f} {q["p50"]:>7.1f} {q["p99"]:>7.1f} '
-                  f'{q["max"]:>7.1f} {q["mean_margin"]:>11.4g} ({q["mean_margin_home"]:.4g})')
+            extra = (f'  {q["ratio_to_reference"]:.2f}x the reference, |margin diff| '
+                     f'{q["max_abs_margin_diff_vs_reference"]:.1e}') if 'ratio_to_reference' in q else ''
+            print(f'{name:<12} {label:<18} {q["mean_evaluations"]:>6.0f} {q["p50"]:>7.2f} {q["p99"]:>7.2f} '
+                  f'{q["max"]:>7.2f} {q["mean_margin"]:>11.4g} ({q["mean_margin_home"]:.4g}){extra}')
         q = p['nelder_mead']
-        print(f'{name:<12} {"nelder-mead":<12} {q["evaluations"]:>6} {q["p50"]:>7.1f} {q["p99"]:>7.1f} '
+        print(f'{name:<12} {"nelder-mead":<18} {q["evaluations"]:>6} {q["p50"]:>7.1f} {q["p99"]:>7.1f} '
               f'{q["max"]:>7.1f} {q["mean_margin"]:>11.4g} (planner {q["planner_mean_margin_same_poses"]:.4g} on '
               f'the same {q["poses"]} poses, >= NM on {q["planner_better_or_equal"]})')
     print('\ngoals')
@@ -292,11 +349,12 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     out = run(args.quick)
     out['elapsed_s'] = time.perf_counter() - t0
+    out['load_after'] = C.load_info()
     if args.json:
         print(json.dumps(out))
     else:
         print_table(out)
-        print(f'\nelapsed {out["elapsed_s"]:.1f} s')
+        print(f'\nelapsed {out["elapsed_s"]:.1f} s, load average after {out["load_after"]["loadavg_1m"]:.2f}')
     return 1 if args.check and not all(g['met'] for g in out['goals'].values()) else 0
 
 
