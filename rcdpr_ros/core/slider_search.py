@@ -22,6 +22,7 @@ This module gives the same plans for less:
 from __future__ import annotations
 
 import itertools
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -77,6 +78,7 @@ class StaticsMarginKernel:
         self.act_dy = robot.rail_directions[1, self.act]
         self.fmin = np.array(robot.slider_force_min[act], dtype=float) if act else np.zeros(0)
         self.fmax = np.array(robot.slider_force_max[act], dtype=float) if act else np.zeros(0)
+        self.all_active = self.act.size == n and bool(np.all(self.act == np.arange(n)))
         self.pas = np.array([chains[j] for j in pas], dtype=np.intp)
         self.pas_dx = robot.rail_directions[0, self.pas]
         self.pas_dy = robot.rail_directions[1, self.pas]
@@ -98,52 +100,60 @@ class StaticsMarginKernel:
         self.half = np.array(req.half_widths, dtype=float)
         self.calls = 0
 
-    def __call__(self, poses: np.ndarray, sliders: np.ndarray) -> np.ndarray:
-        """Margins of the configurations ``(poses (3,) or (B, 3), sliders (B, k))``, shape ``(B,)``.
+    def __call__(self, poses: np.ndarray, sliders: np.ndarray, counts: Any = None) -> np.ndarray:
+        """Margins of the configurations ``(poses, sliders (B, k))``, shape ``(B,)``.
 
-        ``poses`` of shape ``(3,)`` is one pose shared by every row (the single-pose path, cheaper).
+        ``poses`` is one pose ``(3,)`` shared by every row (the cheapest path), one pose per row
+        ``(B, 3)``, or with ``counts`` (an int or ``(P,)`` ints summing to ``B``) ``P`` poses ``(P, 3)``,
+        pose ``p`` for the next ``counts[p]`` rows (its trigonometry is computed once).
         """
         self.calls += 1
         bsz = sliders.shape[0]
-        with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
-            if bsz <= _CHUNK:
-                return self._margins(poses, sliders, bsz) if bsz else np.zeros(0)
-            out = np.empty(bsz)
-            for a in range(0, bsz, _CHUNK):
-                b = min(a + _CHUNK, bsz)
-                out[a:b] = self._margins(poses if poses.ndim == 1 else poses[a:b], sliders[a:b], b - a)
-            return out
-
-    def _margins(self, poses: np.ndarray, sliders: np.ndarray, bsz: int) -> np.ndarray:
-        # Component-major layout: every array is (n, B) or (pairs, B), rows contiguous.
-        st = sliders.T
+        if bsz == 0:
+            return np.zeros(0)
         if poses.ndim == 1:
-            # the reference's operations in its order (o + s d - p - R b), so values are bitwise its own
             c, sn = np.cos(poses[2:3]), np.sin(poses[2:3])
-            arm_x = (c * self.bx - sn * self.by)[:, None]
-            arm_y = (sn * self.bx + c * self.by)[:, None]
-            ax = self.mxt @ st
-            ax += self.ox[:, None]
-            ax -= poses[0]
-            ax -= arm_x
-            ay = self.myt @ st
-            ay += self.oy[:, None]
-            ay -= poses[1]
-            ay -= arm_y
+            geo = (c, sn, poses[0], poses[1], (c * self.bx - sn * self.by)[:, None],
+                   (sn * self.bx + c * self.by)[:, None])
         else:
             c, sn = np.cos(poses[:, 2]), np.sin(poses[:, 2])
             arm_x = np.multiply.outer(self.bx, c)
             arm_x -= np.multiply.outer(self.by, sn)
             arm_y = np.multiply.outer(self.bx, sn)
             arm_y += np.multiply.outer(self.by, c)
-            ax = self.mxt @ st
-            ax += self.ox[:, None]
-            ax -= poses[:, 0]
-            ax -= arm_x
-            ay = self.myt @ st
-            ay += self.oy[:, None]
-            ay -= poses[:, 1]
-            ay -= arm_y
+            geo = (c, sn, poses[:, 0], poses[:, 1], arm_x, arm_y)
+            if counts is not None:
+                geo = tuple(np.repeat(g, counts, axis=-1) for g in geo)
+        out = np.empty(bsz)
+        redo = np.zeros(bsz, dtype=bool)
+        with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
+            for a in range(0, bsz, _CHUNK):
+                b = min(a + _CHUNK, bsz)
+                part = geo if poses.ndim == 1 or b - a == bsz else tuple(g[..., a:b] for g in geo)
+                out[a:b], redo[a:b] = self._margins(part, sliders[a:b], b - a)
+        rows = np.flatnonzero(redo)
+        if rows.size:       # rows the reference treats specially: its own value
+            from .reconfiguration import configuration_margin
+            if poses.ndim == 1:
+                p = poses
+            else:
+                p = (poses if counts is None else np.repeat(poses, counts, axis=0))[rows]
+            out[rows] = configuration_margin(self.robot, p, sliders[rows], 'statics', self.required)
+        return out
+
+    def _margins(self, geo: tuple, sliders: np.ndarray, bsz: int) -> tuple:
+        # Component-major layout: every array is (n, B) or (pairs, B), rows contiguous. The geometry is the
+        # reference's operations in its order (o + s d - p - R b), so its values are bitwise the reference's.
+        c, sn, px, py, arm_x, arm_y = geo
+        st = sliders.T
+        ax = self.mxt @ st
+        ax += self.ox[:, None]
+        ax -= px
+        ax -= arm_x
+        ay = self.myt @ st
+        ay += self.oy[:, None]
+        ay -= py
+        ay -= arm_y
         lengths = np.hypot(ax, ay)
         ok = ((lengths >= self.lmin[:, None]) & (lengths <= self.lmax[:, None])).all(axis=0)
         ax /= lengths
@@ -154,16 +164,26 @@ class StaticsMarginKernel:
         fy -= sn * ax
         mz = arm_x * ay
         mz -= arm_y * ax       # (R b) x u
-        lo = np.repeat(self.tmin[:, None], bsz, axis=1)
-        hi = np.repeat(self.tmax[:, None], bsz, axis=1)
         special = np.zeros(bsz, dtype=bool)
-        if self.act.size:
+        if self.all_active:         # every cable on an active slider, in chain order: no scatter
+            cu = ax * self.act_dx[:, None]
+            cu += ay * self.act_dy[:, None]
+            q1, q2 = self.fmin[:, None] / cu, self.fmax[:, None] / cu
+            lo = np.maximum(self.tmin[:, None], np.minimum(q1, q2))
+            hi = np.minimum(self.tmax[:, None], np.maximum(q1, q2))
+        else:
+            lo = np.repeat(self.tmin[:, None], bsz, axis=1)
+            hi = np.repeat(self.tmax[:, None], bsz, axis=1)
+        if self.act.size and not self.all_active:
             cu = ax[self.act] * self.act_dx[:, None]
             cu += ay[self.act] * self.act_dy[:, None]
             q1, q2 = self.fmin[:, None] / cu, self.fmax[:, None] / cu
             lo[self.act] = np.maximum(lo[self.act], np.minimum(q1, q2))
             hi[self.act] = np.minimum(hi[self.act], np.maximum(q1, q2))
-            special |= (np.abs(cu) <= 1e-12).any(axis=0)
+        if self.act.size:
+            a_cu = np.abs(cu)
+            if a_cu.min() <= 1e-12:     # a cable perpendicular to its rail: the reference's special case
+                special |= (a_cu <= 1e-12).any(axis=0)
         if self.pas.size:
             along = np.abs(ax[self.pas] * self.pas_dx[:, None] + ay[self.pas] * self.pas_dy[:, None]) > 1e-9
             lo[self.pas] = np.where(along, np.maximum(lo[self.pas], 0.0), lo[self.pas])
@@ -217,17 +237,16 @@ class StaticsMarginKernel:
         gscale = gx.sum(axis=0)
         gscale *= 1.0 / self.n
         special |= norm.min(axis=0) <= _PARALLEL_TOL * gscale
-        cand = np.flatnonzero(margin <= _FLAT_TOL * np.sqrt(gscale))
-        if cand.size:
-            thick, nmax = support[:, cand].max(axis=0), norm[:, cand].max(axis=0)
-            special[cand[thick <= _FLAT_TOL * nmax ** 1.5]] = True
-        margin[~ok | empty] = -np.inf
-        redo = np.flatnonzero(special & ok & ~empty)
-        if redo.size:
-            from .reconfiguration import configuration_margin
-            p = poses if poses.ndim == 1 else poses[redo]
-            margin[redo] = configuration_margin(self.robot, p, sliders[redo], 'statics', self.required)
-        return margin
+        # flat (rank-2) candidates as the reference tests them: small margin and a thin zonotope
+        nmax = norm.max(axis=0)
+        nmax *= np.sqrt(nmax)
+        nmax *= _FLAT_TOL
+        thin = support.max(axis=0) <= nmax
+        if thin.any():
+            special |= thin & (margin <= _FLAT_TOL * np.sqrt(gscale))
+        bad = ~ok | empty
+        margin[bad] = -np.inf
+        return margin, special & ~bad
 
 
 # ======================================================================================================
@@ -242,13 +261,18 @@ MAX_CALLS = 200
 _MULTI_START_ITERATIONS = 3
 
 
+@lru_cache(maxsize=32)
 def _stencil_moves(k_m: int, levels: int) -> tuple:
     """The reference's unit stencil (``3^k - 1`` moves up to four sliders, else the compass) at ``levels``
-    halvings of the step: moves ``(levels, S, k_m)`` with the step factors ``1, 1/2, ...`` applied."""
+    halvings of the step: moves ``(levels * S, k_m)`` with the step factors ``1, 1/2, ...`` applied, the
+    stencil size ``S`` and the factors ``(levels,)`` (cached, read-only)."""
     from .reconfiguration import _stencil
     unit = _stencil(k_m)
     factors = 0.5 ** np.arange(levels)
-    return unit[None] * factors[:, None, None], factors
+    moves = (unit[None] * factors[:, None, None]).reshape(-1, k_m)
+    moves.setflags(write=False)
+    factors.setflags(write=False)
+    return moves, unit.shape[0], factors
 
 
 class _OrderCheck:
@@ -315,9 +339,9 @@ def pattern_search(kernel: StaticsMarginKernel, poses: np.ndarray, centre: np.nd
     centre (N, k), cmarg (N,), step (N, k_m), evaluations spent (N,)
     """
     mov = np.flatnonzero(cons.movable)
-    moves, factors = _stencil_moves(mov.size, levels)
-    n_l, n_s = moves.shape[0], moves.shape[1]
-    moves = moves.reshape(n_l * n_s, mov.size)
+    moves, n_s, factors = _stencil_moves(mov.size, levels)
+    n_l = factors.size
+    unique = np.unique(group).size == group.size
     centre, cmarg, step = centre.copy(), cmarg.copy(), step.copy()
     n, k = centre.shape
     spent = np.zeros(n, dtype=int)
@@ -338,8 +362,8 @@ def pattern_search(kernel: StaticsMarginKernel, poses: np.ndarray, centre: np.nd
         before = counter[group[alive]][:, None] + np.cumsum(okc, axis=1) - okc
         reach = np.any(st[:, None, :] * factors[None, :, None] >= tolerance, axis=2) & (before <= cap)
         reach = np.logical_and.accumulate(reach, axis=1)
-        nm = kernel(poses if same_pose else np.repeat(poses[alive], n_l * n_s, axis=0),
-                    nb.reshape(-1, k)).reshape(a_n, n_l, n_s)
+        nm = kernel(poses if same_pose else poses[alive], nb.reshape(-1, k),
+                    None if same_pose else n_l * n_s).reshape(a_n, n_l, n_s)
         nm[~(ok & reach[:, :, None])] = -np.inf
         spent[alive] += okc.sum(axis=1)
         j = np.argmax(nm, axis=2)                                                          # (A, L)
@@ -348,7 +372,11 @@ def pattern_search(kernel: StaticsMarginKernel, poses: np.ndarray, centre: np.nd
         improve = (best > cm + 1e-12 * np.maximum(1.0, np.abs(cm))) & reach
         moved = improve.any(axis=1)
         lvl = np.where(moved, np.argmax(improve, axis=1), reach.sum(axis=1) - 1)          # last level used
-        np.add.at(counter, group[alive], np.where(np.arange(n_l)[None] <= lvl[:, None], okc, 0).sum(axis=1))
+        used = np.where(np.arange(n_l)[None] <= lvl[:, None], okc, 0).sum(axis=1)
+        if unique:
+            counter[group[alive]] += used
+        else:
+            counter += np.bincount(group[alive], weights=used, minlength=counter.size).astype(counter.dtype)
         a_m = np.flatnonzero(moved)
         up = alive[a_m]
         centre[up] = nb[a_m, lvl[a_m] * n_s + j[a_m, lvl[a_m]]]
@@ -422,7 +450,8 @@ def fast_max_margin(robot: Robot, poses: np.ndarray, cur: np.ndarray, req: Any, 
         adm = cons.admissible(cands, signs)
         margins = np.full(adm.shape, -np.inf)
         pi, ci = np.nonzero(adm)
-        margins[pi, ci] = kernel(pose_of(pi), cands[pi, ci])
+        margins[pi, ci] = kernel(poses[ps[0]] if one else poses[ps], cands[pi, ci],
+                                 None if one else adm.sum(axis=1))
         counter = 1 + adm.sum(axis=1)              # the reference's count per pose
         # margin at the current coordinates (also when they break the rail order)
         before[ps] = margins[:, 0]
