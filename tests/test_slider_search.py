@@ -141,13 +141,28 @@ def test_fast_method_without_movable_sliders_or_admissible_configuration_keeps_t
     np.testing.assert_array_equal(plan.sliders, short.home_sliders())
 
 
-def test_paper_formulation_and_min_travel_run_the_reference():
+def test_paper_formulation_runs_the_reference():
     robot = load_robot('paper_4prpr')
-    pose = [0.1, -0.05, 0.1]
-    for kw in (dict(formulation='paper'), dict(objective='min_travel')):
-        a = plan_sliders(robot, pose, budget=600, method='fast', **kw)
-        b = plan_sliders(robot, pose, budget=600, method='reference', **kw)
-        assert a.margin == b.margin and np.array_equal(a.sliders, b.sliders)
+    a = plan_sliders(robot, [0.1, -0.05, 0.1], formulation='paper', budget=600, method='fast')
+    b = plan_sliders(robot, [0.1, -0.05, 0.1], formulation='paper', budget=600, method='reference')
+    assert a.margin == b.margin and np.array_equal(a.sliders, b.sliders) and a.evaluations == b.evaluations
+
+
+@pytest.mark.parametrize('name', PLANAR)
+def test_fast_min_travel_plans_equal_the_reference(name):
+    robot = load_robot(name)
+    poses = random_planar_poses(robot, 4, seed=41, phi=0.5)
+    best = plan_sliders_batch(robot, poses, budget=600)
+    for p, pose in enumerate(poses):
+        for target in (None, 0.7 * best.margin[p], 2.0 * best.margin[p]):      # closure, reachable, out of reach
+            kw = dict(objective='min_travel', target_margin=target, budget=600)
+            a = plan_sliders(robot, pose, method='fast', **kw)
+            b = plan_sliders(robot, pose, method='reference', **kw)
+            np.testing.assert_array_equal(a.sliders, b.sliders)
+            assert a.margin == pytest.approx(b.margin, abs=RTOL * scale(robot))
+            assert (a.reached, a.travel, a.evaluations) == (b.reached, b.travel, b.evaluations)
+            assert a.margin == pytest.approx(float(configuration_margin(robot, pose, a.sliders)),
+                                             abs=RTOL * scale(robot))
 
 
 def test_a_warm_start_never_lowers_the_margin_and_can_raise_it():

@@ -640,7 +640,7 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
     if objective == 'min_travel':
         target = threshold if target_margin is None else float(target_margin)
         plans = [_plan_min_travel(robot, poses[p], cur[p], formulation, req, target, budget, cons,
-                                  tolerance, seed) for p in range(n_poses)]
+                                  tolerance, seed, method) for p in range(n_poses)]
         return SliderPlanBatch(sliders=np.array([pl[0] for pl in plans]).reshape(n_poses, robot.n_sliders),
                                margin=np.array([pl[1] for pl in plans]),
                                margin_before=np.array([pl[2] for pl in plans]),
@@ -714,8 +714,8 @@ def plan_sliders(robot: Robot, pose: Any, current_sliders: Any = None, formulati
     seed : int
         Seed of the random part of the multi-start (the result is deterministic for a given seed).
     method : {'fast', 'reference'}
-        ``'fast'`` (the default; ``statics`` and ``max_margin``, otherwise the reference runs) follows the
-        reference's search on a fused margin kernel with several step halvings per call
+        ``'fast'`` (the default; ``statics``, otherwise the reference runs) follows the reference's search
+        on a fused margin kernel, with several step halvings per call for ``max_margin``
         (:func:`~rcdpr_ros.core.slider_search.fast_max_margin`): the same plan (the same sliders and
         margin, to round-off; ``evaluations`` as the reference counts them) in about half the time.
         ``'reference'`` runs the original implementation.
@@ -871,38 +871,54 @@ class _PoseMargins:
     forbid them), counting the evaluations in ``count``."""
 
     def __init__(self, robot: Robot, pose: np.ndarray, formulation: str, req: Any, cons: SliderConstraints,
-                 signs: np.ndarray, count: int) -> None:
+                 signs: np.ndarray, count: int, kernel: Any = None) -> None:
         self.robot, self.pose, self.formulation, self.req = robot, pose, formulation, req
-        self.cons, self.signs, self.count = cons, signs, count
+        self.cons, self.signs, self.count, self.kernel = cons, signs, count, kernel
 
     def __call__(self, cands: np.ndarray) -> np.ndarray:
         ok = self.cons.admissible(cands, self.signs)
         out = np.full(cands.shape[0], -np.inf)
         if ok.any():
-            out[ok] = configuration_margin(self.robot, self.pose, cands[ok], self.formulation, self.req)
+            out[ok] = (configuration_margin(self.robot, self.pose, cands[ok], self.formulation, self.req)
+                       if self.kernel is None else self.kernel(self.pose, cands[ok]))
         self.count += int(ok.sum())
         return out
 
 
 def _plan_min_travel(robot: Robot, pose: np.ndarray, cur: np.ndarray, formulation: str, req: Any,
-                     target: float, budget: int, cons: SliderConstraints, tolerance: float, seed: int) -> tuple:
-    """Least-travel plan reaching ``target`` for one pose: (sliders, margin, before, travel, evals)."""
+                     target: float, budget: int, cons: SliderConstraints, tolerance: float, seed: int,
+                     method: str = 'reference') -> tuple:
+    """Least-travel plan reaching ``target`` for one pose: (sliders, margin, before, travel, evals).
+
+    ``method='fast'`` (``statics``) evaluates the margins on the fused kernel and maximises with
+    :func:`~rcdpr_ros.core.slider_search.fast_max_margin`: the same steps, margins equal to round-off.
+    """
     home = robot.home_sliders()
     signs = cons.order_signs(cur, home)
     mov = np.flatnonzero(cons.movable)
-    before = float(configuration_margin(robot, pose, cur, formulation, req))
+    kernel = None
+    if method == 'fast' and formulation == 'statics':
+        from .slider_search import StaticsMarginKernel
+        kernel = StaticsMarginKernel(robot, req)
+        before = float(kernel(pose, cur[None])[0])
+    else:
+        before = float(configuration_margin(robot, pose, cur, formulation, req))
     cur_ok = bool(cons.admissible(cur, signs))
     if (cur_ok and before >= target) or mov.size == 0:
         return cur.copy(), before, before, 0.0, 1
-    evaluate = _PoseMargins(robot, pose, formulation, req, cons, signs, 1)
+    evaluate = _PoseMargins(robot, pose, formulation, req, cons, signs, 1, kernel)
     # 1. One batch: single-slider moves along each rail, and the multi-start grid.
     cands = _min_travel_candidates(cons, signs, cur, mov, budget, seed)
     margins = evaluate(cands)
     feasible = margins >= target
     if not feasible.any():
         # 2. Nothing reaches the target on the coarse set: maximise the margin instead.
-        s, m, _, e = _plan_max_margin(robot, pose[None], cur[None], formulation, req,
-                                      max(10, budget - evaluate.count), cons, tolerance, seed)
+        rest = max(10, budget - evaluate.count)
+        if kernel is None:
+            s, m, _, e = _plan_max_margin(robot, pose[None], cur[None], formulation, req, rest, cons, tolerance, seed)
+        else:
+            from .slider_search import fast_max_margin
+            s, m, _, e = fast_max_margin(robot, pose[None], cur[None], req, rest, cons, tolerance, seed)
         evaluate.count += int(e[0])
         if not m[0] >= target:
             return s[0], float(m[0]), before, float(np.abs(s[0] - cur).sum()), evaluate.count
