@@ -253,8 +253,9 @@ class StaticsMarginKernel:
 # Fast maximum-margin planner
 # ======================================================================================================
 
-#: Step sizes tried per pattern-search call of a single-pose plan (h, h/2, h/4, h/8).
-SINGLE_SCALES = 4
+#: Step sizes tried per pattern-search call of a single-pose plan (h, h/2, h/4): measured fastest
+#: (2 and 4 within 5 %, 1 about 25 % slower).
+SINGLE_SCALES = 3
 #: Upper bound of pattern-search calls (each makes at least one reference iteration).
 MAX_CALLS = 200
 #: Iterations of the reference that keep every start (see ``reconfiguration._MULTI_START_ITERATIONS``).
