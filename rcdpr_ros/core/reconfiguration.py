@@ -31,6 +31,9 @@ Algorithm (deterministic)
 The margin is evaluated for many candidates per numpy call, so the cost is dominated by a few dozen
 calls: a few tens of milliseconds per pose at the default budget (see
 ``benchmarks/bench_workspace.py``); :data:`FAST_BUDGET` trades optimality for speed in control loops.
+The default ``method='fast'`` (:mod:`.slider_search`) runs this same search on a fused margin kernel
+with several step halvings per call: the same plans in about half the time; ``method='reference'``
+runs the implementation below.
 
 Travel is the total slider motion ``sum_j |s_j - current_j|`` (m).
 
