@@ -220,3 +220,32 @@ def test_fast_max_margin_levels_do_not_change_the_plan():
         np.testing.assert_array_equal(s, runs[0][0])
         np.testing.assert_array_equal(m, runs[0][1])
         np.testing.assert_array_equal(evals, runs[0][3])
+
+
+def six_cable_robot():
+    """paper_4prpr plus two fixed-anchor cables at the side midpoints (six generators, mixed chains)."""
+    import yaml
+    from rcdpr_ros.core.robot import resolve_robot_path, robot_from_dict
+    raw = yaml.safe_load(resolve_robot_path('paper_4prpr').read_text())
+    raw['name'] = 'six_cables'
+    for k, (anchor, attach) in enumerate((([0.5, 0.0], [0.195, 0.0]), ([-0.5, 0.0], [-0.195, 0.0])), start=5):
+        raw['chains'].append({'name': f'chain{k}', 'joints': [
+            {'name': f'pivot{k}', 'type': 'R', 'status': 'passive', 'anchor': anchor},
+            {'name': f'cable{k}', 'type': 'P', 'status': 'active', 'tension': [0.0, 1.0], 'length': [0.01, 1.5]},
+            {'name': f'contact{k}', 'type': 'R', 'status': 'passive', 'attachment': attach}]})
+    return robot_from_dict(raw, source='six_cables')
+
+
+def test_kernel_and_fast_plans_with_six_cables():
+    # more than four generators: the facet supports add three or more terms, in another order than the
+    # reference's, so equality is to round-off
+    robot = six_cable_robot()
+    poses = random_planar_poses(robot, 2000, seed=6, phi=0.5)
+    sliders = random_sliders(robot, 2000, seed=7)
+    np.testing.assert_allclose(StaticsMarginKernel(robot)(poses, sliders), configuration_margin(robot, poses, sliders),
+                               rtol=0, atol=1e-13)
+    few = poses[:4]
+    ref = plan_sliders_batch(robot, few, budget=600, method='reference')
+    fast = plan_sliders_batch(robot, few, budget=600)
+    assert np.all(fast.margin >= ref.margin - 1e-12)
+    np.testing.assert_allclose(fast.margin, configuration_margin(robot, few, fast.sliders), rtol=0, atol=1e-12)
