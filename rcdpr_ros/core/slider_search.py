@@ -94,6 +94,10 @@ class StaticsMarginKernel:
             for p in ((a, b), (a, c), (b, c)):
                 self.incidence[t, index[p]] = 1.0
         self.incidence_t = np.ascontiguousarray(self.incidence.T)
+        # index grids of the rolled components (x -> y, z, x and z, x, y) of the pair members a and b
+        self.roll1_a = np.array([1, 2, 0], dtype=np.intp)[:, None]
+        self.roll2_a = np.array([2, 0, 1], dtype=np.intp)[:, None]
+        self.pi_b, self.pj_b = self.pi[None, :], self.pj[None, :]
         self.mxt = np.ascontiguousarray(self.mx.T)
         self.myt = np.ascontiguousarray(self.my.T)
         self.center = np.array(req.center, dtype=float)
@@ -158,12 +162,13 @@ class StaticsMarginKernel:
         ok = ((lengths >= self.lmin[:, None]) & (lengths <= self.lmax[:, None])).all(axis=0)
         ax /= lengths
         ay /= lengths
-        fx = c * ax
-        fx += sn * ay          # platform-frame force rows R^T u
-        fy = c * ay
-        fy -= sn * ax
-        mz = arm_x * ay
-        mz -= arm_y * ax       # (R b) x u
+        f = np.empty((3, self.n, bsz))   # generators: platform-frame force rows R^T u and the moment (R b) x u
+        np.multiply(c, ax, out=f[0])
+        f[0] += sn * ay
+        np.multiply(c, ay, out=f[1])
+        f[1] -= sn * ax
+        np.multiply(arm_x, ay, out=f[2])
+        f[2] -= arm_y * ax
         special = np.zeros(bsz, dtype=bool)
         if self.all_active:         # every cable on an active slider, in chain order: no scatter
             cu = ax * self.act_dx[:, None]
@@ -193,48 +198,29 @@ class StaticsMarginKernel:
         r *= 0.5
         mid = hi + lo
         mid *= 0.5
-        gx, gy, gz = fx * r, fy * r, mz * r
-        fx *= mid
-        fy *= mid
-        mz *= mid
-        qx, qy, qz = fx.sum(axis=0), fy.sum(axis=0), mz.sum(axis=0)
+        g = f * r                          # scaled generators (3, n, B)
+        f *= mid
+        q = f.sum(axis=1)                  # AWS centre (3, B), summed over the cables in order
         if self.center.any():
-            qx -= self.center[0]
-            qy -= self.center[1]
-            qz -= self.center[2]
-        pi, pj = self.pi, self.pj
-        gxa, gya, gza = gx[pi], gy[pi], gz[pi]
-        gxb, gyb, gzb = gx[pj], gy[pj], gz[pj]
-        cx = gya * gzb
-        cx -= gza * gyb
-        cy = gza * gxb
-        cy -= gxa * gzb
-        cz = gxa * gyb
-        cz -= gya * gxb
-        tp, tk = self.tp, self.tk
-        det = cx[tp] * gx[tk]
-        det += cy[tp] * gy[tk]
-        det += cz[tp] * gz[tk]
+            q -= self.center[:, None]
+        # facet normals c = g_a x g_b (3, pairs, B), from the rolled components of both generators
+        cn = g[self.roll1_a, self.pi_b] * g[self.roll2_a, self.pj_b]
+        cn -= g[self.roll2_a, self.pi_b] * g[self.roll1_a, self.pj_b]
+        det = (cn[:, self.tp] * g[:, self.tk]).sum(axis=0)   # triple products, summed x, y, z in order
         np.abs(det, out=det)
         support = self.incidence_t @ det
-        off = cx * qx
-        off += cy * qy
-        off += cz * qz
+        off = (cn * q[:, None, :]).sum(axis=0)
         np.abs(off, out=off)
         num = support - off
-        for a, comp in enumerate((cx, cy, cz)):
+        for a in range(3):
             if self.half[a]:
-                num -= self.half[a] * np.abs(comp)
-        norm = cx * cx
-        norm += cy * cy
-        norm += cz * cz
+                num -= self.half[a] * np.abs(cn[a])
+        norm = np.square(cn).sum(axis=0)
         np.sqrt(norm, out=norm)
         num /= norm
         margin = num.min(axis=0)
-        gx *= gx
-        gx += gy * gy
-        gx += gz * gz
-        gscale = gx.sum(axis=0)
+        np.square(g, out=g)
+        gscale = g.sum(axis=(0, 1))
         gscale *= 1.0 / self.n
         special |= norm.min(axis=0) <= _PARALLEL_TOL * gscale
         # flat (rank-2) candidates as the reference tests them: small margin and a thin zonotope
