@@ -86,7 +86,9 @@ TESTS = {
     'errors': ['test_mutation_gaps_kinematics.py', 'test_bad_input_core.py'],
     'sim': ['test_sim_physics.py', 'test_sim_saturation.py'],
     'workspace': ['test_workspace.py'],
-    'reconfiguration': ['test_reconfiguration.py'],
+    # the planner's default method lives in slider_search; test_slider_search holds the reference to it
+    'reconfiguration': ['test_reconfiguration.py', 'test_slider_search.py'],
+    'slider_search': ['test_slider_search.py', 'test_reconfiguration.py'],
     'se3': ['test_spatial.py', 'test_wirex.py'],
     'spatial': ['test_spatial.py', 'test_wirex.py'],
     'spatial_statics': ['test_spatial.py', 'test_spatial_sim.py'],
