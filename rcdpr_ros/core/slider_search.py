@@ -44,6 +44,11 @@ class StaticsMarginKernel:
     required : None, (3,), (2, 3) or RequiredWrenchSet
         Required wrench set (platform frame; default the zero wrench).
 
+    Attributes
+    ----------
+    calls : int
+        Calls so far (diagnostics).
+
     Notes
     -----
     Equal to :func:`~rcdpr_ros.core.reconfiguration.configuration_margin` (``formulation='statics'``)
@@ -271,16 +276,19 @@ class _OrderCheck:
             a, b = cons.pair_a, cons.pair_b
             self.a, self.b = a, b
             self.sa, self.sb = cons.line_sign[a], cons.line_sign[b]
-            self.off = cons.line_offset[a] - cons.line_offset[b]
+            self.oa, self.ob = cons.line_offset[a], cons.line_offset[b]
             self.gap = cons.min_gap - 1e-12
 
     def __call__(self, rows: np.ndarray, signs: np.ndarray) -> np.ndarray:
-        """``rows (N, R, k)``, ``signs (N, q)``: whether every pair keeps its order, ``(N, R)``."""
+        """``rows (N, R, k)``, ``signs (N, q)``: whether every pair keeps its order, ``(N, R)`` (the
+        reference's operations: positions along the line, their difference, the sign)."""
         if not self.active:
             return np.ones(rows.shape[:2], dtype=bool)
         sep = rows[..., self.a] * self.sa
-        sep -= rows[..., self.b] * self.sb
-        sep += self.off
+        sep += self.oa
+        pb = rows[..., self.b] * self.sb
+        pb += self.ob
+        sep -= pb
         sep *= signs[:, None, :]
         return (sep >= self.gap).all(axis=2)
 
