@@ -357,9 +357,17 @@ def pattern_search(kernel: StaticsMarginKernel, poses: np.ndarray, centre: np.nd
         before = counter[group[alive]][:, None] + np.cumsum(okc, axis=1) - okc
         reach = np.any(st[:, None, :] * factors[None, :, None] >= tolerance, axis=2) & (before <= cap)
         reach = np.logical_and.accumulate(reach, axis=1)
-        nm = kernel(poses if same_pose else poses[alive], nb.reshape(-1, k),
-                    None if same_pose else n_l * n_s).reshape(a_n, n_l, n_s)
-        nm[~(ok & reach[:, :, None])] = -np.inf
+        use = ok & reach[:, :, None]
+        if use.mean() > 0.9:        # nearly every row: one call on the whole block
+            nm = kernel(poses if same_pose else poses[alive], nb.reshape(-1, k),
+                        None if same_pose else n_l * n_s).reshape(a_n, n_l, n_s)
+            nm[~use] = -np.inf
+        else:                       # only the rows the reference evaluates (rails, order, levels reached)
+            flat = use.reshape(a_n, -1)
+            nm = np.full(flat.shape, -np.inf)
+            nm[flat] = kernel(poses if same_pose else poses[alive], nb[flat],
+                              None if same_pose else flat.sum(axis=1))
+            nm = nm.reshape(a_n, n_l, n_s)
         spent[alive] += okc.sum(axis=1)
         j = np.argmax(nm, axis=2)                                                          # (A, L)
         best = np.take_along_axis(nm, j[..., None], axis=2)[..., 0]
