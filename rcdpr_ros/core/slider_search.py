@@ -341,6 +341,7 @@ def pattern_search(kernel: StaticsMarginKernel, poses: np.ndarray, centre: np.nd
     n, k = centre.shape
     spent = np.zeros(n, dtype=int)
     lo, hi = cons.lower[mov], cons.upper[mov]
+    every = mov.size == k            # every slider movable: the neighbours without a scatter
     order = _OrderCheck(cons)
     cap = np.inf if budget is None else float(budget) - starts_per_group * n_s
     for _ in range(max_calls):
@@ -349,8 +350,13 @@ def pattern_search(kernel: StaticsMarginKernel, poses: np.ndarray, centre: np.nd
             break
         a_n = alive.size
         st = step[alive]
-        nb = np.repeat(centre[alive][:, None, :], n_l * n_s, axis=1)                      # (A, L S, k)
-        nb[..., mov] = np.clip(nb[..., mov] + moves[None] * st[:, None, :], lo, hi)
+        if every:
+            nb = moves[None] * st[:, None, :]                                              # (A, L S, k)
+            nb += centre[alive][:, None, :]
+            np.clip(nb, lo, hi, out=nb)
+        else:
+            nb = np.repeat(centre[alive][:, None, :], n_l * n_s, axis=1)
+            nb[..., mov] = np.clip(nb[..., mov] + moves[None] * st[:, None, :], lo, hi)
         ok = order(nb, signs[alive]).reshape(a_n, n_l, n_s)
         # levels the reference reaches: some coordinate of h / 2^l >= tolerance, and within the budget
         okc = ok.sum(axis=2)                                                               # (A, L)
@@ -368,9 +374,9 @@ def pattern_search(kernel: StaticsMarginKernel, poses: np.ndarray, centre: np.nd
             nm[flat] = kernel(poses if same_pose else poses[alive], nb[flat],
                               None if same_pose else flat.sum(axis=1))
             nm = nm.reshape(a_n, n_l, n_s)
-        spent[alive] += okc.sum(axis=1)
+        spent[alive] += use.sum(axis=(1, 2))
         j = np.argmax(nm, axis=2)                                                          # (A, L)
-        best = np.take_along_axis(nm, j[..., None], axis=2)[..., 0]
+        best = nm.max(axis=2)
         cm = cmarg[alive][:, None]
         improve = (best > cm + 1e-12 * np.maximum(1.0, np.abs(cm))) & reach
         moved = improve.any(axis=1)
