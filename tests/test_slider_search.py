@@ -9,6 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from rcdpr_ros.core.aws import robot_capacity_margin
 from rcdpr_ros.core.errors import InputError
 from rcdpr_ros.core.reconfiguration import (DEFAULT_BUDGET, FAST_BUDGET, configuration_margin, plan_sliders,
                                             plan_sliders_batch, slider_constraints)
@@ -92,6 +93,9 @@ def check_plans(robot, poses, fast, ref, budget, gap=0.0, required=None):
     assert np.all(s[:, 0] - s[:, 1] >= gap - 1e-12) and np.all(s[:, 3] - s[:, 2] >= gap - 1e-12)
     fresh = configuration_margin(robot, poses, s, 'statics', required)
     np.testing.assert_allclose(fast.margin, fresh, rtol=0, atol=tol)
+    # and the AWS's own capacity margin at the planned sliders (no length check; the plans respect them)
+    np.testing.assert_allclose(fast.margin, robot_capacity_margin(robot, poses, s, 'statics', required), rtol=0,
+                               atol=tol)
     np.testing.assert_allclose(fast.margin_before, ref.margin_before, rtol=0, atol=tol)
     np.testing.assert_array_equal(fast.reached, ref.reached)
 
