@@ -196,6 +196,10 @@ def test_method_and_warm_start_are_checked():
     with pytest.raises(InputError, match='warm_start'):
         plan_sliders(robot, [0, 0, 0], method='reference', warm_start=robot.home_sliders())
     with pytest.raises(InputError, match='warm_start'):
+        plan_sliders(robot, [0, 0, 0], objective='min_travel', warm_start=robot.home_sliders())
+    with pytest.raises(InputError, match='warm_start'):
+        plan_sliders(robot, [0, 0, 0], formulation='paper', warm_start=robot.home_sliders())
+    with pytest.raises(InputError, match='warm_start'):
         plan_sliders_batch(robot, np.zeros((3, 3)), warm_start=np.zeros((2, 4)))
     with pytest.raises(InputError, match='warm_start'):
         plan_sliders(robot, [0, 0, 0], warm_start=[0.0, 0.0, np.nan, 0.0])

@@ -617,10 +617,10 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
         Platform poses ``(x, y, phi)`` (m, m, rad).
     current_sliders : array_like (k,) or (P, k), optional
         Current slider coordinates (m); home when omitted.
-
     warm_start : array_like (k,) or (P, k), optional
-        ``method='fast'`` only: an extra start per pose (m), e.g. the neighbour's plan in a sweep or the
-        previous plan of a control loop; it adds one local search and never lowers the margin.
+        ``method='fast'``, ``statics`` and ``max_margin`` only: an extra start per pose (m), e.g. the
+        neighbour's plan in a sweep or the previous plan of a control loop; it adds one local search and
+        never lowers the margin.
 
     Notes
     -----
@@ -631,6 +631,9 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
     poses, cur = _check_common(robot, poses, current_sliders, objective, budget)
     if method not in METHODS:
         raise InputError(f'method: {method!r} is not one of {METHODS}')
+    if warm_start is not None and (method != 'fast' or formulation != 'statics' or objective != 'max_margin'):
+        raise InputError("warm_start: only method='fast' with the statics formulation and the max_margin "
+                         'objective takes a warm start')
     if poses.ndim != 2:
         raise InputError(f'poses: expected shape (P, 3), got {poses.shape}')
     n_poses = poses.shape[0]
@@ -653,7 +656,7 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
                                reached=np.array([pl[1] >= target for pl in plans], dtype=bool),
                                objective=objective, target_margin=target, slider_names=robot.slider_names,
                                movable=tuple(n for n, m in zip(robot.slider_names, cons.movable) if m))
-    warm = _warm_starts(robot, warm_start, n_poses, method)
+    warm = _warm_starts(robot, warm_start, n_poses)
     if method == 'fast' and formulation == 'statics':
         from .slider_search import fast_max_margin
         best_s, best_m, before, evals = fast_max_margin(robot, poses, cur, req, budget, cons, tolerance, seed,
@@ -669,12 +672,10 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
                            movable=tuple(n for n, m in zip(robot.slider_names, cons.movable) if m))
 
 
-def _warm_starts(robot: Robot, warm_start: Any, n_poses: int, method: str) -> np.ndarray | None:
+def _warm_starts(robot: Robot, warm_start: Any, n_poses: int) -> np.ndarray | None:
     """``warm_start`` as a checked ``(P, k)`` array (``None`` when not given)."""
     if warm_start is None:
         return None
-    if method != 'fast':
-        raise InputError("warm_start: only method='fast' takes a warm start")
     w = as_array(warm_start, 'warm_start', (robot.n_sliders,))
     if w.ndim not in (1, 2) or (w.ndim == 2 and w.shape[0] != n_poses):
         raise InputError(f'warm_start: expected shape ({robot.n_sliders},) or ({n_poses}, {robot.n_sliders}), '
@@ -723,7 +724,8 @@ def plan_sliders(robot: Robot, pose: Any, current_sliders: Any = None, formulati
         margin, to round-off; ``evaluations`` as the reference counts them) in about half the time.
         ``'reference'`` runs the original implementation.
     warm_start : array_like (k,), optional
-        ``method='fast'``: an extra start (m), e.g. the previous plan; never lowers the margin.
+        ``method='fast'``, ``statics``, ``max_margin``: an extra start (m), e.g. the previous plan; it
+        never lowers the margin.
 
     Returns
     -------
