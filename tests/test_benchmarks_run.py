@@ -3,7 +3,7 @@
 Speed is not asserted here (that is what the benchmarks print); what is asserted could fail on a
 broken core: the batched capacity margin equals the hull-based one, the allocator's answers meet the
 equality rows and the bounds, the workspace section reports all three reference robots with the
-optimal-slider margin at least the home one.
+optimal-slider margin at least the home one and the fast planner's plans equal to the reference's.
 """
 import json
 import subprocess
@@ -37,6 +37,11 @@ def test_bench_aws_quick_is_exact_and_includes_the_workspace_section():
         assert r['sweep_fixed']['rate_evaluated_per_s'] > 0 and r['sweep_optimal']['rate_evaluated_per_s'] > 0
         planner = r['planner']['default']
         assert planner['mean_margin'] >= planner['mean_margin_home'], name
+        # the default (fast) planner gives the reference implementation's plans and maps
+        for label in ('default', 'fast'):
+            assert r['planner'][label]['max_abs_margin_diff_vs_reference'] <= 1e-12, (name, label)
+            assert r['planner'][label]['poses_below_reference'] == 0, (name, label)
+        assert r['sweep_optimal']['max_abs_diff_vs_reference'] <= 1e-12, name
 
 
 def test_bench_allocation_short_run_is_exact_and_inside_the_bounds():
