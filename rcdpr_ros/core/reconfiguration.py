@@ -31,6 +31,9 @@ Algorithm (deterministic)
 The margin is evaluated for many candidates per numpy call, so the cost is dominated by a few dozen
 calls: a few tens of milliseconds per pose at the default budget (see
 ``benchmarks/bench_workspace.py``); :data:`FAST_BUDGET` trades optimality for speed in control loops.
+The default ``method='fast'`` (:mod:`.slider_search`) runs this same search on a fused margin kernel
+with several step halvings per call: the same plans in about half the time; ``method='reference'``
+runs the implementation below.
 
 Travel is the total slider motion ``sum_j |s_j - current_j|`` (m).
 
@@ -70,6 +73,8 @@ FAST_BUDGET = 1000
 #: Stop refining once every step is below this (m).
 DEFAULT_TOLERANCE = 1e-3
 OBJECTIVES = ('max_margin', 'min_travel')
+#: Planner implementations: the reference search and its fast equivalent (:mod:`.slider_search`).
+METHODS = ('reference', 'fast')
 
 _STENCIL_FULL_MAX_DIM = 4  # full 3^k stencil up to 4 movable sliders (80 neighbours)
 _STARTS_SMALL, _STARTS_LARGE = 2, 3  # local searches kept for the first iterations
@@ -606,7 +611,7 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
                        required: Any = None, objective: str = 'max_margin', target_margin: float | None = None,
                        *, budget: int = DEFAULT_BUDGET, movable: Sequence[str] | None = None,
                        min_gap: float | None = 0.0, tolerance: float = DEFAULT_TOLERANCE,
-                       seed: int = 0) -> SliderPlanBatch:
+                       seed: int = 0, method: str = 'fast', warm_start: Any = None) -> SliderPlanBatch:
     """Plan slider coordinates for a batch of poses (see :func:`plan_sliders` for the parameters).
 
     Parameters
@@ -615,6 +620,10 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
         Platform poses ``(x, y, phi)`` (m, m, rad).
     current_sliders : array_like (k,) or (P, k), optional
         Current slider coordinates (m); home when omitted.
+    warm_start : array_like (k,) or (P, k), optional
+        ``method='fast'``, ``statics`` and ``max_margin`` only: an extra start per pose (m), e.g. the
+        neighbour's plan in a sweep or the previous plan of a control loop; it adds one local search and
+        never lowers the margin.
 
     Notes
     -----
@@ -623,6 +632,11 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
     after the other.
     """
     poses, cur = _check_common(robot, poses, current_sliders, objective, budget)
+    if method not in METHODS:
+        raise InputError(f'method: {method!r} is not one of {METHODS}')
+    if warm_start is not None and (method != 'fast' or formulation != 'statics' or objective != 'max_margin'):
+        raise InputError("warm_start: only method='fast' with the statics formulation and the max_margin "
+                         'objective takes a warm start')
     if poses.ndim != 2:
         raise InputError(f'poses: expected shape (P, 3), got {poses.shape}')
     n_poses = poses.shape[0]
@@ -635,7 +649,7 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
     if objective == 'min_travel':
         target = threshold if target_margin is None else float(target_margin)
         plans = [_plan_min_travel(robot, poses[p], cur[p], formulation, req, target, budget, cons,
-                                  tolerance, seed) for p in range(n_poses)]
+                                  tolerance, seed, method) for p in range(n_poses)]
         return SliderPlanBatch(sliders=np.array([pl[0] for pl in plans]).reshape(n_poses, robot.n_sliders),
                                margin=np.array([pl[1] for pl in plans]),
                                margin_before=np.array([pl[2] for pl in plans]),
@@ -645,8 +659,14 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
                                reached=np.array([pl[1] >= target for pl in plans], dtype=bool),
                                objective=objective, target_margin=target, slider_names=robot.slider_names,
                                movable=tuple(n for n, m in zip(robot.slider_names, cons.movable) if m))
-    best_s, best_m, before, evals = _plan_max_margin(robot, poses, cur, formulation, req, budget, cons,
-                                                     tolerance, seed)
+    warm = _warm_starts(robot, warm_start, n_poses)
+    if method == 'fast' and formulation == 'statics':
+        from .slider_search import fast_max_margin
+        best_s, best_m, before, evals = fast_max_margin(robot, poses, cur, req, budget, cons, tolerance, seed,
+                                                        warm=warm)
+    else:
+        best_s, best_m, before, evals = _plan_max_margin(robot, poses, cur, formulation, req, budget, cons,
+                                                         tolerance, seed)
     target = None if target_margin is None else float(target_margin)
     reached = best_m >= (threshold if target is None else target)
     return SliderPlanBatch(sliders=best_s, margin=best_m, margin_before=before, gain=_gain(best_m, before),
@@ -655,10 +675,22 @@ def plan_sliders_batch(robot: Robot, poses: Any, current_sliders: Any = None, fo
                            movable=tuple(n for n, m in zip(robot.slider_names, cons.movable) if m))
 
 
+def _warm_starts(robot: Robot, warm_start: Any, n_poses: int) -> np.ndarray | None:
+    """``warm_start`` as a checked ``(P, k)`` array (``None`` when not given)."""
+    if warm_start is None:
+        return None
+    w = as_array(warm_start, 'warm_start', (robot.n_sliders,))
+    if w.ndim not in (1, 2) or (w.ndim == 2 and w.shape[0] != n_poses):
+        raise InputError(f'warm_start: expected shape ({robot.n_sliders},) or ({n_poses}, {robot.n_sliders}), '
+                         f'got {w.shape}')
+    return np.array(np.broadcast_to(w, (n_poses, robot.n_sliders)), dtype=float)
+
+
 def plan_sliders(robot: Robot, pose: Any, current_sliders: Any = None, formulation: str = 'statics',
                  required: Any = None, objective: str = 'max_margin', target_margin: float | None = None,
                  *, budget: int = DEFAULT_BUDGET, movable: Sequence[str] | None = None,
-                 min_gap: float | None = 0.0, tolerance: float = DEFAULT_TOLERANCE, seed: int = 0) -> SliderPlan:
+                 min_gap: float | None = 0.0, tolerance: float = DEFAULT_TOLERANCE, seed: int = 0,
+                 method: str = 'fast', warm_start: Any = None) -> SliderPlan:
     """Choose slider coordinates for one pose.
 
     Parameters
@@ -688,6 +720,15 @@ def plan_sliders(robot: Robot, pose: Any, current_sliders: Any = None, formulati
         Final step of the local search (m).
     seed : int
         Seed of the random part of the multi-start (the result is deterministic for a given seed).
+    method : {'fast', 'reference'}
+        ``'fast'`` (the default; ``statics``, otherwise the reference runs) follows the reference's search
+        on a fused margin kernel, with several step halvings per call for ``max_margin``
+        (:func:`~rcdpr_ros.core.slider_search.fast_max_margin`): the same plan (the same sliders and
+        margin, to round-off; ``evaluations`` as the reference counts them) in about half the time.
+        ``'reference'`` runs the original implementation.
+    warm_start : array_like (k,), optional
+        ``method='fast'``, ``statics``, ``max_margin``: an extra start (m), e.g. the previous plan; it
+        never lowers the margin.
 
     Returns
     -------
@@ -700,7 +741,7 @@ def plan_sliders(robot: Robot, pose: Any, current_sliders: Any = None, formulati
         raise InputError(f'pose: plan_sliders takes one pose, got shape {pose.shape}; use plan_sliders_batch')
     return plan_sliders_batch(robot, pose[None], current_sliders, formulation, required, objective, target_margin,
                               budget=budget, movable=movable, min_gap=min_gap, tolerance=tolerance,
-                              seed=seed).plan(0)
+                              seed=seed, method=method, warm_start=warm_start).plan(0)
 
 
 _CANDIDATE_CACHE: dict = {}
@@ -765,6 +806,11 @@ def _plan_max_margin(robot: Robot, poses: np.ndarray, cur: np.ndarray, formulati
     return best_s, margin, before, evals
 
 
+def _n_starts(budget: int) -> int:
+    """Local searches the multi-start keeps for its first iterations at this budget."""
+    return 1 if budget < 800 else (_STARTS_SMALL if budget < 2500 else _STARTS_LARGE)
+
+
 def _refine_block(robot: Robot, poses: np.ndarray, base: np.ndarray, cands: np.ndarray, signs: np.ndarray,
                   formulation: str, req: Any, budget: int, cons: SliderConstraints, tolerance: float,
                   step0: np.ndarray, ps: np.ndarray, best_s: np.ndarray, best_m: np.ndarray,
@@ -779,8 +825,7 @@ def _refine_block(robot: Robot, poses: np.ndarray, base: np.ndarray, cands: np.n
     evals[ps] += adm.sum(axis=1)
     # Best starts: highest margin, ties broken by the least travel from the current coordinates.
     travel = np.abs(cands - base[:, None, :]).sum(axis=2)
-    n_starts = 1 if budget < 800 else (_STARTS_SMALL if budget < 2500 else _STARTS_LARGE)
-    n_starts = min(n_starts, n_c)
+    n_starts = min(_n_starts(budget), n_c)
     order = np.lexsort((travel, -np.where(np.isfinite(margins), margins, -1e300)), axis=1)[:, :n_starts]
     rows = np.arange(n_p)[:, None]
     centre = cands[rows, order]  # (n_p, K, k)
@@ -834,38 +879,54 @@ class _PoseMargins:
     forbid them), counting the evaluations in ``count``."""
 
     def __init__(self, robot: Robot, pose: np.ndarray, formulation: str, req: Any, cons: SliderConstraints,
-                 signs: np.ndarray, count: int) -> None:
+                 signs: np.ndarray, count: int, kernel: Any = None) -> None:
         self.robot, self.pose, self.formulation, self.req = robot, pose, formulation, req
-        self.cons, self.signs, self.count = cons, signs, count
+        self.cons, self.signs, self.count, self.kernel = cons, signs, count, kernel
 
     def __call__(self, cands: np.ndarray) -> np.ndarray:
         ok = self.cons.admissible(cands, self.signs)
         out = np.full(cands.shape[0], -np.inf)
         if ok.any():
-            out[ok] = configuration_margin(self.robot, self.pose, cands[ok], self.formulation, self.req)
+            out[ok] = (configuration_margin(self.robot, self.pose, cands[ok], self.formulation, self.req)
+                       if self.kernel is None else self.kernel(self.pose, cands[ok]))
         self.count += int(ok.sum())
         return out
 
 
 def _plan_min_travel(robot: Robot, pose: np.ndarray, cur: np.ndarray, formulation: str, req: Any,
-                     target: float, budget: int, cons: SliderConstraints, tolerance: float, seed: int) -> tuple:
-    """Least-travel plan reaching ``target`` for one pose: (sliders, margin, before, travel, evals)."""
+                     target: float, budget: int, cons: SliderConstraints, tolerance: float, seed: int,
+                     method: str = 'reference') -> tuple:
+    """Least-travel plan reaching ``target`` for one pose: (sliders, margin, before, travel, evals).
+
+    ``method='fast'`` (``statics``) evaluates the margins on the fused kernel and maximises with
+    :func:`~rcdpr_ros.core.slider_search.fast_max_margin`: the same steps, margins equal to round-off.
+    """
     home = robot.home_sliders()
     signs = cons.order_signs(cur, home)
     mov = np.flatnonzero(cons.movable)
-    before = float(configuration_margin(robot, pose, cur, formulation, req))
+    kernel = None
+    if method == 'fast' and formulation == 'statics':
+        from .slider_search import StaticsMarginKernel
+        kernel = StaticsMarginKernel(robot, req)
+        before = float(kernel(pose, cur[None])[0])
+    else:
+        before = float(configuration_margin(robot, pose, cur, formulation, req))
     cur_ok = bool(cons.admissible(cur, signs))
     if (cur_ok and before >= target) or mov.size == 0:
         return cur.copy(), before, before, 0.0, 1
-    evaluate = _PoseMargins(robot, pose, formulation, req, cons, signs, 1)
+    evaluate = _PoseMargins(robot, pose, formulation, req, cons, signs, 1, kernel)
     # 1. One batch: single-slider moves along each rail, and the multi-start grid.
     cands = _min_travel_candidates(cons, signs, cur, mov, budget, seed)
     margins = evaluate(cands)
     feasible = margins >= target
     if not feasible.any():
         # 2. Nothing reaches the target on the coarse set: maximise the margin instead.
-        s, m, _, e = _plan_max_margin(robot, pose[None], cur[None], formulation, req,
-                                      max(10, budget - evaluate.count), cons, tolerance, seed)
+        rest = max(10, budget - evaluate.count)
+        if kernel is None:
+            s, m, _, e = _plan_max_margin(robot, pose[None], cur[None], formulation, req, rest, cons, tolerance, seed)
+        else:
+            from .slider_search import fast_max_margin
+            s, m, _, e = fast_max_margin(robot, pose[None], cur[None], req, rest, cons, tolerance, seed)
         evaluate.count += int(e[0])
         if not m[0] >= target:
             return s[0], float(m[0]), before, float(np.abs(s[0] - cur).sum()), evaluate.count
