@@ -120,3 +120,22 @@ def test_closed_loop_on_inclined_rails_holds_the_carriages_only_with_the_weight_
         assert sag < 1e-3, sag
     else:
         assert sag > 1e-2, sag      # each carriage sinks until the hold law's position error carries it
+
+
+def test_the_fast_planner_and_its_kernel_include_the_weight_like_the_reference():
+    from problems import random_planar_poses
+    from rcdpr_ros.core.reconfiguration import configuration_margin, plan_sliders_batch
+    from rcdpr_ros.core.slider_search import StaticsMarginKernel
+    poses = random_planar_poses(ROBOT, 400, seed=6, phi=0.3)
+    rng = np.random.default_rng(7)
+    sliders = rng.uniform(ROBOT.slider_travel_min, ROBOT.slider_travel_max, (400, ROBOT.n_sliders))
+    ref = configuration_margin(ROBOT, poses, sliders, 'statics')
+    got = StaticsMarginKernel(ROBOT)(poses, sliders)
+    assert np.array_equal(np.isfinite(got), np.isfinite(ref)) and np.isfinite(ref).sum() > 100
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * float(np.max(ROBOT.tension_max)))
+    level = inclined_rail_robot((0.0, 0.0))     # the weight changes the margins where a slider limit binds
+    assert np.any(np.abs(configuration_margin(level, poses, sliders, 'statics') - ref) > 1e-6)
+    fast = plan_sliders_batch(ROBOT, poses[:4], budget=600, method='fast')
+    slow = plan_sliders_batch(ROBOT, poses[:4], budget=600, method='reference')
+    np.testing.assert_allclose(fast.margin, slow.margin, rtol=0, atol=1e-12 * float(np.max(ROBOT.tension_max)))
+    np.testing.assert_allclose(fast.sliders, slow.sliders, rtol=0, atol=1e-12)

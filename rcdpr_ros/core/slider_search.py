@@ -29,6 +29,7 @@ import numpy as np
 
 from .aws import _FLAT_TOL, _PARALLEL_TOL, as_required
 from .robot import ACTIVE, MIN_LENGTH, PASSIVE, Robot
+from .wrench import carriage_gravity
 
 #: Configurations per kernel block (the temporaries stay in cache).
 _CHUNK = 1024
@@ -83,6 +84,9 @@ class StaticsMarginKernel:
         self.act_dy = robot.rail_directions[1, self.act]
         self.fmin = np.array(robot.slider_force_min[act], dtype=float) if act else np.zeros(0)
         self.fmax = np.array(robot.slider_force_max[act], dtype=float) if act else np.zeros(0)
+        weight = robot.slider_mass[act] * carriage_gravity(robot)[act] if act else np.zeros(0)
+        if np.any(weight):      # carriage weights on inclined rails: F_j = c_i T_i - m_j g . d_j
+            self.fmin, self.fmax = self.fmin + weight, self.fmax + weight
         self.all_active = self.act.size == n and bool(np.all(self.act == np.arange(n)))
         self.pas = np.array([chains[j] for j in pas], dtype=np.intp)
         self.pas_dx = robot.rail_directions[0, self.pas]
