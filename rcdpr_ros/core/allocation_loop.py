@@ -234,6 +234,8 @@ class AllocationLoop:
 
     TARGET_EXTRAPOLATION_S = 0.05
     WRENCH_LIMIT_FACTOR = 10.0
+    #: The request check of :meth:`command` (a 3-vector here; the spatial loop takes 6).
+    _check_wrench = staticmethod(_finite_wrench)
 
     def __init__(self, robot: Robot, formulation: str = 'statics', solver: str = 'daqp',
                  settings: AllocationSettings | None = None, hold: SliderHoldGains | None = None,
@@ -473,7 +475,7 @@ class AllocationLoop:
         if frame not in COMMAND_FRAMES:
             raise InputError(f"frame: {frame!r} is not one of 'world', 'platform' or '' (world)")
         frame = frame or 'world'
-        w = _finite_wrench(wrench)
+        w = self._check_wrench(wrench)
         if not self._configured:
             raise InputError('no configuration yet: waiting for joint_states')
         matrix, _ = self._world_matrices()
@@ -566,5 +568,9 @@ class AllocationLoop:
             message = (message + '; ' if message else '') + 'allocator answer of the wrong size'
         if self.last_safe is not None and self.last_safe.shape == lo.shape:
             return self.last_safe.copy(), STATUS_LAST_SAFE, message
-        x = np.minimum(np.maximum(hold_command(self.robot, self.jacobian.geometry, self.hold_tension), lo), hi)
+        x = np.minimum(np.maximum(self._safe_hold(), lo), hi)
         return x, STATUS_HOLD, message
+
+    def _safe_hold(self) -> np.ndarray:
+        """The safe hold of the latest configuration (:func:`hold_command`), before the guard's clip."""
+        return hold_command(self.robot, self.jacobian.geometry, self.hold_tension)

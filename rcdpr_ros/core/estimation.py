@@ -152,15 +152,7 @@ class ConfigurationEstimator:
             Wrong sizes, non-finite values, a slider off its rail.
         """
         r = self.robot
-        s = as_vector(sliders, 'sliders', r.n_sliders)
-        off = (s < r.slider_travel_min - self.TRAVEL_TOLERANCE) | (s > r.slider_travel_max + self.TRAVEL_TOLERANCE)
-        if np.any(off):
-            j = int(np.argmax(off))
-            raise InputError(f'sliders[{j}] ({r.slider_names[j]}): {s[j]:.6g} m is outside its travel '
-                             f'[{r.slider_travel_min[j]:g}, {r.slider_travel_max[j]:g}] m')
-        l_meas = as_vector(lengths, 'lengths', r.n_cables)
-        if np.any(l_meas <= 0):
-            raise InputError(f'lengths: must be > 0, got {l_meas.tolist()}')
+        s, l_meas = self._checked_sample(sliders, lengths)
         start = self.last.pose if self.last is not None else self._initial
         fast = self._warm_gauss_newton(l_meas, s, start) if start is not None else None
         if fast is not None:
@@ -187,6 +179,20 @@ class ConfigurationEstimator:
         self.last = ConfigurationEstimate(pose=pose, twist=twist, sliders=s, slider_velocities=sv,
                                           residual=residual, iterations=iterations, stamp=float(stamp))
         return self.last
+
+    def _checked_sample(self, sliders: Any, lengths: Any) -> tuple:
+        """``(sliders (k,), lengths (n,))`` of a sample; InputError for a slider off its rail or a length <= 0."""
+        r = self.robot
+        s = as_vector(sliders, 'sliders', r.n_sliders)
+        off = (s < r.slider_travel_min - self.TRAVEL_TOLERANCE) | (s > r.slider_travel_max + self.TRAVEL_TOLERANCE)
+        if np.any(off):
+            j = int(np.argmax(off))
+            raise InputError(f'sliders[{j}] ({r.slider_names[j]}): {s[j]:.6g} m is outside its travel '
+                             f'[{r.slider_travel_min[j]:g}, {r.slider_travel_max[j]:g}] m')
+        l_meas = as_vector(lengths, 'lengths', r.n_cables)
+        if np.any(l_meas <= 0):
+            raise InputError(f'lengths: must be > 0, got {l_meas.tolist()}')
+        return s, l_meas
 
     def _warm_gauss_newton(self, lengths: np.ndarray, sliders: np.ndarray, start: np.ndarray) -> tuple | None:
         """Plain Gauss-Newton from the last estimate (the control-loop case: a few micrometres away).

@@ -352,12 +352,16 @@ class PoseControlLoop:
         cached = self._aws
         if cached is not None and 0.0 <= now - cached[0] < st.aws_refresh_s:
             return cached[1:]
-        gens, lo, hi, _ = aws_generators(self.robot, pose, sliders, st.formulation, 'world')
-        A, b = zonotope_halfspaces(gens, lo, hi)
+        gens, lo, hi, A, b = self._aws_halfspaces(pose, sliders)
         centre = A @ (gens @ (0.5 * (lo + hi))) if A.shape[0] else np.zeros(0)
         scaled = centre + st.aws_usage * (b - centre)
         self._aws = (float(now), A, b, scaled)
         return A, b, scaled
+
+    def _aws_halfspaces(self, pose: np.ndarray, sliders: np.ndarray) -> tuple:
+        """``(generators, lower, upper, A, b)`` of the available wrench set at one configuration (world frame)."""
+        gens, lo, hi, _ = aws_generators(self.robot, pose, sliders, self.settings.formulation, 'world')
+        return (gens, lo, hi) + zonotope_halfspaces(gens, lo, hi)
 
     # ----- goals ---------------------------------------------------------------------------------
     def _margins(self, poses: np.ndarray, sliders: np.ndarray) -> np.ndarray:
@@ -505,6 +509,21 @@ class PoseControlLoop:
             self.integral = np.clip(self.integral + gains.ki * error * dt, -gains.integral_limit,
                                     gains.integral_limit)
 
+    # the pieces of a cycle that depend on the pose space (a spatial loop overrides them)
+    _scale_into = staticmethod(scale_into_halfspaces)
+
+    def _configuration(self, pose: Any, sliders: Any) -> tuple:
+        """Validated ``(pose (3,), sliders (k,))`` of a cycle."""
+        return as_vector(pose, 'pose', 3), as_vector(sliders, 'sliders', self.robot.n_sliders)
+
+    def _pd(self, pose: np.ndarray, twist: Any, reference: ReferenceSample) -> PdWrench:
+        """PD wrench with feed-forward of a cycle (:func:`pd_wrench`)."""
+        return pd_wrench(self.robot, pose, twist, reference, self.settings.gains, self.integral)
+
+    def _goal_error(self, pose: np.ndarray) -> np.ndarray:
+        """``goal - pose`` (angle wrapped), zero without a goal."""
+        return pose_error(self.goal, pose) if self.goal is not None else np.zeros(3)
+
     def step(self, pose: Any, twist: Any, sliders: Any, now: float) -> ControlOutput:
         """Wrench command of this cycle (world frame); then the integrator advances.
 
@@ -525,11 +544,9 @@ class PoseControlLoop:
         dt = self._cycle_dt(now)
         if not self._segments:
             raise InputError('no goal: call set_goal or hold first')
-        st, r = self.settings, self.robot
-        p = as_vector(pose, 'pose', 3)
-        s = as_vector(sliders, 'sliders', r.n_sliders)
+        p, s = self._configuration(pose, sliders)
         ref, s_ref, v_ref = self.reference(now)
-        pd = pd_wrench(r, p, twist, ref, st.gains, self.integral)
+        pd = self._pd(p, twist, ref)
         A, b, shrunk = self._halfspaces(p, s, now)
         scale = 1.0
         if A.shape[0]:
@@ -537,10 +554,10 @@ class PoseControlLoop:
             # if it is outside that too, scaling cannot help: the allocator gives the least violation.
             for bound in (shrunk, b):
                 if np.all(A @ pd.feedforward <= bound):
-                    scale = scale_into_halfspaces(pd.feedforward, pd.feedback, A, bound)
+                    scale = self._scale_into(pd.feedforward, pd.feedback, A, bound)
                     break
         wrench = pd.feedforward + scale * pd.feedback
-        err = pose_error(self.goal, p) if self.goal is not None else np.zeros(3)
+        err = self._goal_error(p)
         self._integrate(err, scale, dt)
         return ControlOutput(wrench=wrench, feedforward=pd.feedforward, feedback=pd.feedback, scale=scale,
                              reference=ref, slider_targets=s_ref, slider_velocities=v_ref, error=err)

@@ -319,7 +319,12 @@ def length_jacobian(robot: SpatialRobot, pose: Any, sliders: Any = None) -> np.n
 
     Row ``i`` is ``-(u_i, R b_i x u_i)``: the negative transpose of the wrench matrix (virtual work).
     """
-    g = spatial_geometry(robot, pose, sliders)
+    return length_jacobian_from_geometry(spatial_geometry(robot, pose, sliders))
+
+
+def length_jacobian_from_geometry(geometry: SpatialGeometry) -> np.ndarray:
+    """:func:`length_jacobian` (..., n, 6) of a geometry already computed."""
+    g = geometry
     return -np.swapaxes(np.concatenate([g.directions, g.moments], -2), -1, -2)
 
 

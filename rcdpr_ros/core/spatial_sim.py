@@ -157,3 +157,30 @@ def step(robot: SpatialRobot, state: SpatialSimState, tension_command: Any, slid
                 sv[j] = 0.0
     return replace(state, cog=cog, rotation=rot_new, velocity=v, omega=omega, tensions=tensions, sliders=s,
                    slider_velocities=sv, time=state.time + dt)
+
+
+def origin_twist(robot: SpatialRobot, state: SpatialSimState) -> np.ndarray:
+    """Twist ``(v, w)`` (6,) of the platform origin (world frame): ``v = v_cog - w x (R c)``."""
+    arm = state.rotation @ robot.platform.center_of_gravity
+    return np.concatenate([state.velocity - np.cross(state.omega, arm), state.omega])
+
+
+def measure(robot: SpatialRobot, state: SpatialSimState, slider_forces: Any = None):
+    """What the rig's sensors report: a :class:`~rcdpr_ros.core.sim.SimMeasurement` (joint_states content).
+
+    Cable lengths from the pivot points and their rates ``l_dot = J_l V + J_s s_dot`` (the length
+    Jacobians of :mod:`rcdpr_ros.core.se3`, exact for the rigid body); ``slider_forces`` (k,) are the
+    efforts reported for the sliders (zero when omitted).
+    """
+    from .se3 import length_jacobian_from_geometry
+    from .sim import SimMeasurement
+
+    g = spatial_geometry(robot, state.pose(robot), state.sliders)
+    ldot = length_jacobian_from_geometry(g) @ origin_twist(robot, state)
+    if robot.n_sliders:
+        chains = list(robot.slider_chains)
+        ldot[chains] += g.rail_projection[chains] * state.slider_velocities
+    forces = np.zeros(robot.n_sliders) if slider_forces is None else np.asarray(slider_forces, dtype=float)
+    return SimMeasurement(slider_positions=state.sliders.copy(), slider_velocities=state.slider_velocities.copy(),
+                          slider_forces=forces, cable_lengths=np.array(g.lengths),
+                          cable_length_rates=ldot, tensions=state.tensions.copy())

@@ -1,0 +1,99 @@
+r"""The per-command work of ``tension_allocator`` for a spatial (6-DOF) robot.
+
+:class:`SpatialAllocationLoop` is an :class:`~rcdpr_ros.core.allocation_loop.AllocationLoop`: the same slider
+targets and hold law (:meth:`~rcdpr_ros.core.allocation_loop.AllocationLoop.slider_accelerations`), the
+same **one** output guard (:meth:`~rcdpr_ros.core.allocation_loop.AllocationLoop.guard`: finite and
+inside the actuator bounds, else the last safe command, else the safe hold), the same
+:class:`~rcdpr_ros.core.allocation.TensionAllocator` and the same
+:class:`~rcdpr_ros.core.allocation_loop.AllocationOutput`. What differs is overridden:
+
+* the configuration: :class:`~rcdpr_ros.core.spatial_estimation.SpatialConfigurationEstimator` and the
+  6 x m wrench Jacobian with slider rows (:func:`~rcdpr_ros.core.spatial_statics.spatial_wrench_jacobian`);
+* the command: a wrench ``(f_x, f_y, f_z, m_x, m_y, m_z)`` (N, N m about the platform origin) in the
+  world or the platform frame (the platform frame rotates both halves of the rows by ``R^T``);
+* the slider rows' right-hand side carries the carriage weight along the rail,
+  ``F_j - c_i T_i = m_j (a_j - g . d_i)``, and the safe hold balances it
+  (``F_j = c_i T_i - m_j g . d_i``, clipped to the slider's limits).
+
+Why a subclass and not a generic planar loop: the planar command path is a tuned hot path on
+:class:`~rcdpr_ros.core.wrench.WrenchKernel` (3-row scalar code, byte-compared against the reference
+solve); the spatial path uses ``solve_fast`` on the 6 x m matrix. The subclass leaves the planar code
+unchanged except for one hook (``_safe_hold``), so planar answers are byte-identical.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .allocation import AllocationSettings
+from .allocation_loop import AllocationLoop, SliderHoldGains, hold_command
+from .argcheck import as_vector
+from .estimation import ConfigurationEstimate
+from .spatial import SpatialRobot
+from .spatial_estimation import SpatialConfigurationEstimator
+from .spatial_statics import carriage_gravity, check_formulation, spatial_wrench_jacobian
+
+__all__ = ['SpatialAllocationLoop', 'spatial_hold_command']
+
+
+def spatial_hold_command(robot: SpatialRobot, geometry: Any = None, hold_tension: float | None = None) -> np.ndarray:
+    """Safe command (``robot.actuator_names`` order, N): :func:`~rcdpr_ros.core.allocation_loop.hold_command`
+    with each active slider also carrying its carriage's weight along the rail (clipped to its limits)."""
+    x = hold_command(robot, geometry, hold_tension)
+    act = list(robot.active_sliders)
+    n = robot.n_cables
+    weight = robot.slider_mass[act] * carriage_gravity(robot)[act]
+    x[n:] = np.clip(x[n:] - weight, robot.slider_force_min[act], robot.slider_force_max[act])
+    return x
+
+
+class SpatialAllocationLoop(AllocationLoop):
+    """:class:`~rcdpr_ros.core.allocation_loop.AllocationLoop` for a spatial robot (see the module docstring).
+
+    Parameters are those of the planar loop; ``formulation`` must be ``'statics'``. :meth:`command` is
+    the planar one with a 6-vector request (N, N, N, N m, N m, N m) in ``'world'`` or ``'platform'``.
+    """
+
+    _check_wrench = staticmethod(lambda wrench: as_vector(wrench, 'wrench', 6))
+
+    def __init__(self, robot: SpatialRobot, formulation: str = 'statics', solver: str = 'daqp',
+                 settings: AllocationSettings | None = None, hold: SliderHoldGains | None = None,
+                 hold_tension: float | None = None, fk_tolerance: float = 1e-9):
+        check_formulation(formulation)
+        super().__init__(robot, formulation, solver, settings, hold, hold_tension, fk_tolerance)
+        radius = float(np.max(np.linalg.norm(robot.attachments, axis=0)))
+        self._moment_limit = self._force_limit * max(radius, 1e-3)
+        self.estimator = SpatialConfigurationEstimator(robot, fk_tolerance)
+
+    def _use_robot(self, robot: SpatialRobot) -> None:
+        super()._use_robot(robot)   # bounds and guard bands; the planar kernel is replaced below
+        self._kernel = None
+        self._rhs_rows = ()
+        self._carriage_g = carriage_gravity(robot)
+
+    def _build_jacobian(self, est: ConfigurationEstimate) -> None:
+        self._jacobian = spatial_wrench_jacobian(self.robot, est.pose, est.sliders, frame='world')
+        rt = self._jacobian.geometry.rotation.T     # platform-frame rows, ready for the planar command path
+        m = self._jacobian.matrix
+        self._platform_matrix = np.vstack([rt @ m[:3], rt @ m[3:]])
+
+    def _allocate(self, matrix: np.ndarray, w: np.ndarray, acc: np.ndarray, frame: str) -> tuple:
+        """``(x, status, solver, message)`` for ``w`` (6,), the slider rows fed by ``acc`` (k,) and the
+        carriage weights; a request far beyond the rig's capacity is scaled down first (direction kept)."""
+        excess = max(math.sqrt(float(w[:3] @ w[:3])) / self._force_limit,
+                     math.sqrt(float(w[3:] @ w[3:])) / self._moment_limit)
+        message = f'wrench {excess:.3g} times beyond the limit of the rig, direction kept' if excess > 1.0 else ''
+        jac = self._jacobian
+        sl = jac.equality_sliders
+        rhs = jac.equality_mass * (acc - self._carriage_g)[sl] if sl.size else np.zeros(0)
+        alloc = self.allocator
+        x, status = alloc.solve_fast(matrix, w / excess if excess > 1.0 else w, self._lower, self._upper,
+                                     self.robot.n_cables, jac.equality_matrix, rhs)
+        last = alloc.last_message
+        note = message + '; ' + last if message and last else message or last
+        return x, status, alloc.last_solver or alloc.solver, note
+
+    def _safe_hold(self) -> np.ndarray:
+        return spatial_hold_command(self.robot, self._jacobian.geometry, self.hold_tension)
