@@ -15,6 +15,11 @@ Conventions (SI units; see ``msg_docs/`` for the topic contract)
 * ``geometry_msgs/WrenchStamped`` <-> ``(f_x, f_y, m_z)`` (N, N, N m) and the frame it is expressed in.
 * ``geometry_msgs/TwistStamped`` <-> ``(v_x, v_y, omega)`` (m/s, m/s, rad/s): ``linear.x``, ``linear.y``,
   ``angular.z``; the other components are 0.
+* Spatial (6-DOF) robots use the ``*6`` functions: ``PoseStamped`` <-> ``(x, y, z, rx, ry, rz)`` (m, rotation
+  vector in rad; the full quaternion, ``w >= 0`` on output), ``WrenchStamped`` <-> ``(f_x, f_y, f_z, m_x,
+  m_y, m_z)`` (all six fields; N, N m about the platform origin), ``TwistStamped`` <-> ``(v, w)`` (velocity
+  of the platform origin and angular velocity, m/s and rad/s). :func:`robot_markers` draws a spatial
+  robot (frame box, rails, cables coloured by tension, platform) as a ``MarkerArray``.
 * Labelled vectors (``std_msgs/Float64MultiArray``, e.g. ``aws_summary``): one ``layout.dim`` labelled
   ``fields:<name>,<name>,...`` with ``size`` = ``stride`` = the number of values; booleans are 1.0 / 0.0;
   ``+-inf`` is allowed (e.g. the capacity margin of an empty available wrench set), NaN is not.
@@ -41,9 +46,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, TwistStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension
-from visualization_msgs.msg import Marker
+from visualization_msgs.msg import Marker, MarkerArray
 
 from rcdpr_ros.core.errors import InputError
+from rcdpr_ros.core.se3 import matrix_to_quaternion, quaternion_to_rotvec, rotvec_to_matrix
 
 __all__ = [
     'ConversionError', 'JointStateArrays', 'LabelledMatrix',
@@ -55,11 +61,14 @@ __all__ = [
     'twist_to_msg', 'twist_from_msg', 'labelled_vector_to_msg', 'labelled_vector_from_msg',
     'AWS_SUMMARY_FIELDS', 'aws_summary_to_msg', 'aws_summary_from_msg', 'ActuatorCommandWriter', 'ExtraJointWatch',
     'StampWatch',
-    'fill_wrench_msg',
+    'fill_wrench_msg', 'pose6_to_msg', 'pose6_from_msg', 'wrench6_to_msg', 'fill_wrench6_msg', 'wrench6_from_msg',
+    'twist6_to_msg', 'twist6_from_msg', 'robot_markers', 'WRENCH_ROWS6',
 ]
 
 #: Row labels of a planar wrench ``(f_x, f_y, m_z)``.
 WRENCH_ROWS = ('fx', 'fy', 'mz')
+#: Row labels of a spatial wrench ``(f_x, f_y, f_z, m_x, m_y, m_z)``.
+WRENCH_ROWS6 = ('fx', 'fy', 'fz', 'mx', 'my', 'mz')
 #: Diagnostic level names accepted by :func:`diagnostic_status`.
 DIAGNOSTIC_LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
                      'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
@@ -897,3 +906,164 @@ def aws_summary_from_msg(msg: Float64MultiArray) -> dict:
     for k in ('images', 'hull_vertices', 'internal_vertices', 'facets'):
         d[k] = int(round(d[k]))
     return d
+
+
+# ---------------------------------------------------------------------------------------------------
+# spatial (6-DOF) robots: full poses, wrenches and twists; the robot drawn in 3D
+# ---------------------------------------------------------------------------------------------------
+
+def _check_frame(msg: Any, kind: str, expected_frame: str | None) -> None:
+    if expected_frame is not None and msg.header.frame_id != expected_frame:
+        raise ConversionError(f'{kind}.header.frame_id', f'expected {expected_frame!r}, got {msg.header.frame_id!r}')
+
+
+def pose6_to_msg(pose: Any, frame_id: str = 'world', *, stamp: Any = None) -> PoseStamped:
+    """``PoseStamped`` of a spatial pose ``(x, y, z, rx, ry, rz)`` (m, rotation vector, rad); quaternion ``w >= 0``."""
+    p = _finite_vector(pose, 'pose', 6)
+    q = matrix_to_quaternion(rotvec_to_matrix(p[3:]))
+    msg = PoseStamped()
+    msg.header.stamp = _stamp(stamp)
+    msg.header.frame_id = frame_id
+    pos, o = msg.pose.position, msg.pose.orientation
+    pos.x, pos.y, pos.z = float(p[0]), float(p[1]), float(p[2])
+    o.x, o.y, o.z, o.w = (float(v) for v in q)
+    return msg
+
+
+def pose6_from_msg(msg: PoseStamped, *, expected_frame: str | None = None) -> tuple:
+    """Spatial pose ``(x, y, z, rx, ry, rz)`` (6,) of a ``PoseStamped`` and its frame_id.
+
+    Raises
+    ------
+    ConversionError
+        Non-finite values, a quaternion that is not unit (norm off by more than 0.1 %), wrong frame.
+    """
+    _check_frame(msg, 'PoseStamped', expected_frame)
+    p, q = msg.pose.position, msg.pose.orientation
+    pos = [_finite_scalar(getattr(p, c), f'PoseStamped.pose.position.{c}') for c in 'xyz']
+    quat = np.array([_finite_scalar(getattr(q, c), f'PoseStamped.pose.orientation.{c}') for c in 'xyzw'])
+    norm = float(np.linalg.norm(quat))
+    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+        raise ConversionError('PoseStamped.pose.orientation', f'not a unit quaternion (norm {norm:.6g}): '
+                              f'{quat.tolist()}')
+    return np.concatenate([pos, quaternion_to_rotvec(quat / norm)]), msg.header.frame_id
+
+
+def wrench6_to_msg(wrench: Any, frame_id: str, *, stamp: Any = None) -> WrenchStamped:
+    """``WrenchStamped`` of a spatial wrench ``(f_x, f_y, f_z, m_x, m_y, m_z)`` (N, N m) in ``frame_id``."""
+    return fill_wrench6_msg(WrenchStamped(), wrench, frame_id, _stamp(stamp))
+
+
+def fill_wrench6_msg(msg: WrenchStamped, wrench: Any, frame_id: str, stamp: Time) -> WrenchStamped:
+    """Write a spatial wrench (6,) into an existing ``WrenchStamped`` (ConversionError for non-finite values)."""
+    w = _finite_vector(wrench, 'wrench', 6).tolist()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    f, t = msg.wrench.force, msg.wrench.torque
+    f.x, f.y, f.z, t.x, t.y, t.z = w
+    return msg
+
+
+def wrench6_from_msg(msg: WrenchStamped, *, expected_frame: str | None = None) -> tuple:
+    """Spatial wrench (6,) (N, N m) of a ``WrenchStamped`` (all six fields) and its frame_id.
+
+    Raises
+    ------
+    ConversionError
+        Non-finite values (naming the field); wrong frame.
+    """
+    _check_frame(msg, 'WrenchStamped', expected_frame)
+    f, t = msg.wrench.force, msg.wrench.torque
+    w = [_finite_scalar(getattr(f, c), f'WrenchStamped.wrench.force.{c}') for c in 'xyz']
+    w += [_finite_scalar(getattr(t, c), f'WrenchStamped.wrench.torque.{c}') for c in 'xyz']
+    return np.array(w), msg.header.frame_id
+
+
+def twist6_to_msg(twist: Any, frame_id: str = 'world', *, stamp: Any = None) -> TwistStamped:
+    """``TwistStamped`` of a spatial twist ``(v, w)`` (6,) (m/s, rad/s) in ``frame_id``."""
+    v = _finite_vector(twist, 'twist', 6).tolist()
+    msg = TwistStamped()
+    msg.header.stamp = _stamp(stamp)
+    msg.header.frame_id = frame_id
+    lin, ang = msg.twist.linear, msg.twist.angular
+    lin.x, lin.y, lin.z, ang.x, ang.y, ang.z = v
+    return msg
+
+
+def twist6_from_msg(msg: TwistStamped, *, expected_frame: str | None = None) -> tuple:
+    """Spatial twist (6,) of a ``TwistStamped`` and its frame_id (ConversionError for non-finite values)."""
+    _check_frame(msg, 'TwistStamped', expected_frame)
+    lin, ang = msg.twist.linear, msg.twist.angular
+    v = [_finite_scalar(getattr(lin, c), f'TwistStamped.twist.linear.{c}') for c in 'xyz']
+    v += [_finite_scalar(getattr(ang, c), f'TwistStamped.twist.angular.{c}') for c in 'xyz']
+    return np.array(v), msg.header.frame_id
+
+
+def _line_marker(points: np.ndarray, frame_id: str, ns: str, stamp: Time, width: float, color: Sequence[float],
+                 colors: np.ndarray | None = None) -> Marker:
+    """``LINE_LIST`` marker of point pairs (2 L, 3) (m), one colour or one per point."""
+    m = Marker()
+    m.header.stamp = stamp
+    m.header.frame_id = frame_id
+    m.ns, m.id, m.type, m.action = ns, 0, Marker.LINE_LIST, Marker.ADD
+    m.pose.orientation.w = 1.0
+    m.scale.x = float(width)
+    m.color = ColorRGBA(r=float(color[0]), g=float(color[1]), b=float(color[2]), a=float(color[3]))
+    m.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points]
+    if colors is not None:
+        m.colors = [ColorRGBA(r=float(c[0]), g=float(c[1]), b=float(c[2]), a=float(c[3])) for c in colors]
+    return m
+
+
+def tension_colours(tensions: Any, lower: Any, upper: Any) -> np.ndarray:
+    """RGBA (n, 4) per cable: blue at ``T_min``, green half-way, red at ``T_max``; grey for a slack cable."""
+    t = np.asarray(tensions, dtype=float)
+    frac = np.clip((t - lower) / np.maximum(np.asarray(upper) - lower, 1e-12), 0.0, 1.0)
+    rgba = np.stack([np.clip(2 * frac - 1, 0, 1), 1 - np.abs(2 * frac - 1), np.clip(1 - 2 * frac, 0, 1),
+                     np.ones_like(frac)], -1)
+    rgba[t <= 0] = (0.5, 0.5, 0.5, 1.0)
+    return rgba
+
+
+def robot_markers(robot: Any, geometry: Any, tensions: Any, *, frame_id: str = 'world',
+                  stamp: Any = None) -> MarkerArray:
+    """The robot in 3D: frame box edges, rails, cables (coloured by tension) and the platform box.
+
+    Parameters
+    ----------
+    robot : SpatialRobot
+    geometry : SpatialGeometry
+        One configuration (:func:`~rcdpr_ros.core.se3.spatial_geometry`): pivots, exit and attachment points.
+    tensions : array_like, (n,)
+        Cable tensions (N) for the colours (:func:`tension_colours`).
+
+    Returns
+    -------
+    MarkerArray
+        Namespaces ``frame``, ``rails``, ``cables`` (``LINE_LIST``) and ``platform`` (``CUBE`` at the pose).
+    """
+    st = _stamp(stamp)
+    t = _finite_vector(tensions, 'tensions', robot.n_cables)
+    lo, hi = robot.frame_bounds
+    corners = np.array([[(hi if (k >> a) & 1 else lo)[a] for a in range(3)] for k in range(8)])
+    edges = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count('1') == 1]
+    frame = _line_marker(corners[np.array(edges).ravel()], frame_id, 'frame', st, 0.01, (0.6, 0.6, 0.6, 1.0))
+    rails = []
+    for i in robot.slider_chains:
+        rail = robot.chains[i].slider.rail
+        rails += [rail.point(rail.travel[0]), rail.point(rail.travel[1])]
+    rail_m = _line_marker(np.array(rails).reshape(-1, 3), frame_id, 'rails', st, 0.02, (0.2, 0.2, 0.2, 1.0))
+    ends = np.stack([np.asarray(geometry.exit_points).T, np.asarray(geometry.attachment_points).T], 1).reshape(-1, 3)
+    colours = np.repeat(tension_colours(t, robot.tension_min, robot.tension_max), 2, axis=0)
+    cables = _line_marker(ends, frame_id, 'cables', st, 0.005, (1.0, 1.0, 1.0, 1.0), colours)
+    box = Marker()
+    box.header.stamp, box.header.frame_id = st, frame_id
+    box.ns, box.id, box.type, box.action = 'platform', 0, Marker.CUBE, Marker.ADD
+    p = np.asarray(geometry.position, dtype=float)
+    q = matrix_to_quaternion(np.asarray(geometry.rotation, dtype=float))
+    box.pose.position.x, box.pose.position.y, box.pose.position.z = (float(v) for v in p)
+    o = box.pose.orientation
+    o.x, o.y, o.z, o.w = (float(v) for v in q)
+    box.scale.x, box.scale.y, box.scale.z = (float(max(v, 1e-3)) for v in robot.platform.size)
+    box.color = ColorRGBA(r=0.9, g=0.6, b=0.1, a=0.9)
+    return MarkerArray(markers=[frame, rail_m, cables, box])
