@@ -65,8 +65,10 @@ test-ubuntu2404: $(CSTAMP) $(STAMP)
 	@PYTHONPATH=$(CURDIR) $(CPY) -m pytest -q -m "not ros" -n $(JOBS) -p no:cacheprovider --ignore=tests/test_lint.py \
 	    $(PYTEST_ARGS); $(NONE_OK)
 
+# make demo ROBOT=spatial_8prpr: another robot (default lab_4prpr)
+ROBOT ?=
 demo: $(STAMP)
-	$(VENV)/bin/rcdpr demo
+	$(VENV)/bin/rcdpr demo $(if $(ROBOT),--robot $(ROBOT))
 
 # Speed goals: each script prints p50/p99/max (or rates) and the ratio to a baseline of the same run.
 bench: $(STAMP)

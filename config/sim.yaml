@@ -15,7 +15,8 @@
     hold_tension: -1.0            # safe-hold tension (N); negative: T_min + 10 % of the range
     winch_time_constant_s: 0.02   # winch tension loop lag (s)
     winch_rate_limit: 0.0         # winch tension slew limit (N/s); 0: 10 T_max per second
-    initial_pose: [0.0, 0.0, 0.0] # x (m), y (m), phi (rad) in the world frame
+    # initial_pose (read-only): planar [x m, y m, phi rad], default [0.0, 0.0, 0.0]; spatial
+    # [x, y, z m, rx, ry, rz rad], default the frame-box centre (not set here: one file serves both)
     frame_id: world
     diagnostics_period_s: 1.0
     # autostart (default true): managed node, configures and activates itself (msg_docs/lifecycle.md);

@@ -111,8 +111,6 @@ def test_plan_and_workspace_show_what_the_rails_buy(capsys, tmp_path):
 
 @pytest.mark.parametrize('argv, message', [
     (['closure', 'ipanema_8', '--position', 0, 0], 'this computation is planar'),
-    (['demo', '--robot', 'spatial_8prpr'], 'rcdpr demo runs planar robots only'),
-    (['sim', '--robot', 'ipanema_8'], 'rcdpr sim runs planar robots only'),
 ])
 def test_planar_only_commands_refuse_spatial_robots(capsys, argv, message):
     assert message in run(capsys, *argv, code=2).err

@@ -35,7 +35,7 @@ import numpy as np
 from .. import launcher
 from ..core.errors import ConfigError
 from ..core.robot import Robot, load_robot, resolve_robot_path
-from ..core.spatial import refuse_spatial
+from ..core.spatial import is_spatial
 from .output_paths import check_output_file
 
 #: Node start order (hardware first).
@@ -43,6 +43,9 @@ NODES = launcher.NODES
 #: Nodes whose slider_status changes together (hardware first, so its brakes act first).
 MODEL_NODES = launcher.SLIDER_STATUS_ORDER
 START_TIMEOUT_S = 40.0
+#: Plot labels of the pose channels (planar, spatial).
+POSE_LABELS = ('x (m)', 'y (m)', 'phi (rad)')
+POSE_LABELS6 = ('x (m)', 'y (m)', 'z (m)', 'rx (rad)', 'ry (rad)', 'rz (rad)')
 
 
 @dataclass(frozen=True)
@@ -62,8 +65,39 @@ class Step:
         return bool(self.pose)
 
 
+def spatial_demo_steps(robot) -> list:
+    """The demo sequence of a spatial robot; poses ``(x, y, z, rx, ry, rz)`` tuned on ``spatial_8prpr`` (the
+    4 m x 3 m x 2 m IPAnema frame), placed relative to other frame boxes.
+
+    A translation towards a corner, a goal in that corner that the home sliders cannot hold (the pose
+    controller re-plans the sliders), a translation with roll, pitch and yaw back near the centre, a goal
+    with every other slider locked, the fault drill and the return home.
+    """
+    c, h = robot.frame_center, robot.frame_half
+
+    def at(fx: float, fy: float, fz: float, *rot: float) -> tuple:
+        return tuple(float(v) for v in (c[0] + fx * h[0], c[1] + fy * h[1], c[2] + fz * h[2])) + rot
+
+    k = robot.n_sliders
+    lock = tuple('locked' if j % 2 == 0 else 'active' for j in range(k))
+    steps = [Step('translate', at(0.4, 0.4, 0.1, 0.0, 0.0, 0.0), note='home sliders'),
+             Step('reconfigure', at(0.8, 0.733, 0.0, 0.0, 0.0, 0.0), note='infeasible with the home sliders'),
+             Step('translate+rotate', at(0.15, 0.133, 0.0, 0.08, -0.05, 0.06), note='roll, pitch, yaw')]
+    if k:
+        locked = ', '.join(n for n, st in zip(robot.slider_names, lock) if st == 'locked')
+        steps += [Step('lock', status=lock), Step('locked goal', at(0.1, 0.067, 0.1, 0.0, 0.0, 0.0),
+                                                  note=f'{locked} locked'),
+                  Step('unlock', status=tuple(robot.slider_status))]
+    steps.append(Step('fault', fault='tension_allocator', note='allocator killed (SIGKILL), the rig holds, restart'))
+    steps.append(Step('home', at(0.0, 0.0, 0.0, 0.0, 0.0, 0.0), note='sliders active again, after the restart'))
+    return steps
+
+
 def demo_steps(robot: Robot) -> list:
-    """The demo sequence; poses tuned on ``lab_4prpr`` (2 m frame), scaled to other frames."""
+    """The demo sequence; poses tuned on ``lab_4prpr`` (2 m frame), scaled to other frames (a spatial
+    robot: :func:`spatial_demo_steps`)."""
+    if is_spatial(robot):
+        return spatial_demo_steps(robot)
     sx, sy = float(robot.frame_half[0]), float(robot.frame_half[1])
     k = robot.n_sliders
     lock = tuple('locked' if j % 2 == 0 else 'active' for j in range(k))
@@ -241,6 +275,11 @@ class StatusLine:
 # ---------------------------------------------------------------------------------------------------
 
 def _errors(goal: Sequence[float], pose: np.ndarray) -> tuple:
+    """(position error (m), orientation error (rad)) of ``pose`` to ``goal``: planar, or on SE(3) (6-vectors)."""
+    if len(goal) == 6:
+        from ..core.spatial_pose_control import se3_error
+        e = se3_error(goal, pose)
+        return float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
     from ..core.pose_control import pose_error
     e = pose_error(goal, pose)
     return float(math.hypot(e[0], e[1])), float(abs(e[2]))
@@ -339,10 +378,15 @@ def _platform_motion(poses: list, origin: np.ndarray) -> tuple:
         return float('nan'), float('nan'), float('nan')
     t = np.array([p[0] for p in poses])
     q = np.array([p[1] for p in poses])
-    drift = float(np.max(np.hypot(q[:, 0] - origin[0], q[:, 1] - origin[1])))
-    rotation = float(np.max(np.abs(np.angle(np.exp(1j * (q[:, 2] - origin[2]))))))
+    if q.shape[1] == 6:       # a spatial pose: 3D drift, rotation angle from the origin's orientation
+        errors = np.array([_errors(origin, pose) for pose in q])
+        drift, rotation = float(np.max(errors[:, 0])), float(np.max(errors[:, 1]))
+        step = np.linalg.norm(np.diff(q[:, :3], axis=0), axis=1)
+    else:
+        drift = float(np.max(np.hypot(q[:, 0] - origin[0], q[:, 1] - origin[1])))
+        rotation = float(np.max(np.abs(np.angle(np.exp(1j * (q[:, 2] - origin[2]))))))
+        step = np.hypot(np.diff(q[:, 0]), np.diff(q[:, 1]))
     dt = np.diff(t)
-    step = np.hypot(np.diff(q[:, 0]), np.diff(q[:, 1]))
     keep = dt > 1e-4                                   # samples delivered in one burst carry no speed
     speed = float(np.max(step[keep] / dt[keep])) if np.any(keep) else float('nan')
     return drift, rotation, speed
@@ -446,7 +490,8 @@ def _check_invalid_parameter(conductor) -> str:
 
 
 def _format_table(results: list, violations: int, commands: int) -> str:
-    head = (f'{"#":>2} {"goal":<16} {"x":>6} {"y":>6} {"phi":>6} {"result":<9} {"time s":>6} {"pos mm":>7} '
+    third = 'z' if results and len(results[0].goal) == 6 else 'phi'
+    head = (f'{"#":>2} {"goal":<16} {"x":>6} {"y":>6} {third:>6} {"result":<9} {"time s":>6} {"pos mm":>7} '
             f'{"ang mrad":>8} {"T max N":>7} {"slider mm":>9} {"lock mm":>7} {"infeas":>6} {"margin":>6}')
     lines = [head, '-' * len(head)]
     for r in results:
@@ -480,14 +525,15 @@ def _plot(rec, results: list, events: list, path: Path, t_origin: float) -> None
     if rec.poses:
         t = np.array([p[0] for p in rec.poses]) - t_origin
         q = np.array([p[1] for p in rec.poses])
-        for i, (name, color) in enumerate((('x (m)', 'C0'), ('y (m)', 'C1'), ('phi (rad)', 'C2'))):
-            axes[0].plot(t, q[:, i], color=color, label=name)
+        names = POSE_LABELS6 if q.shape[1] == 6 else POSE_LABELS
+        for i, name in enumerate(names):
+            axes[0].plot(t, q[:, i], color=f'C{i}', label=name)
     goals = [(t, g) for t, kind, g in events if kind == 'goal']
     t_end = (rec.poses[-1][0] if rec.poses else t_origin) - t_origin
     for k, (t_goal, goal) in enumerate(goals):
         t_next = goals[k + 1][0] - t_origin if k + 1 < len(goals) else t_end
-        for i, color in enumerate(('C0', 'C1', 'C2')):
-            axes[0].hlines(goal[i], t_goal - t_origin, t_next, colors=color, linestyles='dashed', lw=0.9)
+        for i in range(len(goal)):
+            axes[0].hlines(goal[i], t_goal - t_origin, t_next, colors=f'C{i}', linestyles='dashed', lw=0.9)
     locked_from = None
     for t, kind, status in events:
         if kind != 'status':
@@ -552,9 +598,7 @@ def _check_args(args: argparse.Namespace) -> Robot:
             raise ConfigError(f'--{name.replace("_", "-")}: must be > 0, got {v}')
     if args.domain_id is not None and not 0 <= args.domain_id <= launcher.MAX_DOMAIN_ID:
         raise ConfigError(f'--domain-id: must be in 0..{launcher.MAX_DOMAIN_ID}, got {args.domain_id}')
-    robot = load_robot(args.robot)
-    refuse_spatial(robot, 'rcdpr demo')
-    return robot
+    return load_robot(args.robot)
 
 
 def _run_steps(conductor, steps: list, group, start, args, robot: Robot, status: StatusLine, say,

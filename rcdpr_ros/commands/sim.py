@@ -32,7 +32,6 @@ from typing import Callable, Sequence
 from .. import launcher
 from ..core.errors import ConfigError
 from ..core.robot import load_robot
-from ..core.spatial import refuse_spatial
 
 DEFAULT_PARAMS, CONTROL_PARAMS = launcher.PARAMS_FILES[1], launcher.PARAMS_FILES[0]
 
@@ -81,8 +80,7 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``rcdpr sim``: start the simulated node suite, run it, stop it; 0 when every node exits
     cleanly."""
     if args.robot is not None:
-        # fail early (exit 2) on an unknown or invalid robot, or a spatial one (the node suite is planar)
-        refuse_spatial(load_robot(args.robot), 'rcdpr sim')
+        load_robot(args.robot)      # fail early (exit 2) on an unknown or invalid robot
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f'--duration: must be > 0, got {args.duration}')
     if args.domain_id is not None and not 0 <= args.domain_id <= launcher.MAX_DOMAIN_ID:

@@ -152,7 +152,9 @@ def pd_gain_problem(robot: Robot, kp: Sequence[float], kd: Sequence[float], timi
     if not (math.isfinite(gain_margin) and gain_margin >= 1.0):
         raise ConfigError(f'gain_margin: must be finite and >= 1, got {gain_margin!r}')
     pf = robot.platform
-    plant = ((pf.mass, pf.linear_damping), (pf.mass, pf.linear_damping), (pf.inertia, pf.angular_damping))
+    # a spatial platform (3 x 3 inertia): its smallest principal inertia, the axis the phi gains hit hardest
+    inertia = float(np.min(np.linalg.eigvalsh(pf.inertia))) if np.ndim(pf.inertia) == 2 else pf.inertia
+    plant = ((pf.mass, pf.linear_damping), (pf.mass, pf.linear_damping), (inertia, pf.angular_damping))
     for i, ((mass, damping), (axis, kp_unit, kd_unit)) in enumerate(zip(plant, AXES)):
         rho = pd_spectral_radius(mass, damping, gain_margin * kp[i], gain_margin * kd[i], timing)
         if rho < 1.0:
@@ -213,21 +215,26 @@ def check_slider_targets(robot: Robot, names: Sequence[str], positions: Any, vel
             refused.add(name)
             continue
         proposed[j] = p
-    cons = slider_constraints(robot, min_gap=min_separation)
-    if cons.pair_a.size == 0:
-        return problems, refused
     order_from = np.asarray(measured, dtype=float).reshape(-1) if measured is not None else \
         np.array(current_targets, dtype=float).reshape(-1)
-    line_now = cons.line_positions(order_from)
-    line_new = cons.line_positions(proposed)
-    for a, b in zip(cons.pair_a, cons.pair_b):
+    if getattr(robot, 'dof', 3) == 6:   # 3D rails: pairs on one line, b's coordinate on a's rail
+        from .spatial_workspace import _shared_rail_pairs
+        pairs = [(a, b, order_from[a], order_from[b] * dot + shift, proposed[a], proposed[b] * dot + shift)
+                 for a, b, dot, shift in _shared_rail_pairs(robot)]
+    else:
+        cons = slider_constraints(robot, min_gap=min_separation)
+        if cons.pair_a.size == 0:
+            return problems, refused
+        line_now = cons.line_positions(order_from)
+        line_new = cons.line_positions(proposed)
+        pairs = [(a, b, line_now[a], line_now[b], line_new[a], line_new[b]) for a, b in zip(cons.pair_a, cons.pair_b)]
+    for a, b, now_a, now_b, new_a, new_b in pairs:
         na, nb = robot.slider_names[a], robot.slider_names[b]
-        if not (math.isfinite(line_new[a]) and math.isfinite(line_new[b]) and math.isfinite(line_now[a])
-                and math.isfinite(line_now[b])):
+        if not (math.isfinite(new_a) and math.isfinite(new_b) and math.isfinite(now_a) and math.isfinite(now_b)):
             continue
-        sign = 1.0 if line_now[a] >= line_now[b] else -1.0
-        gap_now = sign * (line_now[a] - line_now[b])
-        gap_new = sign * (line_new[a] - line_new[b])
+        sign = 1.0 if now_a >= now_b else -1.0
+        gap_now = sign * (now_a - now_b)
+        gap_new = sign * (new_a - new_b)
         if gap_new >= min(min_separation, gap_now) - 1e-9:
             continue
         moved = [n for n in (na, nb) if n in names and n not in refused]

@@ -20,18 +20,21 @@ Translation: symplectic Euler with implicit damping, ``v+ = (v + dt F/m) / (1 + 
 Rotation: a kick of the world angular momentum ``L+ = L + dt tau`` (damping implicit), then the free
 rotation ``R+ = exp(dt w) R`` with ``w = R I^-1 R^T L+``; ``L`` is unchanged by the free rotation, so the
 angular momentum of a torque-free body is conserved to round-off and its kinetic energy drifts only
-at O(dt) (tested), and the rotation stays orthonormal (re-orthonormalised through the quaternion).
+at O(dt) (tested), and the rotation stays orthonormal (one Newton step of the polar decomposition,
+``R <- R (3 I - R^T R) / 2``, after each step).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from .errors import InputError
-from .se3 import matrix_to_quaternion, pose_vector, quaternion_to_matrix, rotvec_to_matrix, spatial_geometry
-from .spatial import ACTIVE, LOCKED, SpatialRobot
+from .errors import GeometryError, InputError
+from .se3 import length_jacobian_from_geometry, matrix_to_quaternion, pose_vector, spatial_geometry
+from .sim import END_STOP_LOAD_FRACTION, RigSimulator, Saturation, SimCommand, SimMeasurement, SimParameters
+from .spatial import ACTIVE, LOCKED, MIN_LENGTH, SpatialRobot
 
 #: Default integration rate (Hz).
 DEFAULT_RATE_HZ = 1000.0
@@ -95,6 +98,44 @@ def mechanical_energy(robot: SpatialRobot, state: SpatialSimState) -> float:
                  - m * robot.gravity @ state.cog)
 
 
+def _rodrigues(rv: np.ndarray) -> np.ndarray:
+    """Rotation matrix of one rotation vector (3,) (scalar Rodrigues, series below 1e-8 rad)."""
+    x, y, z = rv.tolist()
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-16:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    return np.array([[1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+                     [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+                     [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)]])
+
+
+def _cables(robot: SpatialRobot, state: SpatialSimState) -> tuple:
+    """``(directions (3, n), attachment points (3, n), rail projections (n,))`` of the state's geometry.
+
+    Point exit points are computed directly from ``(p, R)``; robots with pulleys go through
+    :func:`~rcdpr_ros.core.se3.spatial_geometry` (tangent points).
+    """
+    if robot.has_pulleys:
+        g = spatial_geometry(robot, state.pose(robot), state.sliders)
+        return g.directions, g.attachment_points, g.rail_projection
+    rot = state.rotation
+    origin = state.cog - rot @ robot.platform.center_of_gravity
+    b = origin[:, None] + rot @ robot.attachments
+    coord = np.zeros(robot.n_cables)
+    if robot.n_sliders:
+        coord[list(robot.slider_chains)] = state.sliders
+    v = robot.rail_origins + coord * robot.rail_directions - b
+    lengths = np.sqrt(np.einsum('ij,ij->j', v, v))
+    if np.any(lengths < MIN_LENGTH):
+        raise GeometryError(f'pose: zero-length cable (attachment on exit point) for cable(s) '
+                            f'{np.nonzero(lengths < MIN_LENGTH)[0].tolist()}')
+    u = v / lengths
+    return u, b, np.einsum('ij,ij->j', u, robot.rail_directions)
+
+
 def step(robot: SpatialRobot, state: SpatialSimState, tension_command: Any, slider_force: Any = None,
          params: SpatialSimParameters = SpatialSimParameters()) -> SpatialSimState:
     """Advance the rig by ``params.dt``.
@@ -115,11 +156,10 @@ def step(robot: SpatialRobot, state: SpatialSimState, tension_command: Any, slid
     alpha = 1.0 if params.winch_time_constant == 0 else 1.0 - np.exp(-dt / params.winch_time_constant)
     tensions = state.tensions + alpha * (target - state.tensions)
     pf = robot.platform
-    pose = state.pose(robot)
-    g = spatial_geometry(robot, pose, state.sliders)
-    forces = g.directions * tensions  # (3, n)
+    directions, attachment_points, rail_projection = _cables(robot, state)
+    forces = directions * tensions  # (3, n)
     f = forces.sum(1) + pf.mass * robot.gravity
-    arms = g.attachment_points - state.cog[:, None]
+    arms = attachment_points - state.cog[:, None]
     tau = np.cross(arms, forces, axis=0).sum(1)
     v = (state.velocity + dt * f / pf.mass) / (1.0 + dt * pf.linear_damping / pf.mass)
     cog = state.cog + dt * v
@@ -129,9 +169,8 @@ def step(robot: SpatialRobot, state: SpatialSimState, tension_command: Any, slid
     # implicit angular damping: (I + dt c) w = L
     omega_mid = np.linalg.solve(inertia_w + dt * pf.angular_damping * np.eye(3), momentum)
     momentum = inertia_w @ omega_mid
-    rot_new = rotvec_to_matrix(dt * omega_mid) @ rot
-    q = matrix_to_quaternion(rot_new)  # re-orthonormalise
-    rot_new = quaternion_to_matrix(q)
+    rot_new = _rodrigues(dt * omega_mid) @ rot
+    rot_new = rot_new @ (1.5 * np.eye(3) - 0.5 * rot_new.T @ rot_new)  # re-orthonormalise (a polar Newton step)
     omega = np.linalg.solve(rot_new @ pf.inertia @ rot_new.T, momentum)
     # sliders
     s, sv = state.sliders.copy(), state.slider_velocities.copy()
@@ -148,7 +187,7 @@ def step(robot: SpatialRobot, state: SpatialSimState, tension_command: Any, slid
             chain = robot.chains[i].slider
             drive = (np.clip(fa[act[j]], robot.slider_force_min[j], robot.slider_force_max[j])
                      if status == ACTIVE else 0.0)
-            force = drive - tensions[i] * g.rail_projection[i] + chain.mass * robot.gravity @ d
+            force = drive - tensions[i] * rail_projection[i] + chain.mass * robot.gravity @ d
             sv[j] = (sv[j] + dt * force / chain.mass) / (1.0 + dt * chain.damping / chain.mass)
             s[j] += dt * sv[j]
             lo, hi = robot.slider_travel_min[j], robot.slider_travel_max[j]
@@ -172,9 +211,6 @@ def measure(robot: SpatialRobot, state: SpatialSimState, slider_forces: Any = No
     Jacobians of :mod:`rcdpr_ros.core.se3`, exact for the rigid body); ``slider_forces`` (k,) are the
     efforts reported for the sliders (zero when omitted).
     """
-    from .se3 import length_jacobian_from_geometry
-    from .sim import SimMeasurement
-
     g = spatial_geometry(robot, state.pose(robot), state.sliders)
     ldot = length_jacobian_from_geometry(g) @ origin_twist(robot, state)
     if robot.n_sliders:
@@ -184,3 +220,140 @@ def measure(robot: SpatialRobot, state: SpatialSimState, slider_forces: Any = No
     return SimMeasurement(slider_positions=state.sliders.copy(), slider_velocities=state.slider_velocities.copy(),
                           slider_forces=forces, cable_lengths=np.array(g.lengths),
                           cable_length_rates=ldot, tensions=state.tensions.copy())
+
+
+# ---------------------------------------------------------------------------------------------------
+# the rig with its watchdog and safe hold: what sim_hardware runs for a spatial robot
+# ---------------------------------------------------------------------------------------------------
+
+def power_up_tensions6(robot: SpatialRobot, pose: Any, sliders: Any = None, params: Any = None) -> np.ndarray:
+    r"""Pretensions (n,) of a rig powered up braked at ``pose``: the tensions closest to the hold tension
+    within ``[T_min, ceiling]`` that balance gravity (``W t = -w_gravity``, 6 rows), least squares beyond."""
+    from scipy.optimize import lsq_linear
+
+    from .spatial_statics import gravity_wrench, wrench_matrix6
+
+    params = params or SimParameters()
+    w = wrench_matrix6(robot, pose, sliders)
+    rhs = -gravity_wrench(robot, pose)
+    lo = np.array(robot.tension_min, dtype=float)
+    hi = np.maximum(np.minimum(params.hold_ceilings(robot), robot.tension_max), lo)
+    t0 = params.hold_tensions(robot)
+    scale = 1e3 * max(1.0, float(np.max(hi)))
+    a = np.vstack([scale * w, np.eye(robot.n_cables)])
+    return np.clip(lsq_linear(a, np.r_[scale * rhs, t0], bounds=(lo, hi + 1e-12)).x, lo, hi)
+
+
+class SpatialRigSimulator(RigSimulator):
+    r"""The 6-DOF rig with the command watchdog of :class:`~rcdpr_ros.core.sim.RigSimulator` (same interface).
+
+    Commands, the watchdog (``params.command_timeout``), ``set_robot`` and ``advance`` are the planar
+    simulator's; the physics is :func:`step` (winches tracking the command with a first-order lag,
+    sliders with their carriage weight, end stops). Parameters are a :class:`~rcdpr_ros.core.sim.SimParameters`
+    (``winch_rate_limit`` and ``end_stop_margin`` are not modelled in 3D; the travel ends are inelastic stops).
+
+    Safe hold (power-up, command timeout, inactive): every slider brakes and every winch holds its cable
+    length: on entry each cable keeps its unstretched length ``L0 = l - T / k`` and then pulls with
+    ``T = clip(k (l - L0) + c l_dot, 0, ceiling)`` (``k`` = ``hold_stiffness``, default ``T_max / 2 mm``;
+    ``c`` from ``hold_damping_ratio``; a held tension between 0 and ``T_min`` is applied as ``T_min``).
+    At power-up the cables are braked at the pretensions of :func:`power_up_tensions6`.
+    """
+
+    def __init__(self, robot: SpatialRobot, params: Any = None, *, pose: Any = None, sliders: Any = None):
+        self.params = params or SimParameters()
+        self.robot = robot
+        pose = robot.home_pose() if pose is None else np.asarray(pose, dtype=float)
+        s = robot.home_sliders() if sliders is None else np.clip(np.asarray(sliders, dtype=float),
+                                                                 robot.slider_travel_min, robot.slider_travel_max)
+        self.state = initial_state(robot, pose, s, power_up_tensions6(robot, pose, s, self.params))
+        self.command = None
+        self.last_command_time = -math.inf
+        self.commands_received = 0
+        self._accumulator = 0.0
+        self._hold_lengths: np.ndarray | None = None
+        self._robots: dict = {}
+
+    def _with_brakes(self, braked: np.ndarray) -> SpatialRobot:
+        """The robot with the braked sliders locked (cached per brake pattern and status)."""
+        key = (tuple(bool(b) for b in braked), self.robot.slider_status)
+        hit = self._robots.get(key)
+        if hit is None or hit[0] is not self.robot:
+            status = [LOCKED if b else st for b, st in zip(braked, self.robot.slider_status)]
+            hit = self._robots[key] = (self.robot, self.robot.with_slider_status(status))
+        return hit[1]
+
+    @property
+    def applied_command(self):
+        """The command the actuators follow now (:meth:`~rcdpr_ros.core.sim.SimCommand.hold` while in hold)."""
+        return SimCommand.hold(self.robot, self.params) if self.in_hold else self.command
+
+    def _hold_tensions(self, lengths: np.ndarray, rates: np.ndarray) -> np.ndarray:
+        p, r = self.params, self.robot
+        k = p.hold_stiffnesses(r)
+        if self._hold_lengths is None:
+            self._hold_lengths = lengths - self.state.tensions / k
+        c = 2.0 * p.hold_damping_ratio * np.sqrt(k * r.platform.mass / r.n_cables)
+        return np.clip(k * (lengths - self._hold_lengths) + c * rates, 0.0, p.hold_ceilings(r))
+
+    def step(self, n: int = 1) -> SpatialSimState:
+        """Integrate ``n`` fixed steps of ``params.dt``; returns the new state."""
+        for _ in range(int(n)):
+            r = self.robot
+            if self.in_hold:
+                m = measure(r, self.state)
+                t = self._hold_tensions(m.cable_lengths, m.cable_length_rates)
+                held = self._with_brakes(np.ones(r.n_sliders, bool))
+                sp = SpatialSimParameters(dt=self.params.dt, winch_time_constant=0.0)
+                self.state = step(held, replace(self.state, tensions=t), t, None, sp)
+                continue
+            self._hold_lengths = None
+            cmd = self.command
+            robot = self._with_brakes(cmd.slider_hold) if np.any(cmd.slider_hold) else r
+            forces = cmd.slider_forces[list(robot.active_sliders)]
+            sp = SpatialSimParameters(dt=self.params.dt, winch_time_constant=self.params.winch_time_constant)
+            self.state = step(robot, self.state, cmd.tensions, forces, sp)
+        return self.state
+
+    def slider_efforts(self) -> np.ndarray:
+        """Force along each rail (k,) the slider's actuator or brake exerts (N): the clamped command of a free
+        active slider, the balancing brake reaction of a braked or locked one, 0 for a passive one."""
+        r, cmd = self.robot, self.applied_command
+        directions, _, proj = _cables(r, self.state)
+        out = np.zeros(r.n_sliders)
+        for j, (i, status) in enumerate(zip(r.slider_chains, r.slider_status)):
+            braked = status == LOCKED or bool(cmd.slider_hold[j])
+            if braked:
+                out[j] = self.state.tensions[i] * proj[i] - r.slider_mass[j] * (r.gravity @ r.rail_directions[:, i])
+            elif status == ACTIVE:
+                out[j] = min(max(cmd.slider_forces[j], r.slider_force_min[j]), r.slider_force_max[j])
+        return out
+
+    def measure(self):
+        """The measurement (:class:`~rcdpr_ros.core.sim.SimMeasurement`) of the current state."""
+        return measure(self.robot, self.state, self.slider_efforts())
+
+    def saturation(self):
+        """Where the command or the rig hits a limit (:class:`~rcdpr_ros.core.sim.Saturation`; no contact model)."""
+        r, cmd, st = self.robot, self.applied_command, self.state
+        hold = self.in_hold
+        t = np.asarray(cmd.tensions)
+        t_clamped = np.zeros(r.n_cables, bool) if hold else (t > 0) & ((t < r.tension_min) | (t > r.tension_max))
+        f = np.asarray(cmd.slider_forces)
+        active = np.array([s == ACTIVE for s in r.slider_status], bool)
+        f_clamped = active & ~np.asarray(cmd.slider_hold, bool) & ((f < r.slider_force_min) | (f > r.slider_force_max))
+        _, _, proj = _cables(r, st)
+        lengths = measure(r, st).cable_lengths
+        out_of_range = (lengths < r.length_min) | (lengths > r.length_max)
+        stop = np.zeros(r.n_sliders, bool)
+        drive = self.slider_efforts()
+        for j, i in enumerate(r.slider_chains):
+            if r.slider_status[j] == LOCKED or cmd.slider_hold[j]:
+                continue
+            net = drive[j] - st.tensions[i] * proj[i] + r.slider_mass[j] * (r.gravity @ r.rail_directions[:, i])
+            load = END_STOP_LOAD_FRACTION * (r.slider_force_max[j] - r.slider_force_min[j])
+            at_low, at_high = st.sliders[j] <= r.slider_travel_min[j], st.sliders[j] >= r.slider_travel_max[j]
+            stop[j] = bool((at_low and net < -load) or (at_high and net > load))
+        slipping = (np.asarray(st.tensions) >= self.params.hold_ceilings(r) - 1e-9) if hold \
+            else np.zeros(r.n_cables, bool)
+        return Saturation(tension_clamped=t_clamped, slider_force_clamped=f_clamped, at_end_stop=stop,
+                          length_out_of_range=out_of_range, in_contact=False, brake_slipping=slipping)

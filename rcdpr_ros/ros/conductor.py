@@ -68,8 +68,8 @@ def command_violations(robot: Robot, names: Sequence[str], values: Sequence[floa
 class Recording:
     """Copies of the conductor's records (times are ``time.monotonic()`` seconds)."""
 
-    poses: list = field(default_factory=list)          # (t, (3,) ground truth)
-    estimates: list = field(default_factory=list)      # (t, (3,))
+    poses: list = field(default_factory=list)          # (t, (3,) or (6,) ground truth)
+    estimates: list = field(default_factory=list)      # (t, (3,) or (6,))
     tensions: list = field(default_factory=list)       # (t, (n,)) measured
     sliders: list = field(default_factory=list)        # (t, (k,)) measured
     margins: list = field(default_factory=list)        # (t, capacity margin)
@@ -94,6 +94,9 @@ class Conductor(BackgroundNode):
 
     def __init__(self, robot: Robot, domain_id: int | None = None, namespace: str = ''):
         self.robot = robot
+        spatial = getattr(robot, 'dof', 3) == 6     # full poses (x, y, z, rx, ry, rz) of a spatial robot
+        self._pose_from_msg = conversions.pose6_from_msg if spatial else conversions.pose_from_msg
+        self._pose_to_msg = conversions.pose6_to_msg if spatial else conversions.pose_to_msg
         self._lock = threading.Lock()
         self.rec = Recording()
         self.counts = {'poses': 0, 'commands': 0, 'joint_states': 0}
@@ -112,7 +115,7 @@ class Conductor(BackgroundNode):
     def _on_pose(self, msg: PoseStamped, record: str) -> None:
         """Record a pose in ``poses`` (ground truth, counted) or ``estimates``."""
         try:
-            pose, _ = conversions.pose_from_msg(msg)
+            pose, _ = self._pose_from_msg(msg)
         except RcdprError:
             return
         with self._lock:
@@ -184,4 +187,4 @@ class Conductor(BackgroundNode):
     # ----- actions -------------------------------------------------------------------------------
     def send_goal(self, pose: Sequence[float]) -> None:
         """Publish ``pose`` as a goal pose in the world frame, stamped now."""
-        self.goal_pub.publish(conversions.pose_to_msg(pose, 'world', stamp=self.node.get_clock().now().to_msg()))
+        self.goal_pub.publish(self._pose_to_msg(pose, 'world', stamp=self.node.get_clock().now().to_msg()))

@@ -43,13 +43,18 @@ from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from visualization_msgs.msg import Marker
+from visualization_msgs.msg import Marker, MarkerArray
 
 from rcdpr_ros.core.aws import aws_summary, available_wrench_set
 from rcdpr_ros.core.errors import RcdprError
 from rcdpr_ros.core.estimation import ConfigurationEstimate, ConfigurationEstimator
 from rcdpr_ros.core.kinematics import cable_length_problems
 from rcdpr_ros.core.plausibility import ImplausibleSample, JointPlausibility
+from rcdpr_ros.core.se3 import spatial_geometry
+from rcdpr_ros.core.spatial import is_spatial
+from rcdpr_ros.core.spatial_estimation import SpatialConfigurationEstimator
+from rcdpr_ros.core.spatial_pose_control import DEFAULT_WRENCH_BOX
+from rcdpr_ros.core.spatial_statics import gravity_box, spatial_aws_summary, spatial_wrench_jacobian
 from rcdpr_ros.core.wrench import wrench_jacobian
 from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.node_main import run_node
@@ -64,7 +69,7 @@ NODE_NAME = 'model_node'
 def parameter_specs(robot) -> list:
     """Parameters of ``model_node`` besides ``robot``."""
     return [
-        formulation_spec(),
+        formulation_spec(robot=robot),
         slider_status_spec(robot),
         required_wrench_box_spec(),
         ParameterSpec('aws_rate_hz', 10.0, 'Rate (Hz) of the available-wrench-set computation (aws_summary, '
@@ -105,7 +110,14 @@ class ModelNode(Node):
         self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
         self.model, base = self.setup.model, self.setup.base
         p = self.params.snapshot
-        self.estimator = ConfigurationEstimator(self.model.robot, p.fk_tolerance)
+        # a spatial robot: the SE(3) estimator, full poses and twists, 6-row Jacobians, the 6D margin and
+        # the robot drawn in 3D on robot_markers (same topics, checks and diagnostics otherwise)
+        self.spatial = is_spatial(base)
+        estimator = SpatialConfigurationEstimator if self.spatial else ConfigurationEstimator
+        self.estimator = estimator(self.model.robot, p.fk_tolerance)
+        self._pose_to_msg = conversions.pose6_to_msg if self.spatial else conversions.pose_to_msg
+        self._twist_to_msg = conversions.twist6_to_msg if self.spatial else conversions.twist_to_msg
+        self._tensions = np.zeros(base.n_cables)
         self._fk_tolerance_dirty = False
         self.plausibility = JointPlausibility(self.model.robot, input_guards.plausibility_limits(p))
         self.plausibility_report = input_guards.PlausibilityReport(self.plausibility, f'{NODE_NAME}: joint_states',
@@ -137,6 +149,9 @@ class ModelNode(Node):
                                              qos_overriding_options=overrides)
         self.marker_pub = self.create_publisher(Marker, 'aws_polytope', qos.latched(),
                                                 qos_overriding_options=overrides)
+        if self.spatial:
+            self.robot_marker_pub = self.create_publisher(MarkerArray, 'robot_markers', qos.latched(),
+                                                          qos_overriding_options=overrides)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.diagnostics())
         self.joint_sub = self.create_subscription(JointState, 'joint_states',
                                                   self.guard.wrap(self._on_joint_state, 'joint_states'),
@@ -198,6 +213,8 @@ class ModelNode(Node):
             est = self.estimator.update(sl.positions, cb.positions, checked.slider_velocities,
                                         checked.cable_velocities, stamp=js.stamp)
             self.plausibility.accept(checked)
+            if cb.efforts is not None:
+                self._tensions = cb.efforts
         except RcdprError as exc:
             self.rejected += 1
             if isinstance(exc, ImplausibleSample):
@@ -212,8 +229,8 @@ class ModelNode(Node):
         self.last_state_time = time.monotonic()
         self._check_sample(js.stamp, cb.positions, robot)
         frame = self.params.snapshot.frame_id
-        self.pose_pub.publish(conversions.pose_to_msg(est.pose, frame, stamp=msg.header.stamp))
-        self.twist_pub.publish(conversions.twist_to_msg(est.twist, frame, stamp=msg.header.stamp))
+        self.pose_pub.publish(self._pose_to_msg(est.pose, frame, stamp=msg.header.stamp))
+        self.twist_pub.publish(self._twist_to_msg(est.twist, frame, stamp=msg.header.stamp))
         self.published += 1
         self._aws_dirty = True
         cap = self.params.snapshot.jacobian_max_rate_hz
@@ -222,12 +239,13 @@ class ModelNode(Node):
         self._last_jacobian_time = self.last_state_time
         p = self.params.snapshot
         try:
-            jac = wrench_jacobian(robot, est.pose, est.sliders, p.formulation, p.aws_frame)
+            jac = (spatial_wrench_jacobian if self.spatial else wrench_jacobian)(robot, est.pose, est.sliders,
+                                                                                 p.formulation, p.aws_frame)
         except RcdprError as exc:  # pragma: no cover - FK succeeded at this configuration
             self.last_error = f'wrench Jacobian failed: {exc}'
             self._log.warning(self.last_error, 1.0)
             return
-        rows = conversions.WRENCH_ROWS + tuple(f'equilibrium_{robot.slider_names[j]}' for j in jac.equality_sliders)
+        rows = jac.rows + tuple(f'equilibrium_{robot.slider_names[j]}' for j in jac.equality_sliders)
         self.jacobian_pub.publish(conversions.matrix_to_msg(np.vstack([jac.matrix, jac.equality_matrix]), rows,
                                                             jac.columns))
         self._aws_dirty = True
@@ -255,20 +273,46 @@ class ModelNode(Node):
         p, robot = self.params.snapshot, self.model.robot
         t0 = time.perf_counter()
         try:
-            poly = available_wrench_set(robot, est.pose, est.sliders, p.formulation, p.aws_frame)
-            summary = aws_summary(robot, est.pose, est.sliders, p.formulation,
-                                  required_wrench_set(p.required_wrench_box), frame=p.aws_frame,
-                                  polytope_result=poly)
+            values, publish = (self._spatial_aws if self.spatial else self._planar_aws)(est, robot, p)
         except RcdprError as exc:
             self._aws_error = f'available wrench set failed: {exc}'
             self._log.warning(self._aws_error, 2.0)
             return
         self._aws_error = ''
         self._aws_time_s = time.perf_counter() - t0
-        self._aws_values = {k: getattr(summary, k) for k in conversions.AWS_SUMMARY_FIELDS}
-        stamp = self.get_clock().now().to_msg()
-        self.aws_pub.publish(conversions.aws_summary_to_msg(summary))
-        self.marker_pub.publish(self._marker(poly, est, stamp))
+        self._aws_values = values
+        publish(self.get_clock().now().to_msg())
+
+    def _planar_aws(self, est: ConfigurationEstimate, robot, p) -> tuple:
+        """``(aws values, publish(stamp))``: the planar polytope and its summary, published on ``aws_summary``
+        and ``aws_polytope``."""
+        poly = available_wrench_set(robot, est.pose, est.sliders, p.formulation, p.aws_frame)
+        summary = aws_summary(robot, est.pose, est.sliders, p.formulation,
+                              required_wrench_set(p.required_wrench_box), frame=p.aws_frame, polytope_result=poly)
+
+        def publish(stamp) -> None:
+            self.aws_pub.publish(conversions.aws_summary_to_msg(summary))
+            self.marker_pub.publish(self._marker(poly, est, stamp))
+
+        return {k: getattr(summary, k) for k in conversions.AWS_SUMMARY_FIELDS}, publish
+
+    def _spatial_aws(self, est: ConfigurationEstimate, robot, p) -> tuple:
+        """``(aws values, publish(stamp))``: the 6D capacity margin of the gravity hold box (the pose
+        controller's required set) on ``aws_summary`` (volume and vertex counts -1: not computed for a
+        6D set), and the robot on ``robot_markers`` (no 3D polytope of a 6D set)."""
+        required = gravity_box(robot, est.pose, DEFAULT_WRENCH_BOX, p.aws_frame)
+        s = spatial_aws_summary(robot, est.pose, est.sliders, required, frame=p.aws_frame)
+        geometry = spatial_geometry(robot, est.pose, est.sliders)
+        values = {'capacity_margin': s['capacity_margin'], 'feasible': s['feasible'],
+                  'wrench_closure': s['wrench_closure'], 'volume': -1.0, 'images': -1, 'hull_vertices': -1,
+                  'internal_vertices': -1, 'facets': -1}
+
+        def publish(stamp) -> None:
+            self.aws_pub.publish(conversions.aws_summary_to_msg(values))
+            self.robot_marker_pub.publish(conversions.robot_markers(robot, geometry, self._tensions,
+                                                                    frame_id=p.frame_id, stamp=stamp))
+
+        return values, publish
 
     def _marker(self, poly, est: ConfigurationEstimate, stamp) -> Marker:
         p = self.params.snapshot

@@ -45,6 +45,8 @@ from std_msgs.msg import Float64MultiArray
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.limits import RateGate
 from rcdpr_ros.core.pose_control import PoseControlLoop, PoseControlSettings, PoseGains
+from rcdpr_ros.core.spatial import is_spatial
+from rcdpr_ros.core.spatial_pose_control import SpatialPoseControlLoop
 from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, one_of
@@ -62,7 +64,7 @@ def _three(v: tuple) -> str | None:
 def parameter_specs(robot) -> list:
     """Parameters of ``pose_controller`` besides ``robot``."""
     return [
-        formulation_spec(),
+        formulation_spec(robot=robot),
         slider_status_spec(robot),
         required_wrench_box_spec(),
         ParameterSpec('rate_hz', 100.0, 'Rate (Hz) of wrench_command with trigger timer; the largest rate with '
@@ -120,12 +122,19 @@ class PoseController(Node):
         self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
         self.model, base = self.setup.model, self.setup.base
         p = self.params.snapshot
-        self.loop = PoseControlLoop(self.model.robot, self._settings(p))
+        # a spatial robot: SE(3) pose control, full poses and twists, six-field wrenches (same topics,
+        # checks and diagnostics otherwise)
+        self.spatial = is_spatial(base)
+        loop = SpatialPoseControlLoop if self.spatial else PoseControlLoop
+        self.loop = loop(self.model.robot, self._settings(p))
+        self._pose_from_msg = conversions.pose6_from_msg if self.spatial else conversions.pose_from_msg
+        self._twist_from_msg = conversions.twist6_from_msg if self.spatial else conversions.twist_from_msg
+        self._wrench_to_msg = conversions.wrench6_to_msg if self.spatial else conversions.wrench_to_msg
         self._settings_dirty = False
 
         self.pose: np.ndarray | None = None
         self._joint_msg = None
-        self.twist = np.zeros(3)
+        self.twist = np.zeros(6 if self.spatial else 3)
         self.sliders: np.ndarray | None = None
         self.estimate_time = -math.inf
         self.estimate_stamp = None
@@ -211,7 +220,7 @@ class PoseController(Node):
     # ----- inputs ----------------------------------------------------------------------------------
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
-            self.pose, _ = conversions.pose_from_msg(msg)
+            self.pose, _ = self._pose_from_msg(msg)
         except RcdprError as exc:
             self._log.warning(f'platform_pose_estimate rejected: {exc}', 1.0)
             return
@@ -235,7 +244,7 @@ class PoseController(Node):
 
     def _on_twist(self, msg: TwistStamped) -> None:
         try:
-            self.twist, _ = conversions.twist_from_msg(msg)
+            self.twist, _ = self._twist_from_msg(msg)
         except RcdprError as exc:
             self._log.warning(f'platform_twist_estimate rejected: {exc}', 1.0)
 
@@ -266,7 +275,7 @@ class PoseController(Node):
             if msg.header.frame_id not in ('world', ''):
                 raise conversions.ConversionError('PoseStamped.header.frame_id',
                                                   f"goals must be in 'world', got {msg.header.frame_id!r}")
-            goal, _ = conversions.pose_from_msg(msg)
+            goal, _ = self._pose_from_msg(msg)
         except RcdprError as exc:
             self._reject(f'goal rejected: {exc}')
             return
@@ -333,7 +342,7 @@ class PoseController(Node):
             return
         # stamped with the measurement the command is based on: receivers can measure the loop delay
         stamp = self.estimate_stamp if self.estimate_stamp is not None else self.get_clock().now().to_msg()
-        self.wrench_pub.publish(conversions.wrench_to_msg(out.wrench, 'world', stamp=stamp))
+        self.wrench_pub.publish(self._wrench_to_msg(out.wrench, 'world', stamp=stamp))
         self._last_command_time = now
         self._publish_targets(out.slider_targets, out.slider_velocities, now)
         self.last_output = out

@@ -29,11 +29,13 @@ def robot_spec() -> ParameterSpec:
                          validator=lambda v: None if v.strip() else 'must not be empty')
 
 
-def formulation_spec(read_only: bool = False) -> ParameterSpec:
-    """``formulation``: ``statics`` (physically consistent, default) or ``paper``."""
+def formulation_spec(read_only: bool = False, robot: Any = None) -> ParameterSpec:
+    """``formulation``: ``statics`` (physically consistent, default) or ``paper``; a spatial ``robot``
+    takes ``statics`` only (the paper's wrenches are not unique in 6D)."""
+    choices = ('statics',) if robot is not None and getattr(robot, 'dof', 3) == 6 else FORMULATIONS
     return ParameterSpec('formulation', 'statics', 'Wrench model: statics (cables are two-force members, '
                          'sliders balance their cable\'s rail pull) or paper (the published model with slider '
-                         'wrench columns).', read_only=read_only, validator=one_of(*FORMULATIONS))
+                         'wrench columns).', read_only=read_only, validator=one_of(*choices))
 
 
 def slider_status_spec(robot: Robot, effect: str = 'the model') -> ParameterSpec:

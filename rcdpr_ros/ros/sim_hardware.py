@@ -49,6 +49,8 @@ from std_msgs.msg import Float64MultiArray
 from rcdpr_ros.core.errors import GeometryError, InputError
 from rcdpr_ros.core.robot import Robot
 from rcdpr_ros.core.sim import RigSimulator, SimParameters
+from rcdpr_ros.core.spatial import is_spatial
+from rcdpr_ros.core.spatial_sim import SpatialRigSimulator
 from rcdpr_ros.ros import conversions, input_guards, qos
 from rcdpr_ros.ros.lifecycle import ManagedNode
 from rcdpr_ros.ros.node_main import run_node
@@ -94,9 +96,7 @@ def parameter_specs(robot: Robot) -> list:
                       'loop; 0: no lag.', range=(0.0, 10.0)),
         ParameterSpec('winch_rate_limit', 0.0, 'Largest winch tension rate (N/s); 0: 10 T_max per second.',
                       range=(0.0, 1e9)),
-        ParameterSpec('initial_pose', [0.0, 0.0, 0.0], 'Initial platform pose (x m, y m, phi rad), world frame.',
-                      read_only=True,
-                      validator=lambda v: None if len(v) == 3 else f'expected 3 values (x, y, phi), got {len(v)}'),
+        _initial_pose_spec(robot),
         ParameterSpec('initial_sliders', [], 'Initial slider positions (m) in slider order; []: home.',
                       type='double_array', read_only=True, validator=sliders_ok),
         slider_status_spec(robot, 'the model (and the command order, see actuator_names)'),
@@ -106,6 +106,20 @@ def parameter_specs(robot: Robot) -> list:
         autostart_spec(),
         *input_guards.command_source_specs(),
     ]
+
+
+def _initial_pose_spec(robot: Robot) -> ParameterSpec:
+    """``initial_pose``: (x, y, phi) of a planar robot; (x, y, z, rx, ry, rz) of a spatial one (default: the
+    frame-box centre, identity orientation)."""
+    if not is_spatial(robot):
+        return ParameterSpec('initial_pose', [0.0, 0.0, 0.0], 'Initial platform pose (x m, y m, phi rad), world '
+                             'frame.', read_only=True,
+                             validator=lambda v: None if len(v) == 3 else
+                             f'expected 3 values (x, y, phi), got {len(v)}')
+    return ParameterSpec('initial_pose', [float(v) for v in robot.home_pose()], 'Initial platform pose (x, y, z m, '
+                         'rotation vector rx, ry, rz rad), world frame.', read_only=True,
+                         validator=lambda v: None if len(v) == 6 else
+                         f'expected 6 values (x, y, z, rx, ry, rz), got {len(v)}')
 
 
 def _rates_consistent(p) -> str | None:
@@ -138,8 +152,11 @@ class SimHardware(ManagedNode):
         robot = self.model.robot
         self.owned = declare_parameters(self, [_actuator_spec(self)])
 
-        self.sim = RigSimulator(robot, self._sim_parameters(p), pose=p.initial_pose,
-                                sliders=p.initial_sliders if p.initial_sliders else None)
+        # a spatial robot: the 6-DOF rig behind the same watchdog, hold, topics and diagnostics
+        self.spatial = is_spatial(robot)
+        rig = SpatialRigSimulator if self.spatial else RigSimulator
+        self.sim = rig(robot, self._sim_parameters(p), pose=p.initial_pose,
+                       sliders=p.initial_sliders if p.initial_sliders else None)
         self._params_dirty = False
         self.rejected = 0
         self.ignored_inactive = 0
@@ -296,8 +313,12 @@ class SimHardware(ManagedNode):
         m = self.sim.measure()
         self.joint_pub.publish(conversions.joint_state_from_arrays(
             robot.joint_names, m.joint_positions, m.joint_velocities, m.joint_efforts, stamp=stamp))
-        self.pose_pub.publish(conversions.pose_to_msg(self.sim.state.pose, self.params.snapshot.frame_id,
-                                                      stamp=stamp))
+        if self.spatial:
+            self.pose_pub.publish(conversions.pose6_to_msg(self.sim.state.pose(robot), self.params.snapshot.frame_id,
+                                                           stamp=stamp))
+        else:
+            self.pose_pub.publish(conversions.pose_to_msg(self.sim.state.pose, self.params.snapshot.frame_id,
+                                                          stamp=stamp))
 
     def diagnostic_statuses(self) -> list:
         """The diagnostic statuses of the simulated rig: watchdog, commands, saturation, model and command source."""

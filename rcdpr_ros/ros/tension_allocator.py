@@ -62,10 +62,12 @@ from std_msgs.msg import Float64MultiArray
 from rcdpr_ros.core.allocation import STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationSettings, solver_problem
 from rcdpr_ros.core.allocation_loop import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAFE, AllocationLoop,
                                             SliderHoldGains, command_in_layout)
-from rcdpr_ros.core.errors import ConfigError, RcdprError
+from rcdpr_ros.core.errors import ConfigError, InputError, RcdprError
 from rcdpr_ros.core.kinematics import cable_length_problems
 from rcdpr_ros.core.limits import check_slider_targets
 from rcdpr_ros.core.plausibility import ImplausibleSample, JointPlausibility
+from rcdpr_ros.core.spatial import is_spatial
+from rcdpr_ros.core.spatial_allocation_loop import SpatialAllocationLoop
 from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.lifecycle import ManagedNode
@@ -90,7 +92,7 @@ def parameter_specs(robot) -> list:
     limit raised or switched off) are refused while the node is active.
     """
     return [
-        formulation_spec(),
+        formulation_spec(robot=robot),
         ParameterSpec('solver', 'daqp', 'QP backend: daqp (persistent, warm-started), quadprog, osqp, nullspace, '
                       'closed_form or qpsolvers:<name>.', read_only=True, validator=solver_problem),
         slider_status_spec(robot),
@@ -176,8 +178,11 @@ class TensionAllocatorNode(ManagedNode):
         self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
         self.model, base = self.setup.model, self.setup.base
         p = self.params.snapshot
-        self.loop = AllocationLoop(self.model.robot, p.formulation, p.solver, self._settings(p), self._hold(p),
-                                   p.hold_tension if p.hold_tension >= 0 else None, p.fk_tolerance)
+        # a spatial robot: the 6 x n loop and the six-field wrench messages (same topics, checks and guard)
+        self.spatial = is_spatial(base)
+        self._wrench_from_msg = conversions.wrench6_from_msg if self.spatial else conversions.wrench_from_msg
+        self._fill_wrench_msg = conversions.fill_wrench6_msg if self.spatial else conversions.fill_wrench_msg
+        self.loop = self._new_loop(self.model.robot, p)
         self._rebuild = False
         input_guards.refuse_sim_time_without_clock(self)
         self.plausibility = JointPlausibility(self.model.robot, input_guards.plausibility_limits(p))
@@ -285,13 +290,29 @@ class TensionAllocatorNode(ManagedNode):
             p = self.params.snapshot
             loop = self.loop
             try:
-                new = AllocationLoop(loop.robot, p.formulation, p.solver, self._settings(p), self._hold(p),
-                                     p.hold_tension if p.hold_tension >= 0 else None, p.fk_tolerance)
+                new = self._new_loop(loop.robot, p)
             except ConfigError as exc:  # pragma: no cover - the parameter validators catch this first
                 self.get_logger().error(f'parameters not applied: {exc}')
                 return
             new.carry_state_from(loop)
             self.loop = new
+
+    def _new_loop(self, robot, p) -> AllocationLoop:
+        """The allocation loop of ``robot`` with the parameters ``p`` (the spatial one for a 6-DOF robot).
+
+        Raises
+        ------
+        ConfigError
+            The parameters do not fit the robot (e.g. ``formulation: paper`` on a spatial robot).
+        """
+        args = (robot, p.formulation, p.solver, self._settings(p), self._hold(p),
+                p.hold_tension if p.hold_tension >= 0 else None, p.fk_tolerance)
+        if not self.spatial:
+            return AllocationLoop(*args)
+        try:
+            return SpatialAllocationLoop(*args)
+        except InputError as exc:
+            raise ConfigError(str(exc)) from exc
 
     def _layout_names(self, robot) -> tuple:
         if self.params.snapshot.command_layout == 'all_sliders':
@@ -408,7 +429,7 @@ class TensionAllocatorNode(ManagedNode):
             if frame not in COMMAND_FRAMES:
                 raise conversions.ConversionError(
                     'WrenchStamped.header.frame_id', f"{frame!r} is not 'world', 'platform' or '' (world)")
-            wrench, _ = conversions.wrench_from_msg(msg)
+            wrench, _ = self._wrench_from_msg(msg)
         except RcdprError as exc:
             self.stats.count('rejected')
             self.last_rejection = str(exc)
@@ -432,8 +453,7 @@ class TensionAllocatorNode(ManagedNode):
         self.stats.solve_times.append(out.solve_time)
         if out.message and status != STATUS_OPTIMAL:
             self.last_fallback = out.message
-        self.achieved_pub.publish(conversions.fill_wrench_msg(self._achieved_msg, out.achieved, frame,
-                                                              msg.header.stamp))
+        self.achieved_pub.publish(self._fill_wrench_msg(self._achieved_msg, out.achieved, frame, msg.header.stamp))
         self._last_output = out
         if status != STATUS_OPTIMAL:
             self._log.warning(f'allocation {status}: {self.last_fallback or "least-violation command"}', 1.0)
