@@ -29,6 +29,7 @@ world x axis projected, or the world y axis when ``z_A`` is along x).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -241,6 +242,43 @@ class SpatialGeometry:
     def moments(self) -> np.ndarray:
         """``R b_i x u_i`` (m), (..., 3, n): moment about the platform origin per unit tension."""
         return np.cross(self.arms, self.directions, axis=-2)
+
+
+def rotation_of_rotvec(rv: Any) -> np.ndarray:
+    """Rotation matrix (3, 3) of one rotation vector (3,): :func:`rotvec_to_matrix` in scalar code (for loops)."""
+    x, y, z = (float(v) for v in rv)
+    th2 = x * x + y * y + z * z
+    if th2 < _SMALL_ANGLE ** 2:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    return np.array([[1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+                     [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+                     [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)]])
+
+
+def point_cable_geometry(robot: SpatialRobot, position: np.ndarray, rotation: np.ndarray,
+                         sliders: np.ndarray) -> 'SpatialGeometry':
+    """:func:`spatial_geometry` of one configuration ``(p (3,), R (3, 3), sliders (k,))`` of a robot **without
+    pulleys**, for loops: no pose conversions, no batching; raises :class:`GeometryError` for a zero-length
+    cable."""
+    arms = rotation @ robot.attachments
+    coord = np.zeros(robot.n_cables)
+    if robot.n_sliders:
+        coord[list(robot.slider_chains)] = sliders
+    pivots = robot.rail_origins + coord * robot.rail_directions
+    b = position[:, None] + arms
+    v = pivots - b
+    lengths = np.sqrt(np.einsum('ij,ij->j', v, v))
+    if np.any(lengths < MIN_LENGTH):
+        raise GeometryError(f'pose: zero-length cable (attachment on exit point) for cable(s) '
+                            f'{np.nonzero(lengths < MIN_LENGTH)[0].tolist()}')
+    u = v / lengths
+    zero = np.zeros(robot.n_cables)
+    return SpatialGeometry(position=position, rotation=rotation, pivots=pivots, exit_points=pivots, arms=arms,
+                           attachment_points=b, directions=u, lengths=lengths, free_lengths=lengths, swivel=zero,
+                           wrap=zero, rail_projection=np.einsum('ij,ij->j', u, robot.rail_directions))
 
 
 def spatial_geometry(robot: SpatialRobot, pose: Any, sliders: Any = None) -> SpatialGeometry:

@@ -29,8 +29,8 @@ import numpy as np
 from .argcheck import as_vector
 from .errors import KinematicsError
 from .estimation import ConfigurationEstimate, ConfigurationEstimator
-from .se3 import (SpatialGeometry, compose_twist, forward_kinematics, length_jacobian_from_geometry, pose_vector,
-                  spatial_geometry)
+from .se3 import (SpatialGeometry, forward_kinematics, length_jacobian_from_geometry, point_cable_geometry,
+                  pose_vector, rotation_of_rotvec, spatial_geometry)
 from .spatial import SpatialRobot
 
 __all__ = ['SpatialConfigurationEstimator', 'spatial_twist_from_joint_rates']
@@ -122,24 +122,35 @@ class SpatialConfigurationEstimator(ConfigurationEstimator):
 
     def _warm_gauss_newton(self, lengths: np.ndarray, sliders: np.ndarray, start: np.ndarray,
                            limit: float) -> tuple | None:
-        """Gauss-Newton on SE(3) from ``start``: ``(pose, residual, iterations, geometry)`` or ``None``."""
+        """Gauss-Newton on SE(3) from ``start``: ``(pose, residual, iterations, geometry)`` or ``None``.
+
+        Without pulleys the iterations run on :func:`~rcdpr_ros.core.se3.point_cable_geometry` (no pose
+        conversions); with pulleys on :func:`~rcdpr_ros.core.se3.spatial_geometry`.
+        """
         r = self.robot
+        fast = not r.has_pulleys
+
+        def geometry(p: np.ndarray, rot: np.ndarray) -> SpatialGeometry:
+            return point_cable_geometry(r, p, rot, sliders) if fast else \
+                spatial_geometry(r, pose_vector(p, rot), sliders)
+
         try:
-            g = spatial_geometry(r, start, sliders)
+            p, rot = np.array(start[:3], dtype=float), rotation_of_rotvec(start[3:6])
+            g = geometry(p, rot)
         except Exception:  # noqa: BLE001 - a degenerate warm start: the damped solver decides
             return None
-        p, rot = np.array(g.position), np.array(g.rotation)
         for it in range(1, self.FAST_ITERATIONS + 1):
             jac = length_jacobian_from_geometry(g)
             try:
                 step = np.linalg.solve(jac.T @ jac, -(jac.T @ (g.lengths - lengths)))
             except np.linalg.LinAlgError:
                 return None
-            p, rot = compose_twist(p, rot, step)
+            p = p + step[:3]
+            rot = rotation_of_rotvec(step[3:]) @ rot
             if not np.all(np.isfinite(p)):
                 return None
             try:
-                g = spatial_geometry(r, pose_vector(p, rot), sliders)
+                g = geometry(p, rot)
             except Exception:  # noqa: BLE001
                 return None
             if float(np.max(np.abs(step))) < self.tolerance:

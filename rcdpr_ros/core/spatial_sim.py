@@ -31,10 +31,11 @@ from typing import Any
 
 import numpy as np
 
-from .errors import GeometryError, InputError
-from .se3 import length_jacobian_from_geometry, matrix_to_quaternion, pose_vector, spatial_geometry
+from .errors import InputError
+from .se3 import (length_jacobian_from_geometry, matrix_to_quaternion, point_cable_geometry, pose_vector,
+                  rotation_of_rotvec, spatial_geometry)
 from .sim import END_STOP_LOAD_FRACTION, RigSimulator, Saturation, SimCommand, SimMeasurement, SimParameters
-from .spatial import ACTIVE, LOCKED, MIN_LENGTH, SpatialRobot
+from .spatial import ACTIVE, LOCKED, SpatialRobot
 
 #: Default integration rate (Hz).
 DEFAULT_RATE_HZ = 1000.0
@@ -98,20 +99,6 @@ def mechanical_energy(robot: SpatialRobot, state: SpatialSimState) -> float:
                  - m * robot.gravity @ state.cog)
 
 
-def _rodrigues(rv: np.ndarray) -> np.ndarray:
-    """Rotation matrix of one rotation vector (3,) (scalar Rodrigues, series below 1e-8 rad)."""
-    x, y, z = rv.tolist()
-    th2 = x * x + y * y + z * z
-    if th2 < 1e-16:
-        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
-    else:
-        th = math.sqrt(th2)
-        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-    return np.array([[1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
-                     [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
-                     [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)]])
-
-
 def _cables(robot: SpatialRobot, state: SpatialSimState) -> tuple:
     """``(directions (3, n), attachment points (3, n), rail projections (n,))`` of the state's geometry.
 
@@ -123,17 +110,8 @@ def _cables(robot: SpatialRobot, state: SpatialSimState) -> tuple:
         return g.directions, g.attachment_points, g.rail_projection
     rot = state.rotation
     origin = state.cog - rot @ robot.platform.center_of_gravity
-    b = origin[:, None] + rot @ robot.attachments
-    coord = np.zeros(robot.n_cables)
-    if robot.n_sliders:
-        coord[list(robot.slider_chains)] = state.sliders
-    v = robot.rail_origins + coord * robot.rail_directions - b
-    lengths = np.sqrt(np.einsum('ij,ij->j', v, v))
-    if np.any(lengths < MIN_LENGTH):
-        raise GeometryError(f'pose: zero-length cable (attachment on exit point) for cable(s) '
-                            f'{np.nonzero(lengths < MIN_LENGTH)[0].tolist()}')
-    u = v / lengths
-    return u, b, np.einsum('ij,ij->j', u, robot.rail_directions)
+    g = point_cable_geometry(robot, origin, rot, state.sliders)
+    return g.directions, g.attachment_points, g.rail_projection
 
 
 def step(robot: SpatialRobot, state: SpatialSimState, tension_command: Any, slider_force: Any = None,
@@ -169,7 +147,7 @@ def step(robot: SpatialRobot, state: SpatialSimState, tension_command: Any, slid
     # implicit angular damping: (I + dt c) w = L
     omega_mid = np.linalg.solve(inertia_w + dt * pf.angular_damping * np.eye(3), momentum)
     momentum = inertia_w @ omega_mid
-    rot_new = _rodrigues(dt * omega_mid) @ rot
+    rot_new = rotation_of_rotvec(dt * omega_mid) @ rot
     rot_new = rot_new @ (1.5 * np.eye(3) - 0.5 * rot_new.T @ rot_new)  # re-orthonormalise (a polar Newton step)
     omega = np.linalg.solve(rot_new @ pf.inertia @ rot_new.T, momentum)
     # sliders
@@ -272,6 +250,7 @@ class SpatialRigSimulator(RigSimulator):
         self._accumulator = 0.0
         self._hold_lengths: np.ndarray | None = None
         self._robots: dict = {}
+        self._physics_cache: dict = {}
 
     def _with_brakes(self, braked: np.ndarray) -> SpatialRobot:
         """The robot with the braked sliders locked (cached per brake pattern and status)."""
@@ -286,6 +265,14 @@ class SpatialRigSimulator(RigSimulator):
     def applied_command(self):
         """The command the actuators follow now (:meth:`~rcdpr_ros.core.sim.SimCommand.hold` while in hold)."""
         return SimCommand.hold(self.robot, self.params) if self.in_hold else self.command
+
+    def _physics(self, held: bool) -> SpatialSimParameters:
+        """The step settings of the current ``params`` (held winches apply their tension without lag)."""
+        key = (self.params.dt, 0.0 if held else self.params.winch_time_constant)
+        cached = self._physics_cache.get(key)
+        if cached is None:
+            cached = self._physics_cache[key] = SpatialSimParameters(dt=key[0], winch_time_constant=key[1])
+        return cached
 
     def _hold_tensions(self, lengths: np.ndarray, rates: np.ndarray) -> np.ndarray:
         p, r = self.params, self.robot
@@ -303,15 +290,13 @@ class SpatialRigSimulator(RigSimulator):
                 m = measure(r, self.state)
                 t = self._hold_tensions(m.cable_lengths, m.cable_length_rates)
                 held = self._with_brakes(np.ones(r.n_sliders, bool))
-                sp = SpatialSimParameters(dt=self.params.dt, winch_time_constant=0.0)
-                self.state = step(held, replace(self.state, tensions=t), t, None, sp)
+                self.state = step(held, replace(self.state, tensions=t), t, None, self._physics(True))
                 continue
             self._hold_lengths = None
             cmd = self.command
             robot = self._with_brakes(cmd.slider_hold) if np.any(cmd.slider_hold) else r
             forces = cmd.slider_forces[list(robot.active_sliders)]
-            sp = SpatialSimParameters(dt=self.params.dt, winch_time_constant=self.params.winch_time_constant)
-            self.state = step(robot, self.state, cmd.tensions, forces, sp)
+            self.state = step(robot, self.state, cmd.tensions, forces, self._physics(False))
         return self.state
 
     def slider_efforts(self) -> np.ndarray:
