@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from .argcheck import as_vector
-from .errors import InputError
+from .errors import GeometryError, InputError
 from .pose_control import (GoalDecision, MinimumJerkMove, PdWrench, PoseControlLoop, PoseControlSettings, PoseGains,
                            ReferenceSample)
 from .se3 import as_pose, matrix_to_rotvec, pose_vector, rotvec_to_matrix, spatial_geometry
@@ -175,6 +175,31 @@ class SpatialPoseControlLoop(PoseControlLoop):
 
     def margin(self, pose: Any, sliders: Any) -> float:
         """6D capacity margin of :meth:`required` at one configuration; ``-inf`` outside the limits."""
+        return float(self.margins(np.asarray(pose, dtype=float)[None], np.asarray(sliders, dtype=float)[None])[0])
+
+    def margins(self, poses: np.ndarray, sliders: np.ndarray) -> np.ndarray:
+        """:meth:`margin` of a batch ``poses`` (N, 6), ``sliders`` (N, k): one batched margin call when the
+        centre of gravity is the platform origin (the required box is then the same at every pose)."""
+        r = self.robot
+        out = np.full(poses.shape[0], -math.inf)
+        try:
+            lengths = spatial_geometry(r, poses, sliders).lengths
+        except GeometryError:
+            return np.array([self._margin_one(p, s) for p, s in zip(poses, sliders)])
+        lo, hi = r.frame_bounds
+        tol = 1e-9
+        ok = (np.all((poses[:, :3] >= lo - tol) & (poses[:, :3] <= hi + tol), axis=1)
+              & np.all((sliders >= r.slider_travel_min - tol) & (sliders <= r.slider_travel_max + tol), axis=1)
+              & np.all((lengths >= r.length_min - tol) & (lengths <= r.length_max + tol), axis=1))
+        if not np.any(ok):
+            return out
+        if np.any(r.platform.center_of_gravity):
+            out[ok] = [self._margin_one(p, s) for p, s in zip(poses[ok], sliders[ok])]
+        else:
+            out[ok] = spatial_capacity_margin(r, poses[ok], sliders[ok], self.required(poses[0]))
+        return out
+
+    def _margin_one(self, pose: np.ndarray, sliders: np.ndarray) -> float:
         if spatial_limit_problems(self.robot, pose, sliders):
             return -math.inf
         return float(spatial_capacity_margin(self.robot, pose, sliders, self.required(pose)))
@@ -262,12 +287,11 @@ class SpatialPoseControlLoop(PoseControlLoop):
             options['pose_first'] = [(q0, np.concatenate([pg, delta, s0]), r0),
                                      (np.concatenate([pg, delta, s0]), q1, r0)]
         best = None
+        lam = np.linspace(0.0, 1.0, self.PATH_SAMPLES)
         for name, legs in options.items():
-            worst = math.inf
-            for a, b, base in legs:
-                for lam in np.linspace(0.0, 1.0, self.PATH_SAMPLES):
-                    q = a + lam * (b - a)
-                    worst = min(worst, self.margin(self._leg_pose(q, base), q[6:]))
+            qs = [(a + t * (b - a), base) for a, b, base in legs for t in lam]
+            poses = np.array([self._leg_pose(q, base) for q, base in qs])
+            worst = float(np.min(self.margins(poses, np.array([q[6:] for q, _ in qs]))))
             if best is None or worst > best[1] + 1e-9:
                 best = (name, worst, legs)
         name, worst, legs = best
