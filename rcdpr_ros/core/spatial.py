@@ -175,14 +175,6 @@ def is_spatial(robot: Any) -> bool:
     return getattr(robot, 'dof', 3) == 6
 
 
-def refuse_spatial(robot: Any, what: str) -> None:
-    """Raise :class:`ConfigError` when ``robot`` is spatial and ``what`` (e.g. ``'rcdpr demo'``) is planar only."""
-    if is_spatial(robot):
-        raise ConfigError(f'robot: {robot.name!r} is a spatial (6-DOF) robot; {what} runs planar robots only '
-                          f'(the node suite is planar; rcdpr jacobian, aws, allocate, workspace and plan take '
-                          f'spatial robots)')
-
-
 # ======================================================================================================
 # YAML loading and validation
 # ======================================================================================================
