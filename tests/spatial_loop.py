@@ -11,13 +11,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rcdpr_ros.core import spatial_sim as ssim
+from rcdpr_ros.core.allocation import AllocationSettings
 from rcdpr_ros.core.pose_control import PoseControlSettings, PoseGains
 from rcdpr_ros.core.spatial_allocation_loop import SpatialAllocationLoop
 from rcdpr_ros.core.spatial_estimation import SpatialConfigurationEstimator
-from rcdpr_ros.core.spatial_pose_control import SpatialPoseControlLoop, se3_error
+from rcdpr_ros.core.spatial_pose_control import SPATIAL_ALLOCATOR, SPATIAL_GAINS, SpatialPoseControlLoop, se3_error
 
-#: Gains of the offline loop (planar layout: horizontal, vertical, rotation).
-GAINS = PoseGains(kp=[400.0, 400.0, 20.0], kd=[120.0, 120.0, 2.0])
+#: Gains of the offline loop: the spatial defaults of pose_controller.
+GAINS = PoseGains(**SPATIAL_GAINS)
 
 
 @dataclass
@@ -41,7 +42,7 @@ def run_goals(robot, goals, settle_s: float = 1.0, control_hz: float = 100.0, sl
     est = SpatialConfigurationEstimator(robot)
     settings = PoseControlSettings(gains=GAINS, slider_speed=slider_speed, max_speed=max_speed, planner_budget=256)
     ctl = SpatialPoseControlLoop(robot, settings)
-    alloc = SpatialAllocationLoop(robot)
+    alloc = SpatialAllocationLoop(robot, settings=AllocationSettings(**SPATIAL_ALLOCATOR))
     active = list(robot.active_sliders)
     names = [robot.slider_names[j] for j in active]
     every = int(round(1.0 / (control_hz * params.dt)))

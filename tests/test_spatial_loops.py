@@ -166,7 +166,7 @@ def test_closed_loop_reaches_a_goal_that_needs_a_slider_move():
     assert d.accepted and d.reconfigure
     assert rec.position_errors[0] < 2e-3 and rec.rotation_errors[0] < 5e-3
     assert np.max(np.abs(d.slider_goal - ROBOT.home_sliders())) > 0.5
-    np.testing.assert_allclose(rec.sliders[0], d.slider_goal, atol=0.01)     # (the hold law has no integrator)
+    np.testing.assert_allclose(rec.sliders[0], d.slider_goal, atol=2e-3)
     cmds = np.array(rec.commands)
     lo = np.r_[ROBOT.tension_min, ROBOT.slider_force_min]
     hi = np.r_[ROBOT.tension_max, ROBOT.slider_force_max]
@@ -251,3 +251,21 @@ def test_sim_measurement_matches_the_kinematics():
     m = ssim.measure(ROBOT, state)
     np.testing.assert_allclose(m.cable_lengths, cable_lengths(ROBOT, state.pose(ROBOT), state.sliders))
     np.testing.assert_allclose(m.cable_length_rates, 0.0)
+
+
+def test_slider_rows_carry_the_rail_friction_of_a_moving_carriage():
+    pose = ROBOT.home_pose()
+    s = ROBOT.home_sliders()
+    w = -gravity_wrench(ROBOT, pose)
+    rest = SpatialAllocationLoop(ROBOT)
+    rest.update_state(s, cable_lengths(ROBOT, pose, s))
+    moving = SpatialAllocationLoop(ROBOT)
+    v = np.array([0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0])          # slider5 rising at 0.1 m/s
+    moving.update_state(s, cable_lengths(ROBOT, pose, s), v)
+    moving.targets[:] = moving.reference[:] = s
+    moving.target_velocities[4] = moving.reference_velocity[4] = 0.1   # ... as its target does (no accel)
+    a, b = rest.command(w, 'world', 0.0), moving.command(w, 'world', 0.0)
+    f_a = a.command[8:] - moving.jacobian.geometry.rail_projection * a.command[:8]
+    f_b = b.command[8:] - moving.jacobian.geometry.rail_projection * b.command[:8]
+    assert b.slider_accel[4] == pytest.approx(0.0)
+    np.testing.assert_allclose(f_b - f_a, 20.0 * v, atol=1e-6)          # damping 20 N s/m on the rail

@@ -641,8 +641,16 @@ def _run_suite(args, robot: Robot, group, env: dict, domain: int, status: Status
     try:
         from ..ros.lifecycle import bring_up_first
 
+        parameters = {'robot': args.robot}
+        own_parameters: dict = {}
+        if is_spatial(robot):       # the package files carry planar gains and pretension: a spatial robot's own
+            from ..core.spatial_pose_control import SPATIAL_ALLOCATOR, SPATIAL_GAINS
+            own_parameters = {'pose_controller': {k: list(v) for k, v in SPATIAL_GAINS.items()},
+                              'tension_allocator': dict(SPATIAL_ALLOCATOR)}
+
         def start(name: str, restart: bool = False):
-            cmd = launcher.node_command(name, params_files=params_files, parameters={'robot': args.robot})
+            own = own_parameters.get(name, {})
+            cmd = launcher.node_command(name, params_files=params_files, parameters={**parameters, **own})
             return group.restart(name, cmd, env) if restart else group.start(name, cmd, env)
 
         # the rig first, active and in its safe hold; only then the nodes that can command it

@@ -11,8 +11,10 @@ inside the actuator bounds, else the last safe command, else the safe hold), the
   6 x m wrench Jacobian with slider rows (:func:`~rcdpr_ros.core.spatial_statics.spatial_wrench_jacobian`);
 * the command: a wrench ``(f_x, f_y, f_z, m_x, m_y, m_z)`` (N, N m about the platform origin) in the
   world or the platform frame (the platform frame rotates both halves of the rows by ``R^T``);
-* the slider rows' right-hand side carries the carriage weight along the rail,
-  ``F_j - c_i T_i = m_j (a_j - g . d_i)``, and the safe hold balances it
+* the slider rows' right-hand side carries the carriage weight along the rail and the rail's viscous
+  friction at the measured slider velocity, ``F_j - c_i T_i = m_j (a_j - g . d_i) + b_j v_j`` (``b_j`` the
+  slider's ``damping``; without it a carriage lags its moving target by ``b_j v / kp``, centimetres on the
+  pillar rails of ``spatial_8prpr``), and the safe hold balances the weight
   (``F_j = c_i T_i - m_j g . d_i``, clipped to the slider's limits).
 
 Why a subclass and not a generic planar loop: the planar command path is a tuned hot path on
@@ -72,6 +74,7 @@ class SpatialAllocationLoop(AllocationLoop):
         self._kernel = None
         self._rhs_rows = ()
         self._carriage_g = carriage_gravity(robot)
+        self._damping = np.array([robot.chains[i].slider.damping for i in robot.slider_chains], dtype=float)
 
     def _build_jacobian(self, est: ConfigurationEstimate) -> None:
         self._jacobian = spatial_wrench_jacobian(self.robot, est.pose, est.sliders, frame='world')
@@ -87,7 +90,10 @@ class SpatialAllocationLoop(AllocationLoop):
         message = f'wrench {excess:.3g} times beyond the limit of the rig, direction kept' if excess > 1.0 else ''
         jac = self._jacobian
         sl = jac.equality_sliders
-        rhs = jac.equality_mass * (acc - self._carriage_g)[sl] if sl.size else np.zeros(0)
+        rhs = np.zeros(0)
+        if sl.size:      # active rows: m_j (a_j - g . d_i) + b_j v_j; passive rows (mass 0): 0
+            v = self.estimator.last.slider_velocities
+            rhs = jac.equality_mass * (acc - self._carriage_g)[sl] + (jac.equality_mass > 0) * (self._damping * v)[sl]
         alloc = self.allocator
         x, status = alloc.solve_fast(matrix, w / excess if excess > 1.0 else w, self._lower, self._upper,
                                      self.robot.n_cables, jac.equality_matrix, rhs)

@@ -59,10 +59,17 @@ from .spatial_statics import (facet_normals, gravity_box, gravity_wrench, spatia
 from .spatial_workspace import _shared_rail_pairs, plan_spatial_sliders, spatial_limit_problems
 
 __all__ = ['spatial_gains', 'se3_error', 'spatial_pd_wrench', 'zonotope_halfspaces6', 'scale_into_halfspaces6',
-           'SpatialPoseControlLoop', 'DEFAULT_WRENCH_BOX']
+           'SpatialPoseControlLoop', 'DEFAULT_WRENCH_BOX', 'SPATIAL_GAINS', 'SPATIAL_ALLOCATOR']
 
 #: Half-widths (N, N, N, N m, N m, N m) of the required wrench box around the gravity hold wrench.
 DEFAULT_WRENCH_BOX = (10.0, 10.0, 10.0, 1.0, 1.0, 1.0)
+#: ``pose_controller`` gains (planar layout: horizontal, vertical, rotation) for the bundled spatial robots
+#: (10 kg, 0.05 kg m^2): translation 4.5 rad/s with damping ratio 0.7, rotation two real poles (10 and
+#: 20 rad/s); inside the sampled-loop bound with its gain margin 2 (100 Hz, 10 ms delay, 20 ms winch lag).
+SPATIAL_GAINS = {'kp': (200.0, 200.0, 10.0), 'kd': (60.0, 60.0, 1.0)}
+#: ``tension_allocator`` pretension for them (N): well above ``T_min`` (7.2 N), so that the 2-D null space
+#: of 8 cables is not decided by cables switching on and off their lower bound while the platform moves.
+SPATIAL_ALLOCATOR = {'tension_reference': 60.0}
 
 
 def _six(v: Any) -> np.ndarray:

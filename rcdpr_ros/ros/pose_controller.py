@@ -46,7 +46,7 @@ from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.limits import RateGate
 from rcdpr_ros.core.pose_control import PoseControlLoop, PoseControlSettings, PoseGains
 from rcdpr_ros.core.spatial import is_spatial
-from rcdpr_ros.core.spatial_pose_control import SpatialPoseControlLoop
+from rcdpr_ros.core.spatial_pose_control import SPATIAL_GAINS, SpatialPoseControlLoop
 from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, one_of
@@ -62,7 +62,10 @@ def _three(v: tuple) -> str | None:
 
 
 def parameter_specs(robot) -> list:
-    """Parameters of ``pose_controller`` besides ``robot``."""
+    """Parameters of ``pose_controller`` besides ``robot`` (a spatial robot's default gains:
+    :data:`~rcdpr_ros.core.spatial_pose_control.SPATIAL_GAINS`)."""
+    gains = ({k: list(v) for k, v in SPATIAL_GAINS.items()} if is_spatial(robot)
+             else {'kp': [50.0, 50.0, 1.5], 'kd': [18.0, 18.0, 0.45]})
     return [
         formulation_spec(robot=robot),
         slider_status_spec(robot),
@@ -72,9 +75,9 @@ def parameter_specs(robot) -> list:
         ParameterSpec('trigger', 'estimate', 'When to compute a command: estimate (on each platform_pose_estimate, '
                       'the least delay) or timer (every 1/rate_hz s).', read_only=True,
                       validator=one_of('estimate', 'timer')),
-        ParameterSpec('kp', [50.0, 50.0, 1.5], 'Stiffness (N/m, N/m, N m/rad) of the PD law.', range=(0.0, 1e6),
+        ParameterSpec('kp', gains['kp'], 'Stiffness (N/m, N/m, N m/rad) of the PD law.', range=(0.0, 1e6),
                       validator=_three),
-        ParameterSpec('kd', [18.0, 18.0, 0.45], 'Damping (N s/m, N s/m, N m s/rad) of the PD law.',
+        ParameterSpec('kd', gains['kd'], 'Damping (N s/m, N s/m, N m s/rad) of the PD law.',
                       range=(0.0, 1e5), validator=_three),
         ParameterSpec('ki', [0.0, 0.0, 0.0], 'Integral gains (N/(m s), N/(m s), N m/(rad s)); 0 disables.',
                       range=(0.0, 1e6), validator=_three),

@@ -68,6 +68,7 @@ from rcdpr_ros.core.limits import check_slider_targets
 from rcdpr_ros.core.plausibility import ImplausibleSample, JointPlausibility
 from rcdpr_ros.core.spatial import is_spatial
 from rcdpr_ros.core.spatial_allocation_loop import SpatialAllocationLoop
+from rcdpr_ros.core.spatial_pose_control import SPATIAL_ALLOCATOR
 from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.lifecycle import ManagedNode
@@ -89,14 +90,16 @@ def parameter_specs(robot) -> list:
     """Parameters of ``tension_allocator`` besides ``robot``.
 
     Changes marked ``weakens`` (longer timeouts, higher slider limits, a looser stamp check, the rate
-    limit raised or switched off) are refused while the node is active.
+    limit raised or switched off) are refused while the node is active. A spatial robot's default
+    ``tension_reference`` is :data:`~rcdpr_ros.core.spatial_pose_control.SPATIAL_ALLOCATOR`'s.
     """
     return [
         formulation_spec(robot=robot),
         ParameterSpec('solver', 'daqp', 'QP backend: daqp (persistent, warm-started), quadprog, osqp, nullspace, '
                       'closed_form or qpsolvers:<name>.', read_only=True, validator=solver_problem),
         slider_status_spec(robot),
-        ParameterSpec('tension_reference', 15.0, 'Preferred cable tension T_ref (N) of the objective '
+        ParameterSpec('tension_reference', SPATIAL_ALLOCATOR['tension_reference'] if is_spatial(robot) else 15.0,
+                      'Preferred cable tension T_ref (N) of the objective '
                       '||T - T_ref||^2; negative: the middle of each cable\'s tension range.', range=(-1.0, 1e6)),
         ParameterSpec('tension_weight', 1.0, 'Weight of ||T - T_ref||^2.', range=(1e-9, 1e9)),
         ParameterSpec('slider_force_weight', 1.0, 'Weight of ||F||^2 (slider forces).', range=(1e-9, 1e9)),
