@@ -25,6 +25,10 @@ On a timer at ``aws_rate_hz`` (the heavier part, on the latest configuration onl
   by ``marker_scale`` (m per N, m per N, m per N m);
 * the same numbers on ``/diagnostics`` (``model_node: aws``), with ``model_node: estimate``.
 
+A spatial robot (``dof: 6``): SE(3) estimates (full pose and twist), 6-row Jacobians, the 6D capacity
+margin of the gravity hold box on ``aws_summary`` and the robot in 3D on ``robot_markers``
+(``visualization_msgs/MarkerArray``) instead of ``aws_polytope`` (``msg_docs/spatial.md``).
+
 ``slider_status`` may change at run time; the next sample uses the new model. It is shared on the
 latched ``slider_status`` topic (:mod:`rcdpr_ros.ros.robot_node`): a change made on another node of the
 rig reaches this one, and a restarted node gets the run-time status back.

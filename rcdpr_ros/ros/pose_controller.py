@@ -24,6 +24,10 @@ with the pose reference, goes out on ``slider_targets`` (``sensor_msgs/JointStat
 sliders, position = reference (m), velocity = its rate (m/s), reliable keep-last-1) for
 ``tension_allocator``.
 
+A spatial robot (``dof: 6``): SE(3) pose control with gravity compensation
+(:class:`rcdpr_ros.core.spatial_pose_control.SpatialPoseControlLoop`) on full poses and six-field wrenches;
+the 3-vector gains map onto six axes (``msg_docs/spatial.md``).
+
 Before the first goal the controller holds the first estimated pose. Without a fresh estimate for
 ``estimate_timeout_s`` it stops publishing (the allocator then stops too and the driver holds).
 """

@@ -22,6 +22,10 @@ slows the simulated time, not the node's publishing or its taking of commands) a
   not in ``command_sources``) it holds at once and refuses every command, ERROR on ``/diagnostics``
   (``sim_hardware: command source``) naming the writers.
 
+A spatial robot (``dof: 6``) runs on :class:`rcdpr_ros.core.spatial_sim.SpatialRigSimulator` (6-DOF rigid body
+with gravity, winches, sliders with their weight; the same watchdog and position hold); ``platform_pose``
+is then the full pose and ``initial_pose`` takes ``(x, y, z, rx, ry, rz)`` (``msg_docs/spatial.md``).
+
 Changing ``slider_status`` at run time switches the model on the next cycle; ``actuator_names``
 (read-only, owned by the node) then lists the new command order. The status is shared with the
 control nodes on the latched ``slider_status`` topic, so a restarted rig comes back with the

@@ -29,6 +29,9 @@ warm-started) with the slider-equilibrium rows fed by the hold law
   (``command_age_ms_*``: with ``pose_controller`` that is the delay from the joint-state sample to
   the allocation).
 
+A spatial robot (``dof: 6``): the 6 x n loop (:class:`rcdpr_ros.core.spatial_allocation_loop.SpatialAllocationLoop`)
+reads all six fields of ``wrench_command`` and writes all six of ``achieved_wrench`` (``msg_docs/spatial.md``).
+
 Safety: every command is checked (finite, inside the actuator bounds) right before it is published;
 if the allocator fails, the last safe command (or the safe hold: hold tension, sliders balancing their
 cable's rail pull) goes out instead. An infeasible wrench gives the least-violation command and a
