@@ -312,7 +312,8 @@ class PoseController(Node):
             self._reject(f'goal rejected: {decision.reason}')
             return
         self.last_goal_level, self.last_goal_state, self.last_goal = 'OK', 'accepted', goal
-        self.last_goal_message = (f'goal ({goal[0]:.3f}, {goal[1]:.3f}, {goal[2]:.3f}) accepted: {decision.reason}; '
+        where = ', '.join(f'{v:.3f}' for v in goal)      # (x, y, phi) or (x, y, z, rx, ry, rz)
+        self.last_goal_message = (f'goal ({where}) accepted: {decision.reason}; '
                                   f'{decision.duration:.2f} s move, path margin {decision.path_margin:.3g}')
         self.get_logger().info(self.last_goal_message)
         self._last_diag = -math.inf
