@@ -23,18 +23,6 @@
     cache size - keeping 9 workspaces instead of 8 changes memory only; a dropped workspace is rebuilt
     cold and gives the same answers.
 - module: allocation
-  operator: ReplaceComparisonOperator_GtE_Gt
-  line: high = x >= ws.hi - ws.active_tol
-  reason: >-
-    edge of a tolerance band - differs only when x equals hi - active_tol to the last bit; x is clipped
-    to hi, so an upper-active entry sits at hi (inside the band either way).
-- module: allocation
-  operator: ReplaceComparisonOperator_LtE_Lt
-  line: low = x <= ws.lo + ws.active_tol
-  reason: >-
-    edge of a tolerance band - differs only when x equals lo + active_tol to the last bit; x is clipped
-    to lo, so a lower-active entry sits at lo (inside the band either way).
-- module: allocation
   operator: NumberReplacer
   line: keep = np.zeros(0, dtype=int)
   reason: >-
@@ -81,21 +69,6 @@
   reason: >-
     the result codes are _OK = 0, _INFEASIBLE = 1 and _FAILED = 2, so "code <= _OK" holds exactly when
     "code == _OK" does.
-- module: '*'
-  operator: ReplaceComparisonOperator_LtE_Lt
-  line: 'if not (r2 <= tol * tol or math.sqrt(r2) <= self._tolerance(ws.b)):   # safety net (NaN-safe)'
-  reason: >-
-    edge of a tolerance - differs only when the residual equals the tolerance to the last bit.
-- module: '*'
-  operator: ReplaceComparisonOperator_Gt_GtE
-  line: rank = int(np.sum(s > rank_tol * max(s[0], 1e-300))) if s.size else 0
-  reason: >-
-    edge of the rank tolerance - differs only when a singular value equals rank_tol * s_max exactly.
-- module: kinematics
-  operator: ReplaceComparisonOperator_LtE_Lt
-  line: if not lo - tol <= v <= hi + tol]
-  reason: >-
-    edge of the slack - differs only when a cable length equals l_max + tol to the last bit.
 - module: aws
   operator: ReplaceBinaryOperator_Add_Div
   line: 'per_config = 8 * m + 9 * comb(m, 2) + comb(m, 3) + 3  # doubles of one _MarginWorkspace column'
@@ -130,14 +103,6 @@
   reason: >-
     1-D upper bounds then take the per-configuration path, which broadcasts them to every
     configuration: same margins (and errors), only slower.
-- module: kinematics
-  operator: NumberReplacer
-  line: return np.zeros((0, 3))
-  definition: cold_start_poses
-  reason: >-
-    the n < 3 guard of cold_start_poses is unreachable - the loader refuses a robot with fewer chains
-    than DOF + 1 = 4 (test_a_two_cable_robot_never_reaches_the_cold_start_it_cannot_constrain), and an
-    empty result of any shape makes forward_kinematics fall back to the frame centre.
 - module: aws
   operator: NumberReplacer
   line: triple_start = tuple(comb(c, 3) for c in range(m + 1))
@@ -188,6 +153,12 @@
   reason: >-
     the result codes are OK = 0, INFEASIBLE = 1 and FAILED = 2, so "code <= OK" holds exactly when
     "code == OK" does.
+- module: argcheck
+  operator: NumberReplacer
+  line: v = v.reshape(-1)
+  reason: >-
+    numpy's reshape reads any negative size as the one unknown dimension, so reshape(-2) is
+    reshape(-1): the same flat view; reshape(0) raises and is killed.
 - module: '*'
   operator: NumberReplacer
   line: i = int(np.argmin(np.min(lengths.reshape(-1, robot.n_cables), axis=0)))
@@ -208,16 +179,6 @@
   reason: >-
     daqp's Model.setup returns 1 on success and a negative code on failure (its exit flags), never 0,
     so "flag <= 0" and "flag < 0" refuse the same setups.
-- module: estimation
-  operator: ReplaceComparisonOperator_Eq_Lt
-  line: 'if robot.n_cables == 3:'
-  reason: >-
-    the loader refuses a planar robot with fewer than DOF + 1 = 4 chains, so n_cables is at least 4:
-    "== 3", "< 3" and "<= 3" are all false and the least-squares branch runs.
-- module: estimation
-  operator: ReplaceComparisonOperator_Eq_LtE
-  line: 'if robot.n_cables == 3:'
-  reason: n_cables >= 4 for every robot the loader accepts, so "<= 3" is false like "== 3".
 - module: pose_control
   operator: ReplaceComparisonOperator_Gt_NotEq
   line: 'if np.any(gains.ki > 0) and scale >= 1.0:'
@@ -231,3 +192,90 @@
     unreachable with a NaN target - the loop returns before this when there is no estimate, and the
     first estimate gives every active slider without a target its measured position (tested: a slider
     activated before any estimate takes its measured position as target), so t is never NaN here.
+- module: wrench
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: source, fmt = _kernel_source(robot, self.frame == 'platform')
+  reason: >-
+    the frame was checked to be 'world' or 'platform' just before, and 'world' <= 'platform' is False
+    while 'platform' <= 'platform' is True: the same flag for both frames.
+- module: allocation_loop
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if not math.isfinite(v) or v < 0 or (positive and v == 0):'
+  definition: __post_init__
+  reason: >-
+    a negative v is refused by "v < 0" before this test, so here v >= 0 (or NaN, refused by isfinite
+    first) and "v <= 0" holds exactly when "v == 0".
+- module: allocation_loop
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if now == ACTIVE and was != ACTIVE:'
+  reason: >-
+    a slider status is one of 'active', 'passive', 'locked' (the robot refuses any other); both others
+    sort after 'active', so "now <= 'active'" holds exactly when "now == 'active'".
+- module: allocation_loop
+  operator: ReplaceComparisonOperator_Gt_GtE
+  line: acc[j] = -amax if a < -amax else (amax if a > amax else a)
+  reason: where a equals amax, "a >= amax" gives amax and "a > amax" gives a, the same value.
+- module: qp_backends
+  operator: ReplaceComparisonOperator_Gt_NotEq
+  line: 'if not np.any(viol > 0.0):'
+  definition: closed_form_solution
+  reason: >-
+    viol holds 0 or a violation above bound_tol (>= 0) divided by a positive span, so no entry is
+    negative or NaN and "!= 0" selects the entries "> 0" does.
+- module: wrench
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: '"modelled (use formulation ''statics'')" if formulation == ''paper'' else'
+  definition: check_drivable_slider_accel
+  reason: >-
+    formulation is 'statics' or 'paper' (checked where the Jacobian is built); 'statics' sorts after
+    'paper', so "<= 'paper'" holds exactly when "== 'paper'" does.
+- module: wrench
+  operator: NumberReplacer
+  line: acc = np.zeros(shape[:-1] + (robot.n_sliders,)) if slider_accel is None else \
+  definition: effective_tension_bounds
+  reason: >-
+    without slider accelerations acc is all zeros; zeros of shape (k,) (shape[:-2] or shape[:0] of a
+    single pose or a batch) broadcast against the batch exactly like zeros of shape (..., k): the same
+    bounds.
+- module: wrench
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if status == ACTIVE:'
+  definition: slider_equality_rows
+  reason: >-
+    locked sliders are skipped just above, so status is 'active' or 'passive'; 'passive' sorts after
+    'active', so "<= 'active'" holds exactly when "== 'active'".
+- module: wrench
+  operator: NumberReplacer
+  line: int(self.equality_sliders.max()) + 1 if self.equality_sliders.size else 0, exact=False)
+  definition: equality_rhs
+  column: 101
+  reason: >-
+    the 0 of "else 0" - with no slider rows the count is only a lower bound on the length of
+    slider_accel (exact=False), and no length is below 0 or -1: both accept every length (an empty
+    right-hand side either way).
+- module: wrench
+  operator: ReplaceComparisonOperator_Eq_LtE
+  line: 'if k == 0:'
+  definition: _kernel_source
+  reason: k is the robot's number of sliders, never negative, so "k <= 0" holds exactly when "k == 0".
+- module: aws
+  operator: NumberReplacer
+  line: pair_start = tuple(comb(b, 2) for b in range(m + 1))
+  definition: _colex_tables
+  column: 53
+  reason: >-
+    range(m + 2) only appends C(m + 1, 2) past the last block: pair_start is read at b < m only
+    (the blocks of generators 0..m-1), so the tables in use are the same.
+- module: aws
+  operator: NumberReplacer
+  line: lo, hi = lo[0], hi[0]
+  definition: capacity_margin
+  reason: >-
+    shared bounds come from batched_bounds with an empty batch, shape (1, m): index -1 is row 0.
+- module: kinematics
+  operator: NumberReplacer
+  line: it = 0
+  definition: _levenberg_marquardt
+  reason: >-
+    dead initial value - forward_kinematics, the only caller, refuses max_iterations < 1, so the loop
+    "for it in range(1, max_iterations + 1)" assigns it at least once before it is read.

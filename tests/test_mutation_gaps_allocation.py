@@ -220,17 +220,22 @@ def test_an_answer_out_of_bounds_in_one_entry_is_rejected(monkeypatch):
     np.testing.assert_allclose(res.x, x_opt, atol=1e-9)
 
 
-def test_an_answer_within_the_bound_tolerance_band_is_kept_and_clipped(monkeypatch):
+@pytest.mark.parametrize('past, kept', [(5e-9, True), (9e-9, False)])
+def test_an_answer_within_the_bound_tolerance_band_is_kept_and_clipped(monkeypatch, past, kept):
     # the acceptance band of a bound is tol * (1 + |bound|) = 2 * 3.5e-9 N here (tol = 1e-9 * |b|_inf);
-    # an answer 5e-9 N past an upper bound (wrench still met) is the primary solver's, clipped
+    # an answer 5e-9 N past an upper bound (wrench still met) is the primary solver's, clipped; 9e-9 N
+    # past it is a failure of the primary solver, and DAQP answers
     x_opt = reference_optimum()
     null = np.linalg.svd(J)[2][-1]
     null = null if null[:3].max() > 0 else -null
-    near = x_opt + 5e-9 / null[:3].max() * null
-    assert np.max(near - 1.0) == pytest.approx(5e-9, rel=1e-6) and np.allclose(J @ near, [3.5, 0.3], atol=1e-15)
+    near = x_opt + past / null[:3].max() * null
+    assert np.max(near - 1.0) == pytest.approx(past, rel=1e-6) and np.allclose(J @ near, [3.5, 0.3], atol=1e-15)
     quadprog_answers(monkeypatch, near)
     res = TensionAllocator('quadprog', settings=SETTINGS).solve(problem())
-    assert (res.status, res.solver, res.message) == ('optimal', 'quadprog', '')
+    if kept:
+        assert (res.status, res.solver, res.message) == ('optimal', 'quadprog', '')
+    else:
+        assert res.status == 'optimal' and res.solver == 'daqp' and 'quadprog: answer rejected' in res.message
     assert np.all(res.x <= 1.0) and np.all(res.x >= 0.0)
     np.testing.assert_allclose(res.x, x_opt, atol=1e-8)
 
@@ -303,6 +308,20 @@ def test_solve_fast_refuses_one_non_finite_bound_after_a_good_cycle(index, which
     with pytest.raises(InputError, match=which):
         alloc.solve_fast(J, np.array([3.5, 0.3]), bounds['lower'], bounds['upper'], 6)
     np.testing.assert_array_equal(alloc.x_prev, x)      # the refused cycle changed nothing
+
+
+def test_solve_fast_refuses_one_infinite_lower_bound_even_when_daqp_would_answer(fake_model):
+    # a warm model answers whatever its bounds (here: a finite answer with a success flag), so the bounds
+    # are checked before it is asked: one lower bound of -inf among finite ones is refused
+    alloc = TensionAllocator()
+    x, status = alloc.solve_fast(J, np.array([3.5, 0.3]), np.zeros(6), np.ones(6), 6)
+    assert status == 'optimal'
+    fake_model.x_override = lambda x: np.full(6, 0.5)
+    lower = np.zeros(6)
+    lower[4] = -np.inf
+    with pytest.raises(InputError, match='lower'):
+        alloc.solve_fast(J, np.array([3.5, 0.3]), lower, np.ones(6), 6)
+    np.testing.assert_array_equal(alloc.x_prev, x)
 
 
 def test_one_zero_width_bound_among_free_ones_is_solved_exactly():
@@ -458,3 +477,157 @@ def test_coming_back_to_a_problem_shape_drops_its_rate_term():
     back = alloc.solve(problem((2.5, -0.2)))
     assert back.status == 'optimal'
     np.testing.assert_allclose(back.x, fresh.x, atol=1e-9)
+
+
+# ------------------------------------------------------------------------------------------------
+# results, validation edges and the lean kernel path
+# ------------------------------------------------------------------------------------------------
+
+def test_every_array_of_a_result_is_read_only():
+    res = TensionAllocator(settings=SETTINGS).solve(problem())
+    for name in ('x', 'tensions', 'slider_forces', 'achieved_wrench'):
+        arr = getattr(res, name)
+        assert not arr.flags.writeable, name
+        with pytest.raises(ValueError):
+            arr[0] = 7.0
+
+
+def test_an_invalid_request_with_fewer_columns_than_the_held_command_holds_nothing():
+    # the previous command has 6 entries; a refused request names 2 columns: neither size fits the
+    # other, so nothing is held (empty arrays), whichever of the two is the longer
+    alloc = TensionAllocator(settings=SETTINGS)
+    alloc.solve(problem())
+    res = alloc.solve_safe(matrix=J[:, :2], wrench=[1.0, 0.0], lower=[1.0, 0.0], upper=[0.0, 1.0], n_cables=2,
+                           columns=('a', 'b'))
+    assert res.status == 'invalid_input' and 'lower[0]' in res.message
+    assert res.x.shape == (0,) and res.tensions.shape == (0,) and res.columns == ()
+    same = alloc.solve_safe(matrix=J, wrench=[3.5, np.nan], lower=np.zeros(6), upper=np.ones(6), n_cables=6,
+                            columns=tuple('abcdef'))
+    assert same.columns == tuple('abcdef') and same.x.shape == (6,)
+
+
+def test_equality_names_must_match_the_rows_in_number_both_ways():
+    base = dict(matrix=J, wrench=[3.5, 0.3], lower=np.zeros(6), upper=np.ones(6), n_cables=6,
+                equality_matrix=np.ones((1, 6)), equality_rhs=[3.0])
+    assert AllocationProblem(**base, equality_names=('row',)).equality_names == ('row',)
+    for names in ((), ('a', 'b')):
+        with pytest.raises(InputError, match=r'equality_names: expected 1 names, got %d' % len(names)):
+            AllocationProblem(**base, equality_names=names)
+
+
+def test_a_problem_of_slider_forces_only_has_zero_cables():
+    prob = AllocationProblem(matrix=J[:, :2], wrench=[1.0, 0.0], lower=np.zeros(2), upper=np.ones(2), n_cables=0)
+    assert prob.n_cables == 0 and prob.n_sliders == 2
+    assert prob.columns == ('slider_force1', 'slider_force2')
+    res = allocate(prob)
+    assert res.status == 'optimal' and res.tensions.shape == (0,)
+    np.testing.assert_allclose(res.slider_forces, [0.5, 0.5], atol=1e-12)   # x1 + x2 = 1, x1 - x2 = 0
+    for bad in (-1, 3):
+        with pytest.raises(InputError, match=r'n_cables: expected an int in \[0, 2\]'):
+            AllocationProblem(matrix=J[:, :2], wrench=[1.0, 0.0], lower=np.zeros(2), upper=np.ones(2),
+                              n_cables=bad)
+
+
+def test_an_absurd_wrench_on_strong_actuators_ends_at_the_vertex_of_its_direction():
+    # bounds of 1 kN: the largest producible wrench norm is ~7 kN, so 1e20 N is absurd and is solved in its
+    # direction. Far out in a direction u the nearest point of the wrench polygon is the vertex maximising
+    # u . (J x): x_i at its upper bound where (J^T u)_i > 0, at its lower bound otherwise
+    u = np.array([0.8, 0.6])
+    res = TensionAllocator(settings=SETTINGS).solve(
+        AllocationProblem(matrix=J, wrench=1e20 * u, lower=np.zeros(6), upper=np.full(6, 1000.0), n_cables=6))
+    assert res.status == 'infeasible_least_violation'
+    np.testing.assert_allclose(res.x, np.where(J.T @ u > 0, 1000.0, 0.0), atol=1e-6)
+
+
+def test_the_kernel_path_sets_up_once_and_then_skips_the_general_solve(monkeypatch):
+    from rcdpr_ros.core.wrench import WrenchKernel
+    robot = load_robot('lab_4prpr')
+    kernel = WrenchKernel(robot, 'world')
+    alloc = TensionAllocator()
+    calls = []
+    real = alloc.solve_fast
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(alloc, 'solve_fast', counting)
+    rhs = np.zeros(kernel.equality_matrix.shape[0])
+    for k, pose in enumerate(([0.0, 0.0, 0.0], [0.01, 0.0, 0.02], [0.02, -0.01, 0.0])):
+        kernel.update(pose)
+        for e in (None, rhs, list(rhs)):
+            x, st = alloc.solve_kernel(kernel, [5.0 + k, 1.0, 0.1], e)
+            assert st == 'optimal' and alloc.last_solver == 'daqp'
+            np.testing.assert_allclose(kernel.matrix @ x, [5.0 + k, 1.0, 0.1], atol=1e-8)
+    assert len(calls) == 1          # the first call sets up; the other eight take the lean path
+
+
+def test_ok_is_a_flag_of_the_status():
+    good = allocate(problem(), settings=SETTINGS)
+    bad = allocate(problem((50.0, 0.3)), settings=SETTINGS)
+    assert good.ok is True and bad.ok is False
+    assert (good.status, bad.status) == ('optimal', 'infeasible_least_violation')
+
+
+def test_a_residual_equal_to_the_tolerance_is_accepted(monkeypatch):
+    # one cable, one row, no wrench: x = 1e-9 leaves a residual of exactly 1e-9 = feasibility_tolerance * 1
+    prob = AllocationProblem(matrix=[[1.0]], wrench=[0.0], lower=[0.0], upper=[1.0], n_cables=1)
+    x = np.array([1e-9])
+    assert np.linalg.norm(prob.matrix @ x - prob.wrench) == 1e-9
+    quadprog_answers(monkeypatch, x)
+    res = TensionAllocator('quadprog').solve(prob)
+    assert (res.status, res.solver, res.message) == ('optimal', 'quadprog', '')
+    assert res.x[0] == 1e-9
+
+
+def test_one_equality_row_of_one_entry_is_kept_and_an_empty_one_means_none():
+    one = AllocationProblem(matrix=[[1.0, 1.0]], wrench=[2.0], lower=[0.0, -5.0], upper=[5.0, 5.0], n_cables=1,
+                            equality_matrix=[[1.0, -1.0]], equality_rhs=[1.0])
+    assert one.equality_matrix.shape == (1, 2)
+    np.testing.assert_allclose(allocate(one).x, [1.5, 0.5], atol=1e-12)          # T + F = 2, T - F = 1
+    single = AllocationProblem(matrix=[[1.0]], wrench=[0.5], lower=[0.0], upper=[1.0], n_cables=1,
+                               equality_matrix=[[2.0]], equality_rhs=[1.0])
+    assert single.equality_matrix.shape == (1, 1) and single.equality_rhs.shape == (1,)
+    for empty in (np.zeros((0, 6)), np.zeros((6, 0)), np.zeros((0, 0))):
+        prob = AllocationProblem(matrix=J, wrench=[3.5, 0.3], lower=np.zeros(6), upper=np.ones(6), n_cables=6,
+                                 equality_matrix=empty)
+        assert prob.equality_matrix.shape == (0, 6) and prob.equality_rhs.shape == (0,)
+
+
+def test_the_default_slider_force_weight_equals_the_tension_weight():
+    # min T^2 + w_f F^2 subject to T + F = 2 (T_ref = 0): T = 2 w_f / (1 + w_f), so T = F = 1 for w_f = 1
+    prob = AllocationProblem(matrix=[[1.0, 1.0]], wrench=[2.0], lower=[0.0, -5.0], upper=[5.0, 5.0], n_cables=1)
+    res = allocate(prob, settings=AllocationSettings(tension_reference=0.0))
+    np.testing.assert_allclose(res.x, [1.0, 1.0], atol=1e-12)
+    assert res.objective == pytest.approx(2.0, rel=1e-12)
+    heavy = allocate(prob, settings=AllocationSettings(tension_reference=0.0, slider_force_weight=3.0))
+    np.testing.assert_allclose(heavy.x, [1.5, 0.5], atol=1e-12)
+
+
+@pytest.mark.parametrize('side', ['upper', 'lower'])
+def test_an_entry_exactly_at_the_edge_of_the_active_band_is_active(monkeypatch, side):
+    # bounds [0, 1]: the active band is 1e-9 * (1 + 1) = 2e-9 N wide; an answer exactly that far inside a
+    # bound still counts as at the bound, one ulp further inside does not
+    band = 1e-9 * (1.0 + 1.0)
+    edge = 1.0 - band if side == 'upper' else 0.0 + band
+    inside = np.nextafter(edge, 0.5)
+    for x, active in ((edge, True), (inside, False)):
+        prob = AllocationProblem(matrix=[[1.0]], wrench=[x], lower=[0.0], upper=[1.0], n_cables=1)
+        quadprog_answers(monkeypatch, np.array([x]))
+        res = TensionAllocator('quadprog').solve(prob)
+        assert (res.solver, res.x[0]) == ('quadprog', x)
+        assert (res.active_upper if side == 'upper' else res.active_lower) == ((0,) if active else ())
+
+
+def test_a_hot_answer_with_a_residual_exactly_at_the_scaled_tolerance_is_kept(fake_model):
+    # |b|_inf = 2 and feasibility_tolerance 2^-30: the scaled tolerance is 2^-29, above the absolute one.
+    # The warm model answers 2 + 2^-29 (residual exactly 2^-29): kept, on the hot path; one ulp more is not
+    settings = AllocationSettings(feasibility_tolerance=2.0 ** -30)
+    prob = AllocationProblem(matrix=[[1.0]], wrench=[2.0], lower=[0.0], upper=[5.0], n_cables=1)
+    fake_model.x_override = lambda x: np.array([2.0 + 2.0 ** -29])
+    res = TensionAllocator(settings=settings).solve(prob)
+    assert (res.status, res.solver, res.message) == ('optimal', 'daqp', '')
+    assert res.x[0] == 2.0 + 2.0 ** -29 and res.residual.wrench == 2.0 ** -29
+    fake_model.x_override = lambda x: np.array([np.nextafter(2.0 + 2.0 ** -29, 3.0)])
+    res = TensionAllocator(settings=settings).solve(prob)
+    assert res.status == 'optimal' and res.message != '' and res.x[0] == pytest.approx(2.0, abs=1e-12)

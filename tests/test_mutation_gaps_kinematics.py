@@ -231,23 +231,29 @@ def test_cold_start_on_a_grid_orientation_is_the_exact_pose_away_from_the_origin
     np.testing.assert_allclose(starts[0], pose, atol=1e-9)
 
 
-def test_fk_cold_start_keeps_the_start_with_the_lowest_residual():
+def test_fk_cold_start_keeps_the_start_with_the_lowest_residual(monkeypatch):
     # noisy lengths: every cold start converges to the least-squares pose, with residuals that
-    # differ in the last digits; the result is the start with the lowest one (not the last)
-    from rcdpr_ros.core.kinematics import cold_start_poses
+    # differ in the last digits; whatever order the starts come in, the result is the start with the
+    # lowest residual (not the first, not the last). Which start wins depends on the platform's
+    # round-off, so every order is tried rather than one.
+    import itertools
+
+    from rcdpr_ros.core import kinematics
     robot = load_robot('paper_4prpr')
     pose = np.array([-0.075, 0.0, -0.3])
     sliders = robot.slider_travel_min + np.array([0.9375, 0.40625, 0.0625, 0.375]) * \
         (robot.slider_travel_max - robot.slider_travel_min)
     lengths = cable_lengths(robot, pose, sliders) + np.array([2e-4, -1e-4, 1e-4, -2e-4])
-    starts = cold_start_poses(robot, lengths, sliders)
+    starts = kinematics.cold_start_poses(robot, lengths, sliders)
     assert len(starts) == 3
     each = [forward_kinematics(robot, lengths, sliders, initial_pose=s0, residual_limit=1.0) for s0 in starts]
+    assert len({r.residual for r in each}) == 3
     best = min(each, key=lambda r: r.residual)
-    assert len({r.residual for r in each}) > 1 and best is not each[-1]
-    cold = forward_kinematics(robot, lengths, sliders, residual_limit=1.0)
-    assert cold.residual == best.residual and cold.iterations == best.iterations
-    np.testing.assert_array_equal(cold.pose, best.pose)
+    for order in itertools.permutations(range(3)):
+        monkeypatch.setattr(kinematics, 'cold_start_poses', lambda *a, **k: [starts[i] for i in order])
+        cold = forward_kinematics(robot, lengths, sliders, residual_limit=1.0)
+        assert cold.residual == best.residual and cold.iterations == best.iterations, order
+        np.testing.assert_array_equal(cold.pose, best.pose)
 
 
 def test_fk_gives_up_when_the_damping_passes_1e8():
@@ -257,3 +263,69 @@ def test_fk_gives_up_when_the_damping_passes_1e8():
     with np.errstate(over='ignore', invalid='ignore'), pytest.raises(KinematicsError) as err:
         forward_kinematics(robot, np.full(4, 1e200), initial_pose=[0.3, -0.2, 0.1], max_iterations=50)
     assert err.value.iterations == 15
+
+
+def test_fk_keeps_the_first_of_equally_good_cold_starts(monkeypatch):
+    # the orientation scan lists its starts best first, so among starts that converge to the same
+    # residual the first one's answer is kept. The solver is replaced by one that converges at every
+    # start with one residual (its answer: the start itself, its iteration count: the start's rank)
+    from rcdpr_ros.core import kinematics
+    robot = load_robot(ROBOT)
+    starts = [np.array([0.1, -0.1, 0.2]), np.array([-0.2, 0.1, 0.0]), np.array([0.05, 0.05, -0.3])]
+    monkeypatch.setattr(kinematics, 'cold_start_poses', lambda *a, **k: [s.copy() for s in starts])
+    rank = {tuple(s): k for k, s in enumerate(starts)}
+    monkeypatch.setattr(kinematics, '_levenberg_marquardt',
+                        lambda robot, lengths, s, x0, tol, it: (x0.copy(), 1e-5, 1 + rank[tuple(x0)], True))
+    fk = forward_kinematics(robot, cable_lengths(robot, [0.0, 0.0, 0.0]))
+    np.testing.assert_array_equal(fk.pose, starts[0])
+    assert (fk.residual, fk.iterations) == (1e-5, 1)
+
+
+def test_fk_starts_at_the_frame_centre_when_the_scan_finds_no_start(monkeypatch):
+    from rcdpr_ros.core import kinematics
+    robot = load_robot(ROBOT)
+    seen = []
+    real = kinematics._levenberg_marquardt
+
+    def recording(robot, lengths, s, x0, tol, it):
+        seen.append(np.array(x0))
+        return real(robot, lengths, s, x0, tol, it)
+
+    monkeypatch.setattr(kinematics, 'cold_start_poses', lambda *a, **k: np.zeros((0, 3)))
+    monkeypatch.setattr(kinematics, '_levenberg_marquardt', recording)
+    pose = np.array([0.12, -0.08, 0.1])
+    fk = forward_kinematics(robot, cable_lengths(robot, pose))
+    assert len(seen) == 1
+    np.testing.assert_array_equal(seen[0], np.zeros(3))
+    np.testing.assert_allclose(fk.pose, pose, atol=1e-9)
+
+
+def test_limits_exactly_at_their_slack_are_inside():
+    # a cable length at l_max + tol or l_min - tol, a slider at its travel end +- tol: inside, to the
+    # last bit; one ulp further out: outside
+    robot = load_robot(ROBOT)
+    tol = 1e-3
+    at = np.array([robot.length_max[0] + tol, robot.length_min[1] - tol, 1.0, 1.0])
+    assert cable_length_problems(robot, at, tol) == []
+    out = at.copy()
+    out[0], out[1] = np.nextafter(at[0], np.inf), np.nextafter(at[1], -np.inf)
+    assert [p.split(' = ')[0] for p in cable_length_problems(robot, out, tol)] == \
+        [f'cable length {robot.cable_names[0]}', f'cable length {robot.cable_names[1]}']
+    s = robot.home_sliders()
+    s[0], s[1] = robot.slider_travel_max[0] + tol, robot.slider_travel_min[1] - tol
+    pose = np.array([0.05, -0.02, 0.03])
+    assert not [p for p in limit_problems(robot, pose, s, tol) if p.startswith('sliders')]
+    s[0], s[1] = np.nextafter(s[0], np.inf), np.nextafter(s[1], -np.inf)
+    assert [p.split(' (')[0] for p in limit_problems(robot, pose, s, tol) if p.startswith('sliders')] == \
+        ['sliders[0]', 'sliders[1]']
+
+
+def test_cold_start_poses_are_empty_when_no_orientation_determines_a_position(monkeypatch):
+    # every exit point at the origin and every attachment arm zero (both patched): the position
+    # equations of all cables are the same one at every orientation, so the scan has no start at all
+    from rcdpr_ros.core import kinematics
+    robot = load_robot(ROBOT)
+    monkeypatch.setattr(kinematics, 'exit_points', lambda robot, s: np.zeros((2, robot.n_cables)))
+    monkeypatch.setattr(kinematics, 'rotation', lambda phi: np.zeros(np.shape(phi) + (2, 2)))
+    starts = kinematics.cold_start_poses(robot, np.ones(robot.n_cables))
+    assert isinstance(starts, np.ndarray) and starts.shape == (0, 3)

@@ -6,13 +6,13 @@ import pytest
 
 from problems import random_spatial_poses
 from rcdpr_ros.core import spatial_sim as ssim
-from rcdpr_ros.core.allocation_loop import STATUS_HOLD, STATUS_LAST_SAFE
+from rcdpr_ros.core.allocation_loop import STATUS_HOLD, STATUS_LAST_SAFE, hold_command
 from rcdpr_ros.core.errors import InputError, KinematicsError
 from rcdpr_ros.core.pose_control import MinimumJerkMove, PoseControlSettings, PoseGains
 from rcdpr_ros.core.robot import load_robot
 from rcdpr_ros.core.se3 import (cable_lengths, length_jacobian, matrix_to_rotvec, rotvec_to_matrix,
                                 slider_length_jacobian)
-from rcdpr_ros.core.spatial_allocation_loop import SpatialAllocationLoop, spatial_hold_command
+from rcdpr_ros.core.spatial_allocation_loop import SpatialAllocationLoop
 from rcdpr_ros.core.spatial_estimation import SpatialConfigurationEstimator, spatial_twist_from_joint_rates
 from rcdpr_ros.core.spatial_pose_control import (SpatialPoseControlLoop, scale_into_halfspaces6, se3_error,
                                                  spatial_gains, zonotope_halfspaces6)
@@ -226,7 +226,7 @@ def test_allocation_loop_refuses_bad_requests_and_guards_its_output():
     loop.last_safe = None
     x, status, _ = loop.guard(None, 'optimal')
     assert status == STATUS_HOLD
-    np.testing.assert_allclose(x, spatial_hold_command(ROBOT, loop.jacobian.geometry))
+    np.testing.assert_allclose(x, hold_command(ROBOT, loop.jacobian.geometry))
     # the hold carries each carriage's weight (2 kg on a vertical rail)
     g = loop.jacobian.geometry
     np.testing.assert_allclose(x[8:], g.rail_projection * x[:8] + 2.0 * 9.81, atol=1e-9)

@@ -14,8 +14,8 @@ inside the actuator bounds, else the last safe command, else the safe hold), the
 * the slider rows' right-hand side carries the carriage weight along the rail and the rail's viscous
   friction at the measured slider velocity, ``F_j - c_i T_i = m_j (a_j - g . d_i) + b_j v_j`` (``b_j`` the
   slider's ``damping``; without it a carriage lags its moving target by ``b_j v / kp``, centimetres on the
-  pillar rails of ``spatial_8prpr``), and the safe hold balances the weight
-  (``F_j = c_i T_i - m_j g . d_i``, clipped to the slider's limits).
+  pillar rails of ``spatial_8prpr``); the weight and the safe hold are the planar loop's
+  (:meth:`~rcdpr_ros.core.wrench.WrenchJacobian.equality_rhs`, :func:`~rcdpr_ros.core.allocation_loop.hold_command`).
 
 Why a subclass and not a generic planar loop: the planar command path is a tuned hot path on
 :class:`~rcdpr_ros.core.wrench.WrenchKernel` (3-row scalar code, byte-compared against the reference
@@ -25,30 +25,17 @@ unchanged except for one hook (``_safe_hold``), so planar answers are byte-ident
 from __future__ import annotations
 
 import math
-from typing import Any
-
 import numpy as np
 
 from .allocation import AllocationSettings
-from .allocation_loop import AllocationLoop, SliderHoldGains, hold_command
+from .allocation_loop import AllocationLoop, SliderHoldGains
 from .argcheck import as_vector
 from .estimation import ConfigurationEstimate
 from .spatial import SpatialRobot
 from .spatial_estimation import SpatialConfigurationEstimator
-from .spatial_statics import carriage_gravity, check_formulation, spatial_wrench_jacobian
+from .spatial_statics import check_formulation, spatial_wrench_jacobian
 
-__all__ = ['SpatialAllocationLoop', 'spatial_hold_command']
-
-
-def spatial_hold_command(robot: SpatialRobot, geometry: Any = None, hold_tension: float | None = None) -> np.ndarray:
-    """Safe command (``robot.actuator_names`` order, N): :func:`~rcdpr_ros.core.allocation_loop.hold_command`
-    with each active slider also carrying its carriage's weight along the rail (clipped to its limits)."""
-    x = hold_command(robot, geometry, hold_tension)
-    act = list(robot.active_sliders)
-    n = robot.n_cables
-    weight = robot.slider_mass[act] * carriage_gravity(robot)[act]
-    x[n:] = np.clip(x[n:] - weight, robot.slider_force_min[act], robot.slider_force_max[act])
-    return x
+__all__ = ['SpatialAllocationLoop']
 
 
 class SpatialAllocationLoop(AllocationLoop):
@@ -73,7 +60,6 @@ class SpatialAllocationLoop(AllocationLoop):
         super()._use_robot(robot)   # bounds and guard bands; the planar kernel is replaced below
         self._kernel = None
         self._rhs_rows = ()
-        self._carriage_g = carriage_gravity(robot)
         self._damping = np.array([robot.chains[i].slider.damping for i in robot.slider_chains], dtype=float)
 
     def _build_jacobian(self, est: ConfigurationEstimate) -> None:
@@ -90,16 +76,12 @@ class SpatialAllocationLoop(AllocationLoop):
         message = f'wrench {excess:.3g} times beyond the limit of the rig, direction kept' if excess > 1.0 else ''
         jac = self._jacobian
         sl = jac.equality_sliders
-        rhs = np.zeros(0)
-        if sl.size:      # active rows: m_j (a_j - g . d_i) + b_j v_j; passive rows (mass 0): 0
-            v = self.estimator.last.slider_velocities
-            rhs = jac.equality_mass * (acc - self._carriage_g)[sl] + (jac.equality_mass > 0) * (self._damping * v)[sl]
+        rhs = jac.equality_rhs(acc)     # m_j (a_j - g . d_i) (0 on passive rows), plus b_j v_j on active ones
+        if sl.size:
+            rhs = rhs + (jac.equality_mass > 0) * (self._damping * self.estimator.last.slider_velocities)[sl]
         alloc = self.allocator
         x, status = alloc.solve_fast(matrix, w / excess if excess > 1.0 else w, self._lower, self._upper,
                                      self.robot.n_cables, jac.equality_matrix, rhs)
         last = alloc.last_message
         note = message + '; ' + last if message and last else message or last
         return x, status, alloc.last_solver or alloc.solver, note
-
-    def _safe_hold(self) -> np.ndarray:
-        return spatial_hold_command(self.robot, self._jacobian.geometry, self.hold_tension)

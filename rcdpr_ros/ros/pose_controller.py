@@ -71,7 +71,7 @@ def parameter_specs(robot) -> list:
     gains = ({k: list(v) for k, v in SPATIAL_GAINS.items()} if is_spatial(robot)
              else {'kp': [50.0, 50.0, 1.5], 'kd': [18.0, 18.0, 0.45]})
     return [
-        formulation_spec(robot=robot),
+        formulation_spec(closed_loop=True, robot=robot),
         slider_status_spec(robot),
         required_wrench_box_spec(),
         ParameterSpec('rate_hz', 100.0, 'Rate (Hz) of wrench_command with trigger timer; the largest rate with '

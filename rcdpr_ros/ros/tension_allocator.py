@@ -97,7 +97,7 @@ def parameter_specs(robot) -> list:
     ``tension_reference`` is :data:`~rcdpr_ros.core.spatial_pose_control.SPATIAL_ALLOCATOR`'s.
     """
     return [
-        formulation_spec(robot=robot),
+        formulation_spec(closed_loop=True, robot=robot),
         ParameterSpec('solver', 'daqp', 'QP backend: daqp (persistent, warm-started), quadprog, osqp, nullspace, '
                       'closed_form or qpsolvers:<name>.', read_only=True, validator=solver_problem),
         slider_status_spec(robot),
