@@ -34,6 +34,7 @@ from .estimation import ConfigurationEstimate
 from .spatial import SpatialRobot
 from .spatial_estimation import SpatialConfigurationEstimator
 from .spatial_statics import check_formulation, spatial_wrench_jacobian
+from .wrench import carriage_gravity
 
 __all__ = ['SpatialAllocationLoop']
 
@@ -60,6 +61,7 @@ class SpatialAllocationLoop(AllocationLoop):
         super()._use_robot(robot)   # bounds and guard bands; the planar kernel is replaced below
         self._kernel = None
         self._rhs_rows = ()
+        self._carriage_g = carriage_gravity(robot)
         self._damping = np.array([robot.chains[i].slider.damping for i in robot.slider_chains], dtype=float)
 
     def _build_jacobian(self, est: ConfigurationEstimate) -> None:
@@ -76,9 +78,10 @@ class SpatialAllocationLoop(AllocationLoop):
         message = f'wrench {excess:.3g} times beyond the limit of the rig, direction kept' if excess > 1.0 else ''
         jac = self._jacobian
         sl = jac.equality_sliders
-        rhs = jac.equality_rhs(acc)     # m_j (a_j - g . d_i) (0 on passive rows), plus b_j v_j on active ones
-        if sl.size:
-            rhs = rhs + (jac.equality_mass > 0) * (self._damping * self.estimator.last.slider_velocities)[sl]
+        rhs = np.zeros(0)
+        if sl.size:     # jac.equality_rhs(acc), m_j (a_j - g . d_i) (0 on passive rows), plus b_j v_j on active ones
+            v = self.estimator.last.slider_velocities
+            rhs = jac.equality_mass * (acc - self._carriage_g)[sl] + (jac.equality_mass > 0) * (self._damping * v)[sl]
         alloc = self.allocator
         x, status = alloc.solve_fast(matrix, w / excess if excess > 1.0 else w, self._lower, self._upper,
                                      self.robot.n_cables, jac.equality_matrix, rhs)
