@@ -237,6 +237,8 @@ class AllocationLoop:
 
     TARGET_EXTRAPOLATION_S = 0.05
     WRENCH_LIMIT_FACTOR = 10.0
+    #: The request check of :meth:`command` (a 3-vector here; the spatial loop takes 6).
+    _check_wrench = staticmethod(_finite_wrench)
 
     def __init__(self, robot: Robot, formulation: str = 'statics', solver: str = 'daqp',
                  settings: AllocationSettings | None = None, hold: SliderHoldGains | None = None,
@@ -478,7 +480,7 @@ class AllocationLoop:
         if frame not in COMMAND_FRAMES:
             raise InputError(f"frame: {frame!r} is not one of 'world', 'platform' or '' (world)")
         frame = frame or 'world'
-        w = _finite_wrench(wrench)
+        w = self._check_wrench(wrench)
         if not self._configured:
             raise InputError('no configuration yet: waiting for joint_states')
         matrix, _ = self._world_matrices()

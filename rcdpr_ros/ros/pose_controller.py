@@ -24,6 +24,10 @@ with the pose reference, goes out on ``slider_targets`` (``sensor_msgs/JointStat
 sliders, position = reference (m), velocity = its rate (m/s), reliable keep-last-1) for
 ``tension_allocator``.
 
+A spatial robot (``dof: 6``): SE(3) pose control with gravity compensation
+(:class:`rcdpr_ros.core.spatial_pose_control.SpatialPoseControlLoop`) on full poses and six-field wrenches;
+the 3-vector gains map onto six axes (``msg_docs/spatial.md``).
+
 Before the first goal the controller holds the first estimated pose. Without a fresh estimate for
 ``estimate_timeout_s`` it stops publishing (the allocator then stops too and the driver holds).
 """
@@ -45,6 +49,8 @@ from std_msgs.msg import Float64MultiArray
 from rcdpr_ros.core.errors import ConfigError, RcdprError
 from rcdpr_ros.core.limits import RateGate
 from rcdpr_ros.core.pose_control import PoseControlLoop, PoseControlSettings, PoseGains
+from rcdpr_ros.core.spatial import is_spatial
+from rcdpr_ros.core.spatial_pose_control import SPATIAL_GAINS, SpatialPoseControlLoop
 from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.parameters import ParameterSpec, one_of
@@ -60,9 +66,12 @@ def _three(v: tuple) -> str | None:
 
 
 def parameter_specs(robot) -> list:
-    """Parameters of ``pose_controller`` besides ``robot``."""
+    """Parameters of ``pose_controller`` besides ``robot`` (a spatial robot's default gains:
+    :data:`~rcdpr_ros.core.spatial_pose_control.SPATIAL_GAINS`)."""
+    gains = ({k: list(v) for k, v in SPATIAL_GAINS.items()} if is_spatial(robot)
+             else {'kp': [50.0, 50.0, 1.5], 'kd': [18.0, 18.0, 0.45]})
     return [
-        formulation_spec(closed_loop=True),
+        formulation_spec(closed_loop=True, robot=robot),
         slider_status_spec(robot),
         required_wrench_box_spec(),
         ParameterSpec('rate_hz', 100.0, 'Rate (Hz) of wrench_command with trigger timer; the largest rate with '
@@ -70,9 +79,9 @@ def parameter_specs(robot) -> list:
         ParameterSpec('trigger', 'estimate', 'When to compute a command: estimate (on each platform_pose_estimate, '
                       'the least delay) or timer (every 1/rate_hz s).', read_only=True,
                       validator=one_of('estimate', 'timer')),
-        ParameterSpec('kp', [50.0, 50.0, 1.5], 'Stiffness (N/m, N/m, N m/rad) of the PD law.', range=(0.0, 1e6),
+        ParameterSpec('kp', gains['kp'], 'Stiffness (N/m, N/m, N m/rad) of the PD law.', range=(0.0, 1e6),
                       validator=_three),
-        ParameterSpec('kd', [18.0, 18.0, 0.45], 'Damping (N s/m, N s/m, N m s/rad) of the PD law.',
+        ParameterSpec('kd', gains['kd'], 'Damping (N s/m, N s/m, N m s/rad) of the PD law.',
                       range=(0.0, 1e5), validator=_three),
         ParameterSpec('ki', [0.0, 0.0, 0.0], 'Integral gains (N/(m s), N/(m s), N m/(rad s)); 0 disables.',
                       range=(0.0, 1e6), validator=_three),
@@ -120,12 +129,19 @@ class PoseController(Node):
         self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
         self.model, base = self.setup.model, self.setup.base
         p = self.params.snapshot
-        self.loop = PoseControlLoop(self.model.robot, self._settings(p))
+        # a spatial robot: SE(3) pose control, full poses and twists, six-field wrenches (same topics,
+        # checks and diagnostics otherwise)
+        self.spatial = is_spatial(base)
+        loop = SpatialPoseControlLoop if self.spatial else PoseControlLoop
+        self.loop = loop(self.model.robot, self._settings(p))
+        self._pose_from_msg = conversions.pose6_from_msg if self.spatial else conversions.pose_from_msg
+        self._twist_from_msg = conversions.twist6_from_msg if self.spatial else conversions.twist_from_msg
+        self._wrench_to_msg = conversions.wrench6_to_msg if self.spatial else conversions.wrench_to_msg
         self._settings_dirty = False
 
         self.pose: np.ndarray | None = None
         self._joint_msg = None
-        self.twist = np.zeros(3)
+        self.twist = np.zeros(6 if self.spatial else 3)
         self.sliders: np.ndarray | None = None
         self.estimate_time = -math.inf
         self.estimate_stamp = None
@@ -211,7 +227,7 @@ class PoseController(Node):
     # ----- inputs ----------------------------------------------------------------------------------
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
-            self.pose, _ = conversions.pose_from_msg(msg)
+            self.pose, _ = self._pose_from_msg(msg)
         except RcdprError as exc:
             self._log.warning(f'platform_pose_estimate rejected: {exc}', 1.0)
             return
@@ -235,7 +251,7 @@ class PoseController(Node):
 
     def _on_twist(self, msg: TwistStamped) -> None:
         try:
-            self.twist, _ = conversions.twist_from_msg(msg)
+            self.twist, _ = self._twist_from_msg(msg)
         except RcdprError as exc:
             self._log.warning(f'platform_twist_estimate rejected: {exc}', 1.0)
 
@@ -266,7 +282,7 @@ class PoseController(Node):
             if msg.header.frame_id not in ('world', ''):
                 raise conversions.ConversionError('PoseStamped.header.frame_id',
                                                   f"goals must be in 'world', got {msg.header.frame_id!r}")
-            goal, _ = conversions.pose_from_msg(msg)
+            goal, _ = self._pose_from_msg(msg)
         except RcdprError as exc:
             self._reject(f'goal rejected: {exc}')
             return
@@ -296,7 +312,8 @@ class PoseController(Node):
             self._reject(f'goal rejected: {decision.reason}')
             return
         self.last_goal_level, self.last_goal_state, self.last_goal = 'OK', 'accepted', goal
-        self.last_goal_message = (f'goal ({goal[0]:.3f}, {goal[1]:.3f}, {goal[2]:.3f}) accepted: {decision.reason}; '
+        where = ', '.join(f'{v:.3f}' for v in goal)      # (x, y, phi) or (x, y, z, rx, ry, rz)
+        self.last_goal_message = (f'goal ({where}) accepted: {decision.reason}; '
                                   f'{decision.duration:.2f} s move, path margin {decision.path_margin:.3g}')
         self.get_logger().info(self.last_goal_message)
         self._last_diag = -math.inf
@@ -333,7 +350,7 @@ class PoseController(Node):
             return
         # stamped with the measurement the command is based on: receivers can measure the loop delay
         stamp = self.estimate_stamp if self.estimate_stamp is not None else self.get_clock().now().to_msg()
-        self.wrench_pub.publish(conversions.wrench_to_msg(out.wrench, 'world', stamp=stamp))
+        self.wrench_pub.publish(self._wrench_to_msg(out.wrench, 'world', stamp=stamp))
         self._last_command_time = now
         self._publish_targets(out.slider_targets, out.slider_velocities, now)
         self.last_output = out

@@ -36,12 +36,14 @@ PAPER_IN_CLOSED_LOOP = ("formulation 'paper' is refused for closed-loop control:
                         'model stays available to model_node and the analysis commands)')
 
 
-def formulation_spec(read_only: bool = False, closed_loop: bool = False) -> ParameterSpec:
+def formulation_spec(read_only: bool = False, closed_loop: bool = False, robot: Any = None) -> ParameterSpec:
     """``formulation``: ``statics`` (physically consistent, default) or ``paper``.
 
     ``closed_loop``: the node commands the rig, so ``paper`` is refused (:data:`PAPER_IN_CLOSED_LOOP`).
+    A spatial ``robot`` takes ``statics`` only (the paper's wrenches are not unique in 6D).
     """
-    allowed = one_of(*FORMULATIONS)
+    spatial = robot is not None and getattr(robot, 'dof', 3) == 6
+    allowed = one_of(*(('statics',) if spatial else FORMULATIONS))
 
     def closed_loop_formulation(value: str) -> str | None:
         return allowed(value) or (PAPER_IN_CLOSED_LOOP if value == 'paper' else None)

@@ -29,6 +29,9 @@ warm-started) with the slider-equilibrium rows fed by the hold law
   (``command_age_ms_*``: with ``pose_controller`` that is the delay from the joint-state sample to
   the allocation).
 
+A spatial robot (``dof: 6``): the 6 x n loop (:class:`rcdpr_ros.core.spatial_allocation_loop.SpatialAllocationLoop`)
+reads all six fields of ``wrench_command`` and writes all six of ``achieved_wrench`` (``msg_docs/spatial.md``).
+
 Safety: every command is checked (finite, inside the actuator bounds) right before it is published;
 if the allocator fails, the last safe command (or the safe hold: hold tension, sliders balancing their
 cable's rail pull) goes out instead. An infeasible wrench gives the least-violation command and a
@@ -62,10 +65,13 @@ from std_msgs.msg import Float64MultiArray
 from rcdpr_ros.core.allocation import STATUS_INFEASIBLE, STATUS_OPTIMAL, AllocationSettings, solver_problem
 from rcdpr_ros.core.allocation_loop import (COMMAND_FRAMES, STATUS_HOLD, STATUS_LAST_SAFE, AllocationLoop,
                                             SliderHoldGains, command_in_layout)
-from rcdpr_ros.core.errors import ConfigError, RcdprError
+from rcdpr_ros.core.errors import ConfigError, InputError, RcdprError
 from rcdpr_ros.core.kinematics import cable_length_problems
 from rcdpr_ros.core.limits import check_slider_targets
 from rcdpr_ros.core.plausibility import ImplausibleSample, JointPlausibility
+from rcdpr_ros.core.spatial import is_spatial
+from rcdpr_ros.core.spatial_allocation_loop import SpatialAllocationLoop
+from rcdpr_ros.core.spatial_pose_control import SPATIAL_ALLOCATOR
 from rcdpr_ros.ros import conversions, hot_path, input_guards, qos
 from rcdpr_ros.ros.node_main import run_node
 from rcdpr_ros.ros.lifecycle import ManagedNode
@@ -87,14 +93,16 @@ def parameter_specs(robot) -> list:
     """Parameters of ``tension_allocator`` besides ``robot``.
 
     Changes marked ``weakens`` (longer timeouts, higher slider limits, a looser stamp check, the rate
-    limit raised or switched off) are refused while the node is active.
+    limit raised or switched off) are refused while the node is active. A spatial robot's default
+    ``tension_reference`` is :data:`~rcdpr_ros.core.spatial_pose_control.SPATIAL_ALLOCATOR`'s.
     """
     return [
-        formulation_spec(closed_loop=True),
+        formulation_spec(closed_loop=True, robot=robot),
         ParameterSpec('solver', 'daqp', 'QP backend: daqp (persistent, warm-started), quadprog, osqp, nullspace, '
                       'closed_form or qpsolvers:<name>.', read_only=True, validator=solver_problem),
         slider_status_spec(robot),
-        ParameterSpec('tension_reference', 15.0, 'Preferred cable tension T_ref (N) of the objective '
+        ParameterSpec('tension_reference', SPATIAL_ALLOCATOR['tension_reference'] if is_spatial(robot) else 15.0,
+                      'Preferred cable tension T_ref (N) of the objective '
                       '||T - T_ref||^2; negative: the middle of each cable\'s tension range.', range=(-1.0, 1e6)),
         ParameterSpec('tension_weight', 1.0, 'Weight of ||T - T_ref||^2.', range=(1e-9, 1e9)),
         ParameterSpec('slider_force_weight', 1.0, 'Weight of ||F||^2 (slider forces).', range=(1e-9, 1e9)),
@@ -176,8 +184,11 @@ class TensionAllocatorNode(ManagedNode):
         self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
         self.model, base = self.setup.model, self.setup.base
         p = self.params.snapshot
-        self.loop = AllocationLoop(self.model.robot, p.formulation, p.solver, self._settings(p), self._hold(p),
-                                   p.hold_tension if p.hold_tension >= 0 else None, p.fk_tolerance)
+        # a spatial robot: the 6 x n loop and the six-field wrench messages (same topics, checks and guard)
+        self.spatial = is_spatial(base)
+        self._wrench_from_msg = conversions.wrench6_from_msg if self.spatial else conversions.wrench_from_msg
+        self._fill_wrench_msg = conversions.fill_wrench6_msg if self.spatial else conversions.fill_wrench_msg
+        self.loop = self._new_loop(self.model.robot, p)
         self._rebuild = False
         input_guards.refuse_sim_time_without_clock(self)
         self.plausibility = JointPlausibility(self.model.robot, input_guards.plausibility_limits(p))
@@ -285,13 +296,29 @@ class TensionAllocatorNode(ManagedNode):
             p = self.params.snapshot
             loop = self.loop
             try:
-                new = AllocationLoop(loop.robot, p.formulation, p.solver, self._settings(p), self._hold(p),
-                                     p.hold_tension if p.hold_tension >= 0 else None, p.fk_tolerance)
+                new = self._new_loop(loop.robot, p)
             except ConfigError as exc:  # pragma: no cover - the parameter validators catch this first
                 self.get_logger().error(f'parameters not applied: {exc}')
                 return
             new.carry_state_from(loop)
             self.loop = new
+
+    def _new_loop(self, robot, p) -> AllocationLoop:
+        """The allocation loop of ``robot`` with the parameters ``p`` (the spatial one for a 6-DOF robot).
+
+        Raises
+        ------
+        ConfigError
+            The parameters do not fit the robot (e.g. ``formulation: paper`` on a spatial robot).
+        """
+        args = (robot, p.formulation, p.solver, self._settings(p), self._hold(p),
+                p.hold_tension if p.hold_tension >= 0 else None, p.fk_tolerance)
+        if not self.spatial:
+            return AllocationLoop(*args)
+        try:
+            return SpatialAllocationLoop(*args)
+        except InputError as exc:
+            raise ConfigError(str(exc)) from exc
 
     def _layout_names(self, robot) -> tuple:
         if self.params.snapshot.command_layout == 'all_sliders':
@@ -408,7 +435,7 @@ class TensionAllocatorNode(ManagedNode):
             if frame not in COMMAND_FRAMES:
                 raise conversions.ConversionError(
                     'WrenchStamped.header.frame_id', f"{frame!r} is not 'world', 'platform' or '' (world)")
-            wrench, _ = conversions.wrench_from_msg(msg)
+            wrench, _ = self._wrench_from_msg(msg)
         except RcdprError as exc:
             self.stats.count('rejected')
             self.last_rejection = str(exc)
@@ -432,8 +459,7 @@ class TensionAllocatorNode(ManagedNode):
         self.stats.solve_times.append(out.solve_time)
         if out.message and status != STATUS_OPTIMAL:
             self.last_fallback = out.message
-        self.achieved_pub.publish(conversions.fill_wrench_msg(self._achieved_msg, out.achieved, frame,
-                                                              msg.header.stamp))
+        self.achieved_pub.publish(self._fill_wrench_msg(self._achieved_msg, out.achieved, frame, msg.header.stamp))
         self._last_output = out
         if status != STATUS_OPTIMAL:
             self._log.warning(f'allocation {status}: {self.last_fallback or "least-violation command"}', 1.0)
