@@ -55,7 +55,6 @@ from rcdpr_ros.core.estimation import ConfigurationEstimate, ConfigurationEstima
 from rcdpr_ros.core.kinematics import cable_length_problems
 from rcdpr_ros.core.plausibility import ImplausibleSample, JointPlausibility
 from rcdpr_ros.core.se3 import spatial_geometry
-from rcdpr_ros.core.spatial import is_spatial
 from rcdpr_ros.core.spatial_estimation import SpatialConfigurationEstimator
 from rcdpr_ros.core.spatial_pose_control import DEFAULT_WRENCH_BOX
 from rcdpr_ros.core.spatial_statics import gravity_box, spatial_aws_summary, spatial_wrench_jacobian
@@ -110,13 +109,10 @@ class ModelNode(Node):
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
         self._log = hot_path.ThrottledLogger(self.get_logger())
-        self.setup = set_up_robot_node(self, NODE_NAME, parameter_specs, listener=self._on_parameters)
-        self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
-        self.model, base = self.setup.model, self.setup.base
+        base = set_up_robot_node(self, NODE_NAME, parameter_specs, listener=self._on_parameters).base
         p = self.params.snapshot
-        # a spatial robot: the SE(3) estimator, full poses and twists, 6-row Jacobians, the 6D margin and
-        # the robot drawn in 3D on robot_markers (same topics, checks and diagnostics otherwise)
-        self.spatial = is_spatial(base)
+        # a spatial robot (self.spatial): the SE(3) estimator, full poses and twists, 6-row Jacobians, the
+        # 6D margin and the robot drawn in 3D on robot_markers (same topics, checks and diagnostics otherwise)
         estimator = SpatialConfigurationEstimator if self.spatial else ConfigurationEstimator
         self.estimator = estimator(self.model.robot, p.fk_tolerance)
         self._pose_to_msg = conversions.pose6_to_msg if self.spatial else conversions.pose_to_msg

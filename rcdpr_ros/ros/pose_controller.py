@@ -124,14 +124,11 @@ class PoseController(Node):
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
         self._log = hot_path.ThrottledLogger(self.get_logger())
-        self.setup = set_up_robot_node(self, NODE_NAME, parameter_specs, cross_check_for=cross_check_for,
-                                       listener=self._on_parameters)
-        self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
-        self.model, base = self.setup.model, self.setup.base
+        base = set_up_robot_node(self, NODE_NAME, parameter_specs, cross_check_for=cross_check_for,
+                                 listener=self._on_parameters).base
         p = self.params.snapshot
-        # a spatial robot: SE(3) pose control, full poses and twists, six-field wrenches (same topics,
-        # checks and diagnostics otherwise)
-        self.spatial = is_spatial(base)
+        # a spatial robot (self.spatial): SE(3) pose control, full poses and twists, six-field wrenches
+        # (same topics, checks and diagnostics otherwise)
         loop = SpatialPoseControlLoop if self.spatial else PoseControlLoop
         self.loop = loop(self.model.robot, self._settings(p))
         self._pose_from_msg = conversions.pose6_from_msg if self.spatial else conversions.pose_from_msg

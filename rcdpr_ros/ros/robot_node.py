@@ -34,6 +34,7 @@ from rclpy.time import Time
 
 from rcdpr_ros.core.errors import ConfigError
 from rcdpr_ros.core.robot import Robot, load_robot
+from rcdpr_ros.core.spatial import is_spatial
 from rcdpr_ros.ros import conversions, qos
 from rcdpr_ros.ros.callback_guard import CallbackGuard
 from rcdpr_ros.ros.input_guards import SimTimeWatch
@@ -83,6 +84,9 @@ def set_up_robot_node(node: Any, node_name: str, specs_for: SpecsFor, *, cross_c
                       cross_check_for: Callable | None = None, listener: Listener | None = None) -> RobotNodeSetup:
     """Run the shared start-up sequence (see the module docstring) on ``node``.
 
+    Sets on ``node`` what every robot node reads: ``setup`` (the returned record), ``robot_params``,
+    ``guard``, ``params``, ``model`` and ``spatial`` (whether the robot is a spatial, 6-DOF one).
+
     Parameters
     ----------
     node : rclpy.node.Node
@@ -120,8 +124,11 @@ def set_up_robot_node(node: Any, node_name: str, specs_for: SpecsFor, *, cross_c
 
     params.add_listener(on_change)
     clock_watch = SimTimeWatch(node, node_name, base.name)
-    return RobotNodeSetup(base=base, guard=guard, robot_params=robot_params, params=params, model=model,
-                          clock_watch=clock_watch)
+    setup = RobotNodeSetup(base=base, guard=guard, robot_params=robot_params, params=params, model=model,
+                           clock_watch=clock_watch)
+    node.setup, node.robot_params, node.guard, node.params, node.model = setup, robot_params, guard, params, model
+    node.spatial = is_spatial(base)
+    return setup
 
 
 # ---------------------------------------------------------------------------------------------------

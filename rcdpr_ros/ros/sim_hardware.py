@@ -148,16 +148,13 @@ class SimHardware(ManagedNode):
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **kwargs)
-        self.setup = set_up_robot_node(self, NODE_NAME, parameter_specs, cross_check=_rates_consistent,
-                                       listener=self._on_parameters)
-        self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
-        self.model, self.base_robot = self.setup.model, self.setup.base
+        self.base_robot = set_up_robot_node(self, NODE_NAME, parameter_specs, cross_check=_rates_consistent,
+                                            listener=self._on_parameters).base
         p = self.params.snapshot
         robot = self.model.robot
         self.owned = declare_parameters(self, [_actuator_spec(self)])
 
-        # a spatial robot: the 6-DOF rig behind the same watchdog, hold, topics and diagnostics
-        self.spatial = is_spatial(robot)
+        # a spatial robot (self.spatial): the 6-DOF rig behind the same watchdog, hold, topics and diagnostics
         rig = SpatialRigSimulator if self.spatial else RigSimulator
         self.sim = rig(robot, self._sim_parameters(p), pose=p.initial_pose,
                        sliders=p.initial_sliders if p.initial_sliders else None)

@@ -180,12 +180,10 @@ class TensionAllocatorNode(ManagedNode):
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **hot_path.without_type_description_service(kwargs))
         self._log = hot_path.ThrottledLogger(self.get_logger())
-        self.setup = set_up_robot_node(self, NODE_NAME, parameter_specs, listener=self._on_parameters)
-        self.robot_params, self.guard, self.params = self.setup.robot_params, self.setup.guard, self.setup.params
-        self.model, base = self.setup.model, self.setup.base
+        base = set_up_robot_node(self, NODE_NAME, parameter_specs, listener=self._on_parameters).base
         p = self.params.snapshot
-        # a spatial robot: the 6 x n loop and the six-field wrench messages (same topics, checks and guard)
-        self.spatial = is_spatial(base)
+        # a spatial robot (self.spatial): the 6 x n loop and the six-field wrench messages (same topics,
+        # checks and guard)
         self._wrench_from_msg = conversions.wrench6_from_msg if self.spatial else conversions.wrench_from_msg
         self._fill_wrench_msg = conversions.fill_wrench6_msg if self.spatial else conversions.fill_wrench_msg
         self.loop = self._new_loop(self.model.robot, p)
