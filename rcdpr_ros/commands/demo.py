@@ -28,7 +28,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -116,6 +116,15 @@ def demo_steps(robot: Robot) -> list:
     return steps
 
 
+def _json_fields(result: Any) -> dict:
+    """A result's fields for JSON: tuples as lists, non-finite floats as ``None``."""
+    def value(v: Any) -> Any:
+        if isinstance(v, tuple):
+            return list(v)
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+    return {k: value(v) for k, v in result.__dict__.items()}
+
+
 @dataclass
 class GoalResult:
     """Outcome of one goal."""
@@ -139,9 +148,7 @@ class GoalResult:
 
     def as_dict(self) -> dict:
         """The fields as a dict for JSON (tuples as lists, non-finite floats as ``None``)."""
-        def num(v):
-            return None if isinstance(v, float) and not math.isfinite(v) else v
-        return {k: num(v) if not isinstance(v, tuple) else list(v) for k, v in self.__dict__.items()}
+        return _json_fields(self)
 
 
 #: before the kill the loop settles (pose steady within 0.2 mm / 0.5 mrad over 0.5 s, at most this long, s)
@@ -194,8 +201,7 @@ class FaultResult:
 
     def as_dict(self) -> dict:
         """The fields and verdicts as a dict for JSON (non-finite floats as ``None``)."""
-        d = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in self.__dict__.items()}
-        return d | {'held': self.held, 'ok': self.ok}
+        return _json_fields(self) | {'held': self.held, 'ok': self.ok}
 
     def describe(self) -> str:
         """One line for people."""

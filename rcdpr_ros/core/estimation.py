@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -59,14 +59,17 @@ def _length_jacobian(g: Any) -> np.ndarray:
     return jac
 
 
-def _twist_from_geometry(robot: Robot, g: Any, ldot: np.ndarray, sdot: np.ndarray | None) -> np.ndarray:
+def _twist_from_geometry(robot: Robot, g: Any, ldot: np.ndarray, sdot: np.ndarray | None,
+                         length_jacobian: Callable[[Any], np.ndarray] = _length_jacobian) -> np.ndarray:
+    """Least-squares twist from length rates ``ldot`` (n,) and slider rates ``sdot`` (k,); planar by default,
+    spatial with :func:`~rcdpr_ros.core.se3.length_jacobian_from_geometry` as ``length_jacobian``."""
     rhs = ldot.copy()
     if robot.n_sliders and sdot is not None:
         chains = list(robot.slider_chains)
         rhs[chains] -= g.rail_projection[chains] * sdot
     # least squares: every robot has at least DOF + 1 = 4 cables (the loader refuses fewer), so the
     # system is over-determined
-    twist, *_ = np.linalg.lstsq(_length_jacobian(g), rhs, rcond=None)
+    twist, *_ = np.linalg.lstsq(length_jacobian(g), rhs, rcond=None)
     return twist
 
 

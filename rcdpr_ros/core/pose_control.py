@@ -411,16 +411,21 @@ class PoseControlLoop:
                                 margin_current=margin_now, reconfigure=reconfigure, slider_goal=s_goal,
                                 margin_planned=margin_goal, path_margin=worst, strategy=name)
         vmax = np.concatenate([st.max_speed, np.full(r.n_sliders, st.slider_speed)])
-        self._segments = [MinimumJerkMove.plan(a, b, vmax, st.min_duration) for a, b in legs]
+        segments = [MinimumJerkMove.plan(a, b, vmax, st.min_duration) for a, b in legs]
+        return self._start_move(g, segments, now, name, worst, margin_now, margin_goal, reconfigure, s_goal)
+
+    def _start_move(self, goal: np.ndarray, segments: list, now: float, strategy: str, path_margin: float,
+                    margin_now: float, margin_goal: float, reconfigure: bool, slider_goal: np.ndarray) -> GoalDecision:
+        """Start the move along ``segments`` (integrator reset) and record the accepted decision."""
+        self._segments = segments
         self._start_time = float(now)
-        self.goal = g
-        self.integral = np.zeros(3)
-        duration = sum(m.duration for m in self._segments)
-        how = (f'sliders re-planned ({name}): margin {margin_now:.3g} -> {margin_goal:.3g}' if reconfigure
+        self.goal = goal
+        self.integral = np.zeros_like(self.integral)
+        how = (f'sliders re-planned ({strategy}): margin {margin_now:.3g} -> {margin_goal:.3g}' if reconfigure
                else f'current sliders: margin {margin_now:.3g}')
-        self.decision = GoalDecision(True, how, g, margin_current=margin_now, reconfigure=reconfigure,
-                                     slider_goal=s_goal, margin_planned=margin_goal, path_margin=worst,
-                                     strategy=name, duration=duration)
+        self.decision = GoalDecision(True, how, goal, margin_current=margin_now, reconfigure=reconfigure,
+                                     slider_goal=slider_goal, margin_planned=margin_goal, path_margin=path_margin,
+                                     strategy=strategy, duration=sum(m.duration for m in segments))
         return self.decision
 
     def _slider_goal(self, goal: np.ndarray, sliders: np.ndarray, margin_now: float) -> tuple:

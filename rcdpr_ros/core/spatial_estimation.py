@@ -28,22 +28,12 @@ import numpy as np
 
 from .argcheck import as_vector
 from .errors import KinematicsError
-from .estimation import ConfigurationEstimate, ConfigurationEstimator
+from .estimation import ConfigurationEstimate, ConfigurationEstimator, _twist_from_geometry
 from .se3 import (SpatialGeometry, forward_kinematics, length_jacobian_from_geometry, point_cable_geometry,
                   pose_vector, rotation_of_rotvec, spatial_geometry)
 from .spatial import SpatialRobot
 
 __all__ = ['SpatialConfigurationEstimator', 'spatial_twist_from_joint_rates']
-
-
-def _twist_from_geometry6(robot: SpatialRobot, g: SpatialGeometry, ldot: np.ndarray,
-                          sdot: np.ndarray | None) -> np.ndarray:
-    rhs = ldot.copy()
-    if robot.n_sliders and sdot is not None:
-        chains = list(robot.slider_chains)
-        rhs[chains] -= g.rail_projection[chains] * sdot
-    twist, *_ = np.linalg.lstsq(length_jacobian_from_geometry(g), rhs, rcond=None)
-    return twist
 
 
 def spatial_twist_from_joint_rates(robot: SpatialRobot, pose: Any, sliders: Any, length_rates: Any,
@@ -56,7 +46,7 @@ def spatial_twist_from_joint_rates(robot: SpatialRobot, pose: Any, sliders: Any,
     g = spatial_geometry(robot, pose, sliders)
     ldot = as_vector(length_rates, 'length_rates', robot.n_cables)
     sdot = None if slider_rates is None else as_vector(slider_rates, 'slider_rates', robot.n_sliders)
-    return _twist_from_geometry6(robot, g, ldot, sdot)
+    return _twist_from_geometry(robot, g, ldot, sdot, length_jacobian_from_geometry)
 
 
 class SpatialConfigurationEstimator(ConfigurationEstimator):
@@ -115,7 +105,8 @@ class SpatialConfigurationEstimator(ConfigurationEstimator):
         if length_rates is None:
             twist = np.zeros(6)
         else:
-            twist = _twist_from_geometry6(r, g, as_vector(length_rates, 'length_rates', r.n_cables), sv)
+            twist = _twist_from_geometry(r, g, as_vector(length_rates, 'length_rates', r.n_cables), sv,
+                                         length_jacobian_from_geometry)
         self.last = ConfigurationEstimate(pose=pose, twist=twist, sliders=s, slider_velocities=sv,
                                           residual=residual, iterations=iterations, stamp=float(stamp))
         return self.last

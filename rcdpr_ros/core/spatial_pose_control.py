@@ -308,18 +308,9 @@ class SpatialPoseControlLoop(PoseControlLoop):
                                 f'an intermediate goal first', g, margin_current=margin_now, reconfigure=reconfigure,
                                 slider_goal=s_goal, margin_planned=margin_goal, path_margin=worst, strategy=name)
         vmax = np.concatenate([self._max_speed, np.full(r.n_sliders, st.slider_speed)])
-        self._segments = [_Leg(MinimumJerkMove.plan(a, b, vmax, st.min_duration), base) for a, b, base in legs]
-        self._start_time = float(now)
-        self.goal = g
-        self.integral = np.zeros(6)
+        segments = [_Leg(MinimumJerkMove.plan(a, b, vmax, st.min_duration), base) for a, b, base in legs]
         self._aws = None
-        duration = sum(leg.duration for leg in self._segments)
-        how = (f'sliders re-planned ({name}): margin {margin_now:.3g} -> {margin_goal:.3g}' if reconfigure
-               else f'current sliders: margin {margin_now:.3g}')
-        self.decision = GoalDecision(True, how, g, margin_current=margin_now, reconfigure=reconfigure,
-                                     slider_goal=s_goal, margin_planned=margin_goal, path_margin=worst,
-                                     strategy=name, duration=duration)
-        return self.decision
+        return self._start_move(g, segments, now, name, worst, margin_now, margin_goal, reconfigure, s_goal)
 
     def hold(self, pose: Any, sliders: Any, now: float) -> None:
         """Hold ``pose`` (no move) with the sliders where they are, e.g. at start-up."""
