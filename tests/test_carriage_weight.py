@@ -109,7 +109,6 @@ def test_closed_loop_on_inclined_rails_holds_the_carriages_only_with_the_weight_
     from test_control import InProcessLoop
     if not with_weight:      # the model before: slider rows without the carriage weight
         monkeypatch.setattr(wrench, 'carriage_gravity', lambda robot: np.zeros(robot.n_sliders))
-        monkeypatch.setattr(AL, 'carriage_gravity', lambda robot: np.zeros(robot.n_sliders))
     loop = InProcessLoop(ROBOT)
     loop.ctl.set_goal([0.1, 0.05, 0.0], np.zeros(3), ROBOT.home_sliders(), 0.0)
     loop.run(3.0)

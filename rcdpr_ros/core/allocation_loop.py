@@ -31,7 +31,7 @@ from .errors import ConfigError, InputError
 from .estimation import ConfigurationEstimate, ConfigurationEstimator
 from .robot import ACTIVE, Robot
 from .sim import HOLD_FRACTION
-from .wrench import (FORMULATIONS, WrenchJacobian, WrenchKernel, carriage_gravity, rotate_wrench_rows,
+from .wrench import (FORMULATIONS, WrenchJacobian, WrenchKernel, carriage_weight, rotate_wrench_rows,
                      wrench_jacobian)
 
 __all__ = ['SliderHoldGains', 'slider_hold_acceleration', 'hold_command', 'command_in_layout',
@@ -122,7 +122,7 @@ def hold_command(robot: Robot, geometry: Any = None, hold_tension: float | None 
     act = list(robot.active_sliders)
     chains = [robot.slider_chains[j] for j in act]
     c = np.zeros(len(act)) if geometry is None else np.asarray(geometry.rail_projection)[chains]
-    weight = robot.slider_mass[act] * carriage_gravity(robot)[act]
+    weight = carriage_weight(robot, act)
     f = np.clip(c * t[chains] - weight, robot.slider_force_min[act], robot.slider_force_max[act])
     return np.concatenate([t, f])
 
@@ -239,6 +239,15 @@ class AllocationLoop:
     WRENCH_LIMIT_FACTOR = 10.0
     #: The request check of :meth:`command` (a 3-vector here; the spatial loop takes 6).
     _check_wrench = staticmethod(_finite_wrench)
+    #: The estimator of the joint states (the spatial loop uses the SE(3) one).
+    _estimator_class = ConfigurationEstimator
+    #: Whether the robot-specialised planar ``WrenchKernel`` serves the statics formulation.
+    _planar_kernel = True
+
+    @staticmethod
+    def _attachment_radius(robot: Robot) -> float:
+        """Largest distance of an attachment point from the platform origin (m)."""
+        return float(np.max(np.hypot(robot.attachments[0], robot.attachments[1])))
 
     def __init__(self, robot: Robot, formulation: str = 'statics', solver: str = 'daqp',
                  settings: AllocationSettings | None = None, hold: SliderHoldGains | None = None,
@@ -249,13 +258,13 @@ class AllocationLoop:
         self.formulation = formulation
         self.settings = settings or AllocationSettings()
         total = float(np.sum(robot.tension_max))
-        radius = float(np.max(np.hypot(robot.attachments[0], robot.attachments[1])))
+        radius = self._attachment_radius(robot)
         self._force_limit = self.WRENCH_LIMIT_FACTOR * total
         self._moment_limit = self.WRENCH_LIMIT_FACTOR * total * max(radius, 1e-3)
         self.allocator = TensionAllocator(solver, self.settings)
         self.hold = hold or SliderHoldGains()
         self.hold_tension = hold_tension
-        self.estimator = ConfigurationEstimator(robot, fk_tolerance)
+        self.estimator = self._estimator_class(robot, fk_tolerance)
         self.targets = np.full(robot.n_sliders, np.nan)       # s_t per slider (NaN: none yet)
         self.target_velocities = np.zeros(robot.n_sliders)    # v_t of moving targets (m/s)
         self.target_times = np.zeros(robot.n_sliders)         # when each target was set (s)
@@ -270,7 +279,7 @@ class AllocationLoop:
     def _use_robot(self, robot: Robot) -> None:
         """The robot-dependent constants of the command path: the kernel, the actuator bounds and their
         guard bands, the slider rows' masses (for their right-hand side on floats)."""
-        self._kernel = WrenchKernel(robot, 'world') if self.formulation == 'statics' else None
+        self._kernel = WrenchKernel(robot, 'world') if self._planar_kernel and self.formulation == 'statics' else None
         act = list(robot.active_sliders)
         self._lower = np.concatenate([robot.tension_min, robot.slider_force_min[act]])
         self._upper = np.concatenate([robot.tension_max, robot.slider_force_max[act]])

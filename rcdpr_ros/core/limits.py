@@ -28,6 +28,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .robot import ACTIVE, Robot
+from .spatial import is_spatial
 
 __all__ = ['LoopTiming', 'pd_spectral_radius', 'largest_stable_kp', 'pd_gain_problem', 'check_slider_targets',
            'RateGate', 'command_writers_problem', 'AXES']
@@ -217,7 +218,7 @@ def check_slider_targets(robot: Robot, names: Sequence[str], positions: Any, vel
         proposed[j] = p
     order_from = np.asarray(measured, dtype=float).reshape(-1) if measured is not None else \
         np.array(current_targets, dtype=float).reshape(-1)
-    if getattr(robot, 'dof', 3) == 6:   # 3D rails: pairs on one line, b's coordinate on a's rail
+    if is_spatial(robot):   # 3D rails: pairs on one line, b's coordinate on a's rail
         from .spatial_workspace import _shared_rail_pairs
         pairs = [(a, b, order_from[a], order_from[b] * dot + shift, proposed[a], proposed[b] * dot + shift)
                  for a, b, dot, shift in _shared_rail_pairs(robot)]

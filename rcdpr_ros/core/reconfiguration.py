@@ -64,7 +64,7 @@ from .aws import (FEASIBILITY_RTOL, as_required, capacity_margin, feasibility_th
 from .errors import InputError
 from .kinematics import as_array, cable_geometry
 from .robot import ACTIVE, MIN_LENGTH, PASSIVE, Robot
-from .wrench import FORMULATIONS, carriage_gravity, paper_wrench_matrix
+from .wrench import FORMULATIONS, carriage_weight, paper_wrench_matrix
 
 #: Default number of margin evaluations per pose.
 DEFAULT_BUDGET = 3000
@@ -312,7 +312,7 @@ def _statics_tension_bounds(robot: Robot, ax: np.ndarray, ay: np.ndarray) -> tup
         if na:
             ca, ia = ci[:, :na], ii[:na]
             fmin, fmax = robot.slider_force_min[act], robot.slider_force_max[act]
-            weight = robot.slider_mass[act] * carriage_gravity(robot)[act]    # along the rail (N)
+            weight = carriage_weight(robot, act)    # along the rail (N)
             if np.any(weight):      # F_j = c_i T_i - m_j g . d_j within [F_min, F_max]
                 fmin, fmax = fmin + weight, fmax + weight
             pos, neg = ca > 0, ca < 0

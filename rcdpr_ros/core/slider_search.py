@@ -29,7 +29,7 @@ import numpy as np
 
 from .aws import _FLAT_TOL, _PARALLEL_TOL, as_required
 from .robot import ACTIVE, MIN_LENGTH, PASSIVE, Robot
-from .wrench import carriage_gravity
+from .wrench import carriage_weight
 
 #: Configurations per kernel block (the temporaries stay in cache).
 _CHUNK = 1024
@@ -84,7 +84,7 @@ class StaticsMarginKernel:
         self.act_dy = robot.rail_directions[1, self.act]
         self.fmin = np.array(robot.slider_force_min[act], dtype=float) if act else np.zeros(0)
         self.fmax = np.array(robot.slider_force_max[act], dtype=float) if act else np.zeros(0)
-        weight = robot.slider_mass[act] * carriage_gravity(robot)[act] if act else np.zeros(0)
+        weight = carriage_weight(robot, act)
         if np.any(weight):      # carriage weights on inclined rails: F_j = c_i T_i - m_j g . d_j
             self.fmin, self.fmax = self.fmin + weight, self.fmax + weight
         self.all_active = self.act.size == n and bool(np.all(self.act == np.arange(n)))
@@ -253,8 +253,6 @@ class StaticsMarginKernel:
 SINGLE_SCALES = 3
 #: Upper bound of pattern-search calls (each makes at least one reference iteration).
 MAX_CALLS = 200
-#: Iterations of the reference that keep every start (see ``reconfiguration._MULTI_START_ITERATIONS``).
-_MULTI_START_ITERATIONS = 3
 
 
 @lru_cache(maxsize=32)
@@ -431,7 +429,7 @@ def fast_max_margin(robot: Robot, poses: np.ndarray, cur: np.ndarray, req: Any, 
         ``<= budget`` like the reference's, plus the warm search's own count); the speculative
         levels of a call are computed but not counted.
     """
-    from .reconfiguration import _coarse_candidates, _n_starts
+    from .reconfiguration import _MULTI_START_ITERATIONS, _coarse_candidates, _n_starts
     n_poses, k = cur.shape
     mov = np.flatnonzero(cons.movable)
     home = robot.home_sliders()

@@ -34,7 +34,7 @@ from .estimation import ConfigurationEstimate
 from .spatial import SpatialRobot
 from .spatial_estimation import SpatialConfigurationEstimator
 from .spatial_statics import check_formulation, spatial_wrench_jacobian
-from .wrench import carriage_gravity
+from .wrench import carriage_gravity, slider_equality_rows
 
 __all__ = ['SpatialAllocationLoop']
 
@@ -53,16 +53,25 @@ class SpatialAllocationLoop(AllocationLoop):
                  hold_tension: float | None = None, fk_tolerance: float = 1e-9):
         check_formulation(formulation)
         super().__init__(robot, formulation, solver, settings, hold, hold_tension, fk_tolerance)
-        radius = float(np.max(np.linalg.norm(robot.attachments, axis=0)))
-        self._moment_limit = self._force_limit * max(radius, 1e-3)
-        self.estimator = SpatialConfigurationEstimator(robot, fk_tolerance)
+
+    _estimator_class = SpatialConfigurationEstimator
+    _planar_kernel = False
+
+    @staticmethod
+    def _attachment_radius(robot: SpatialRobot) -> float:
+        """Largest distance of an attachment point from the platform origin (m)."""
+        return float(np.max(np.linalg.norm(robot.attachments, axis=0)))
 
     def _use_robot(self, robot: SpatialRobot) -> None:
-        super()._use_robot(robot)   # bounds and guard bands; the planar kernel is replaced below
-        self._kernel = None
-        self._rhs_rows = ()
-        self._carriage_g = carriage_gravity(robot)
-        self._damping = np.array([robot.chains[i].slider.damping for i in robot.slider_chains], dtype=float)
+        super()._use_robot(robot)   # bounds and guard bands (no planar kernel)
+        # the slider rows' constants, m_j (a_j - g . d_j) + b_j v_j: rows, masses, gravity and damping
+        _, _, rows, mass = slider_equality_rows(robot, np.zeros(robot.n_cables))
+        sl = np.array(rows, dtype=int)
+        damping = np.array([robot.chains[i].slider.damping for i in robot.slider_chains], dtype=float)
+        self._rows = sl
+        self._row_mass = np.array(mass, dtype=float)
+        self._row_gravity = carriage_gravity(robot)[sl] if sl.size else np.zeros(0)
+        self._row_damping = (self._row_mass > 0) * damping[sl] if sl.size else np.zeros(0)
 
     def _build_jacobian(self, est: ConfigurationEstimate) -> None:
         self._jacobian = spatial_wrench_jacobian(self.robot, est.pose, est.sliders, frame='world')
@@ -77,11 +86,11 @@ class SpatialAllocationLoop(AllocationLoop):
                      math.sqrt(float(w[3:] @ w[3:])) / self._moment_limit)
         message = f'wrench {excess:.3g} times beyond the limit of the rig, direction kept' if excess > 1.0 else ''
         jac = self._jacobian
-        sl = jac.equality_sliders
+        sl = self._rows
         rhs = np.zeros(0)
         if sl.size:     # jac.equality_rhs(acc), m_j (a_j - g . d_i) (0 on passive rows), plus b_j v_j on active ones
             v = self.estimator.last.slider_velocities
-            rhs = jac.equality_mass * (acc - self._carriage_g)[sl] + (jac.equality_mass > 0) * (self._damping * v)[sl]
+            rhs = self._row_mass * (acc[sl] - self._row_gravity) + self._row_damping * v[sl]
         alloc = self.allocator
         x, status = alloc.solve_fast(matrix, w / excess if excess > 1.0 else w, self._lower, self._upper,
                                      self.robot.n_cables, jac.equality_matrix, rhs)

@@ -175,6 +175,15 @@ def carriage_gravity(robot: Any) -> np.ndarray:
     return np.array([g @ robot.rail_directions[:, i] for i in robot.slider_chains], dtype=float)
 
 
+def carriage_weight(robot: Any, sliders: Any = None) -> np.ndarray:
+    """Carriage weight along each rail, ``m_j (g . d_j)`` (N), of the sliders ``sliders`` (indices; all
+    by default): the term an active slider's force carries besides its cable's pull."""
+    index = list(range(robot.n_sliders)) if sliders is None else list(sliders)
+    if not index:
+        return np.zeros(0)
+    return robot.slider_mass[index] * carriage_gravity(robot)[index]
+
+
 def slider_accelerations(robot: Robot, slider_accel: Any, batch_shape: tuple = ()) -> np.ndarray:
     """Validated slider accelerations (m/s^2) broadcast to ``batch_shape + (k,)``.
 

@@ -31,6 +31,7 @@ from std_msgs.msg import Float64MultiArray
 
 from rcdpr_ros.core.errors import RcdprError
 from rcdpr_ros.core.robot import Robot
+from rcdpr_ros.core.spatial import is_spatial
 from rcdpr_ros.ros import conversions, qos
 from rcdpr_ros.ros.background_node import BackgroundNode
 
@@ -94,7 +95,7 @@ class Conductor(BackgroundNode):
 
     def __init__(self, robot: Robot, domain_id: int | None = None, namespace: str = ''):
         self.robot = robot
-        spatial = getattr(robot, 'dof', 3) == 6     # full poses (x, y, z, rx, ry, rz) of a spatial robot
+        spatial = is_spatial(robot)    # full poses (x, y, z, rx, ry, rz) of a spatial robot
         self._pose_from_msg = conversions.pose6_from_msg if spatial else conversions.pose_from_msg
         self._pose_to_msg = conversions.pose6_to_msg if spatial else conversions.pose_to_msg
         self._lock = threading.Lock()

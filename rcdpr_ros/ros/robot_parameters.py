@@ -15,6 +15,7 @@ import numpy as np
 
 from rcdpr_ros.core.errors import ConfigError
 from rcdpr_ros.core.robot import STATUSES, Robot
+from rcdpr_ros.core.spatial import is_spatial
 from rcdpr_ros.core.wrench import FORMULATIONS
 from rcdpr_ros.ros.parameters import ParameterSpec, one_of
 
@@ -42,7 +43,7 @@ def formulation_spec(read_only: bool = False, closed_loop: bool = False, robot: 
     ``closed_loop``: the node commands the rig, so ``paper`` is refused (:data:`PAPER_IN_CLOSED_LOOP`).
     A spatial ``robot`` takes ``statics`` only (the paper's wrenches are not unique in 6D).
     """
-    spatial = robot is not None and getattr(robot, 'dof', 3) == 6
+    spatial = robot is not None and is_spatial(robot)
     allowed = one_of(*(('statics',) if spatial else FORMULATIONS))
 
     def closed_loop_formulation(value: str) -> str | None:
