@@ -118,6 +118,23 @@ def _finite_scalar(value: float, field: str) -> float:
     return v
 
 
+def _check_frame(msg: Any, kind: str, expected_frame: str | None) -> None:
+    """ConversionError naming ``<kind>.header.frame_id`` unless it is ``expected_frame`` (``None``: any)."""
+    if expected_frame is not None and msg.header.frame_id != expected_frame:
+        raise ConversionError(f'{kind}.header.frame_id', f'expected {expected_frame!r}, got {msg.header.frame_id!r}')
+
+
+def _unit_quaternion(q: Any) -> np.ndarray:
+    """``(x, y, z, w)`` of a ``PoseStamped`` orientation, finite and of norm 1 within
+    :data:`QUATERNION_NORM_TOLERANCE`, normalised; ConversionError naming the field otherwise."""
+    quat = np.array([_finite_scalar(getattr(q, c), f'PoseStamped.pose.orientation.{c}') for c in 'xyzw'])
+    norm = float(np.linalg.norm(quat))
+    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+        raise ConversionError('PoseStamped.pose.orientation', f'not a unit quaternion (norm {norm:.6g}): '
+                              f'{quat.tolist()}')
+    return quat / norm
+
+
 def stamp_from_seconds(seconds: float) -> Time:
     """``builtin_interfaces/Time`` from a time in seconds (>= 0)."""
     if not math.isfinite(seconds) or seconds < 0:
@@ -383,18 +400,11 @@ def pose_from_msg(msg: PoseStamped, *, expected_frame: str | None = None) -> tup
         that is not about z (``|q_x|`` or ``|q_y|`` above 1e-6); wrong frame when ``expected_frame``
         is given.
     """
-    if expected_frame is not None and msg.header.frame_id != expected_frame:
-        raise ConversionError('PoseStamped.header.frame_id',
-                              f'expected {expected_frame!r}, got {msg.header.frame_id!r}')
+    _check_frame(msg, 'PoseStamped', expected_frame)
     p, q = msg.pose.position, msg.pose.orientation
     x = _finite_scalar(p.x, 'PoseStamped.pose.position.x')
     y = _finite_scalar(p.y, 'PoseStamped.pose.position.y')
-    quat = np.array([_finite_scalar(getattr(q, c), f'PoseStamped.pose.orientation.{c}') for c in 'xyzw'])
-    norm = float(np.linalg.norm(quat))
-    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
-        raise ConversionError('PoseStamped.pose.orientation', f'not a unit quaternion (norm {norm:.6g}): '
-                              f'{quat.tolist()}')
-    quat = quat / norm
+    quat = _unit_quaternion(q)
     if abs(quat[0]) > PLANAR_QUATERNION_TOLERANCE or abs(quat[1]) > PLANAR_QUATERNION_TOLERANCE:
         raise ConversionError('PoseStamped.pose.orientation',
                               f'not a rotation about z (non-planar): x={quat[0]:.6g}, y={quat[1]:.6g}')
@@ -450,9 +460,7 @@ def wrench_from_msg(msg: WrenchStamped, *, expected_frame: str | None = None,
         Non-finite values; an out-of-plane component (``force.z``, ``torque.x``, ``torque.y``) larger
         than ``out_of_plane_tolerance``, which a planar robot cannot produce; wrong frame.
     """
-    if expected_frame is not None and msg.header.frame_id != expected_frame:
-        raise ConversionError('WrenchStamped.header.frame_id',
-                              f'expected {expected_frame!r}, got {msg.header.frame_id!r}')
+    _check_frame(msg, 'WrenchStamped', expected_frame)
     f, t = msg.wrench.force, msg.wrench.torque
     for name, value in (('force.z', f.z), ('torque.x', t.x), ('torque.y', t.y)):
         v = _finite_scalar(value, f'WrenchStamped.wrench.{name}')
@@ -812,9 +820,7 @@ def twist_from_msg(msg: TwistStamped, *, expected_frame: str | None = None,
     ConversionError
         Non-finite values, an out-of-plane component above ``out_of_plane_tolerance``, wrong frame.
     """
-    if expected_frame is not None and msg.header.frame_id != expected_frame:
-        raise ConversionError('TwistStamped.header.frame_id',
-                              f'expected {expected_frame!r}, got {msg.header.frame_id!r}')
+    _check_frame(msg, 'TwistStamped', expected_frame)
     lin, ang = msg.twist.linear, msg.twist.angular
     for name, value in (('linear.z', lin.z), ('angular.x', ang.x), ('angular.y', ang.y)):
         v = _finite_scalar(value, f'TwistStamped.twist.{name}')
@@ -912,11 +918,6 @@ def aws_summary_from_msg(msg: Float64MultiArray) -> dict:
 # spatial (6-DOF) robots: full poses, wrenches and twists; the robot drawn in 3D
 # ---------------------------------------------------------------------------------------------------
 
-def _check_frame(msg: Any, kind: str, expected_frame: str | None) -> None:
-    if expected_frame is not None and msg.header.frame_id != expected_frame:
-        raise ConversionError(f'{kind}.header.frame_id', f'expected {expected_frame!r}, got {msg.header.frame_id!r}')
-
-
 def pose6_to_msg(pose: Any, frame_id: str = 'world', *, stamp: Any = None) -> PoseStamped:
     """``PoseStamped`` of a spatial pose ``(x, y, z, rx, ry, rz)`` (m, rotation vector, rad); quaternion ``w >= 0``."""
     p = _finite_vector(pose, 'pose', 6)
@@ -941,12 +942,7 @@ def pose6_from_msg(msg: PoseStamped, *, expected_frame: str | None = None) -> tu
     _check_frame(msg, 'PoseStamped', expected_frame)
     p, q = msg.pose.position, msg.pose.orientation
     pos = [_finite_scalar(getattr(p, c), f'PoseStamped.pose.position.{c}') for c in 'xyz']
-    quat = np.array([_finite_scalar(getattr(q, c), f'PoseStamped.pose.orientation.{c}') for c in 'xyzw'])
-    norm = float(np.linalg.norm(quat))
-    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
-        raise ConversionError('PoseStamped.pose.orientation', f'not a unit quaternion (norm {norm:.6g}): '
-                              f'{quat.tolist()}')
-    return np.concatenate([pos, quaternion_to_rotvec(quat / norm)]), msg.header.frame_id
+    return np.concatenate([pos, quaternion_to_rotvec(_unit_quaternion(q))]), msg.header.frame_id
 
 
 def wrench6_to_msg(wrench: Any, frame_id: str, *, stamp: Any = None) -> WrenchStamped:
